@@ -1,0 +1,335 @@
+"""Domain types of the block-stacking world: blocks, towers, noise models, limits.
+
+Everything here is plain data (frozen dataclasses of floats and tuples) and is
+validated when built, so a value that exists is a valid one. Parsing from wire
+dictionaries (``from_dict``) lives here too, so REST, gRPC and the Python API share
+one validator and one set of field names (SPEC §6). Invalid input raises
+:class:`cobra_ppm.errors.InvalidInput` naming the field, e.g.
+``tower.blocks[1].size``.
+
+Units are SI; positions are block centres in the world frame with the table top
+at z = 0; quaternions are ``(x, y, z, w)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from cobra_ppm.errors import InvalidInput
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+DEFAULT_SIZE: Vec3 = (0.075, 0.075, 0.075)
+DEFAULT_MASS = 0.1
+DEFAULT_FRICTION = 0.6
+IDENTITY: Quat = (0.0, 0.0, 0.0, 1.0)
+DEFAULT_OBSERVATION_SIGMA = 0.00469
+DEFAULT_ACTION_SIGMA = 0.0157
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Input limits: what a request may ask for. Reported by ``/v1/info``."""
+
+    max_blocks: int = 10
+    max_samples: int = 1000
+    max_grid: int = 15
+    min_block_size: float = 0.005
+    max_block_size: float = 1.0
+    max_mass: float = 100.0
+    max_friction: float = 5.0
+    max_abs_position: float = 10.0
+    max_sigma: float = 0.5
+    max_abs_mean: float = 0.5
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
+
+
+DEFAULT_LIMITS = Limits()
+
+
+# ---------------------------------------------------------------------------
+# small validators; each names the field it checks
+
+
+def _finite(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InvalidInput(name, f"must be a number, got {type(value).__name__}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise InvalidInput(name, "must be a finite number")
+    return number
+
+
+def _vector(value: Any, name: str, length: int) -> tuple[float, ...]:
+    if isinstance(value, str | bytes) or not isinstance(value, Sequence | Iterable):
+        raise InvalidInput(name, f"must be a list of {length} numbers")
+    items = list(value)
+    if len(items) != length:
+        raise InvalidInput(name, f"must have {length} components, got {len(items)}")
+    return tuple(_finite(item, f"{name}[{i}]") for i, item in enumerate(items))
+
+
+def _vec3(value: Any, name: str) -> Vec3:
+    x, y, z = _vector(value, name, 3)
+    return (x, y, z)
+
+
+def _sigma3(value: Any, name: str, limits: Limits) -> Vec3:
+    """A standard deviation: one positive number (isotropic) or three (per axis)."""
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        sigma = _finite(value, name)
+        vec: Vec3 = (sigma, sigma, sigma)
+    else:
+        vec = _vec3(value, name)
+    for i, s in enumerate(vec):
+        where = name if isinstance(value, int | float) else f"{name}[{i}]"
+        if s <= 0.0:
+            raise InvalidInput(where, "must be positive")
+        if s > limits.max_sigma:
+            raise InvalidInput(where, f"must be at most {limits.max_sigma} m")
+    return vec
+
+
+def _mean3(value: Any, name: str, limits: Limits) -> Vec3:
+    vec = _vec3(value, name)
+    for i, m in enumerate(vec):
+        if abs(m) > limits.max_abs_mean:
+            raise InvalidInput(f"{name}[{i}]", f"must be within ±{limits.max_abs_mean} m")
+    return vec
+
+
+def normalise_quaternion(value: Any, name: str) -> Quat:
+    qx, qy, qz, qw = _vector(value, name, 4)
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if norm < 1e-6:
+        raise InvalidInput(name, "must be a non-zero quaternion [qx, qy, qz, qw]")
+    return (qx / norm, qy / norm, qz / norm, qw / norm)
+
+
+def _reject_unknown(data: Mapping[str, Any], allowed: Iterable[str], prefix: str) -> None:
+    if not isinstance(data, Mapping):
+        raise InvalidInput(prefix or "body", "must be an object")
+    unknown = sorted(set(data) - set(allowed))
+    if unknown:
+        where = f"{prefix}.{unknown[0]}" if prefix else unknown[0]
+        raise InvalidInput(where, "unknown field")
+
+
+def _get(data: Mapping[str, Any], key: str) -> Any:
+    """A field's value, with JSON null treated as omitted."""
+    return data.get(key)
+
+
+# ---------------------------------------------------------------------------
+# blocks and towers
+
+
+@dataclass(frozen=True)
+class Block:
+    """One rigid box: centre position, orientation, full edge lengths, mass, friction."""
+
+    position: Vec3
+    orientation: Quat = IDENTITY
+    size: Vec3 = DEFAULT_SIZE
+    mass: float = DEFAULT_MASS
+    friction: float = DEFAULT_FRICTION
+    id: str | None = None
+
+    def validated(self, name: str = "block", limits: Limits = DEFAULT_LIMITS) -> Block:
+        """This block with every number checked and the quaternion normalised."""
+        position = _vec3(self.position, f"{name}.position")
+        for i, c in enumerate(position):
+            if abs(c) > limits.max_abs_position:
+                raise InvalidInput(
+                    f"{name}.position[{i}]", f"must be within ±{limits.max_abs_position} m"
+                )
+        size = _vec3(self.size, f"{name}.size")
+        for i, s in enumerate(size):
+            if not limits.min_block_size <= s <= limits.max_block_size:
+                raise InvalidInput(
+                    f"{name}.size[{i}]",
+                    f"must be between {limits.min_block_size} and {limits.max_block_size} m",
+                )
+        mass = _finite(self.mass, f"{name}.mass")
+        if not 0.0 < mass <= limits.max_mass:
+            raise InvalidInput(f"{name}.mass", f"must be positive and at most {limits.max_mass} kg")
+        friction = _finite(self.friction, f"{name}.friction")
+        if not 0.0 <= friction <= limits.max_friction:
+            raise InvalidInput(f"{name}.friction", f"must be between 0 and {limits.max_friction}")
+        orientation = normalise_quaternion(self.orientation, f"{name}.orientation")
+        if self.id is not None and not isinstance(self.id, str):
+            raise InvalidInput(f"{name}.id", "must be a string")
+        return Block(position, orientation, size, mass, friction, self.id)
+
+    @classmethod
+    def from_dict(
+        cls,
+        data: Mapping[str, Any],
+        name: str = "block",
+        limits: Limits = DEFAULT_LIMITS,
+        *,
+        require_position: bool = True,
+    ) -> Block:
+        _reject_unknown(data, ("id", "position", "orientation", "size", "mass", "friction"), name)
+        position = _get(data, "position")
+        if position is None:
+            if require_position:
+                raise InvalidInput(f"{name}.position", "is required")
+            position = (0.0, 0.0, 0.0)
+        block = cls(
+            position=position,
+            orientation=_get(data, "orientation") or IDENTITY,
+            size=_get(data, "size") or DEFAULT_SIZE,
+            mass=DEFAULT_MASS if _get(data, "mass") is None else data["mass"],
+            friction=DEFAULT_FRICTION if _get(data, "friction") is None else data["friction"],
+            id=_get(data, "id"),
+        )
+        return block.validated(name, limits)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "position": list(self.position),
+            "orientation": list(self.orientation),
+            "size": list(self.size),
+            "mass": self.mass,
+            "friction": self.friction,
+        }
+        if self.id is not None:
+            out["id"] = self.id
+        return out
+
+
+@dataclass(frozen=True)
+class Tower:
+    """An ordered single-column stack of blocks, bottom block first."""
+
+    blocks: tuple[Block, ...]
+
+    def validated(self, name: str = "tower", limits: Limits = DEFAULT_LIMITS) -> Tower:
+        blocks = tuple(self.blocks)
+        if not blocks:
+            raise InvalidInput(f"{name}.blocks", "must hold at least one block")
+        if len(blocks) > limits.max_blocks:
+            raise InvalidInput(
+                f"{name}.blocks", f"holds {len(blocks)} blocks; the limit is {limits.max_blocks}"
+            )
+        return Tower(
+            tuple(b.validated(f"{name}.blocks[{i}]", limits) for i, b in enumerate(blocks))
+        )
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], name: str = "tower", limits: Limits = DEFAULT_LIMITS
+    ) -> Tower:
+        _reject_unknown(data, ("blocks",), name)
+        raw = _get(data, "blocks")
+        if not isinstance(raw, list | tuple):
+            raise InvalidInput(f"{name}.blocks", "must be a list of blocks")
+        if not raw:
+            raise InvalidInput(f"{name}.blocks", "must hold at least one block")
+        if len(raw) > limits.max_blocks:
+            raise InvalidInput(
+                f"{name}.blocks", f"holds {len(raw)} blocks; the limit is {limits.max_blocks}"
+            )
+        return cls(
+            tuple(
+                Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw)
+            )
+        )
+
+    @property
+    def top(self) -> Block:
+        return self.blocks[-1]
+
+    def __len__(self) -> int:
+        return len(self.blocks)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"blocks": [b.to_dict() for b in self.blocks]}
+
+
+# ---------------------------------------------------------------------------
+# noise
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Gaussian observation noise W_Z and actuation noise W_A, per axis (x, y, z)."""
+
+    observation_sigma: Vec3 = (DEFAULT_OBSERVATION_SIGMA,) * 3  # type: ignore[assignment]
+    observation_mean: Vec3 = (0.0, 0.0, 0.0)
+    action_sigma: Vec3 = (DEFAULT_ACTION_SIGMA,) * 3  # type: ignore[assignment]
+    action_mean: Vec3 = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def isotropic(
+        cls, observation_sigma: float = DEFAULT_OBSERVATION_SIGMA,
+        action_sigma: float = DEFAULT_ACTION_SIGMA,
+    ) -> Noise:
+        return cls((observation_sigma,) * 3, (0.0, 0.0, 0.0), (action_sigma,) * 3, (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+
+    def validated(self, name: str = "noise", limits: Limits = DEFAULT_LIMITS) -> Noise:
+        return Noise(
+            observation_sigma=_sigma3(self.observation_sigma, f"{name}.observation_sigma", limits),
+            observation_mean=_mean3(self.observation_mean, f"{name}.observation_mean", limits),
+            action_sigma=_sigma3(self.action_sigma, f"{name}.action_sigma", limits),
+            action_mean=_mean3(self.action_mean, f"{name}.action_mean", limits),
+        )
+
+    @classmethod
+    def from_dict(
+        cls,
+        data: Mapping[str, Any] | None,
+        name: str = "noise",
+        limits: Limits = DEFAULT_LIMITS,
+        default: Noise | None = None,
+    ) -> Noise:
+        base = default or cls()
+        if data is None:
+            return base.validated(name, limits)
+        _reject_unknown(
+            data, ("observation_sigma", "observation_mean", "action_sigma", "action_mean"), name
+        )
+        updates = {k: v for k, v in data.items() if v is not None}
+        return replace(base, **updates).validated(name, limits)
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {
+            "observation_sigma": list(self.observation_sigma),
+            "observation_mean": list(self.observation_mean),
+            "action_sigma": list(self.action_sigma),
+            "action_mean": list(self.action_mean),
+        }
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Simulation and verdict settings of SPEC §2 (all defaults from the spec)."""
+
+    horizon: float = 2.0
+    rate_hz: float = 240.0
+    gravity: float = -9.81
+    table_friction: float = DEFAULT_FRICTION
+    move_threshold: float = 0.02
+    tilt_threshold_deg: float = 15.0
+    release_clearance: float = 0.002
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.horizon * self.rate_hz))
+
+
+@dataclass(frozen=True)
+class DecisionConfig:
+    """Next-best-action decision rule of SPEC §3."""
+
+    grid: tuple[int, int] = (5, 5)
+    tau_stable: float = 0.8
+    tau_cluster: float = 0.2
+    stability_threshold: float = 0.5

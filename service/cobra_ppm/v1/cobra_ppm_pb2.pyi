@@ -1,0 +1,151 @@
+from google.protobuf.internal import containers as _containers
+from google.protobuf import descriptor as _descriptor
+from google.protobuf import message as _message
+from collections.abc import Iterable as _Iterable, Mapping as _Mapping
+from typing import ClassVar as _ClassVar, Optional as _Optional, Union as _Union
+
+DESCRIPTOR: _descriptor.FileDescriptor
+
+class Block(_message.Message):
+    __slots__ = ("id", "position", "orientation", "size", "mass", "friction")
+    ID_FIELD_NUMBER: _ClassVar[int]
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    ORIENTATION_FIELD_NUMBER: _ClassVar[int]
+    SIZE_FIELD_NUMBER: _ClassVar[int]
+    MASS_FIELD_NUMBER: _ClassVar[int]
+    FRICTION_FIELD_NUMBER: _ClassVar[int]
+    id: str
+    position: _containers.RepeatedScalarFieldContainer[float]
+    orientation: _containers.RepeatedScalarFieldContainer[float]
+    size: _containers.RepeatedScalarFieldContainer[float]
+    mass: float
+    friction: float
+    def __init__(self, id: _Optional[str] = ..., position: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., size: _Optional[_Iterable[float]] = ..., mass: _Optional[float] = ..., friction: _Optional[float] = ...) -> None: ...
+
+class Tower(_message.Message):
+    __slots__ = ("blocks",)
+    BLOCKS_FIELD_NUMBER: _ClassVar[int]
+    blocks: _containers.RepeatedCompositeFieldContainer[Block]
+    def __init__(self, blocks: _Optional[_Iterable[_Union[Block, _Mapping]]] = ...) -> None: ...
+
+class Noise(_message.Message):
+    __slots__ = ("observation_sigma", "observation_mean", "action_sigma", "action_mean")
+    OBSERVATION_SIGMA_FIELD_NUMBER: _ClassVar[int]
+    OBSERVATION_MEAN_FIELD_NUMBER: _ClassVar[int]
+    ACTION_SIGMA_FIELD_NUMBER: _ClassVar[int]
+    ACTION_MEAN_FIELD_NUMBER: _ClassVar[int]
+    observation_sigma: _containers.RepeatedScalarFieldContainer[float]
+    observation_mean: _containers.RepeatedScalarFieldContainer[float]
+    action_sigma: _containers.RepeatedScalarFieldContainer[float]
+    action_mean: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, observation_sigma: _Optional[_Iterable[float]] = ..., observation_mean: _Optional[_Iterable[float]] = ..., action_sigma: _Optional[_Iterable[float]] = ..., action_mean: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class StabilityRequest(_message.Message):
+    __slots__ = ("tower", "noise", "samples", "seed", "threshold", "return_samples")
+    TOWER_FIELD_NUMBER: _ClassVar[int]
+    NOISE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    THRESHOLD_FIELD_NUMBER: _ClassVar[int]
+    RETURN_SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    tower: Tower
+    noise: Noise
+    samples: int
+    seed: int
+    threshold: float
+    return_samples: bool
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., threshold: _Optional[float] = ..., return_samples: _Optional[bool] = ...) -> None: ...
+
+class SampleDetail(_message.Message):
+    __slots__ = ("positions", "weight", "stable")
+    POSITIONS_FIELD_NUMBER: _ClassVar[int]
+    WEIGHT_FIELD_NUMBER: _ClassVar[int]
+    STABLE_FIELD_NUMBER: _ClassVar[int]
+    positions: _containers.RepeatedScalarFieldContainer[float]
+    weight: float
+    stable: bool
+    def __init__(self, positions: _Optional[_Iterable[float]] = ..., weight: _Optional[float] = ..., stable: _Optional[bool] = ...) -> None: ...
+
+class StabilityResponse(_message.Message):
+    __slots__ = ("p_stable", "stable", "threshold", "samples", "ess", "interval", "seed", "elapsed_ms", "samples_detail")
+    P_STABLE_FIELD_NUMBER: _ClassVar[int]
+    STABLE_FIELD_NUMBER: _ClassVar[int]
+    THRESHOLD_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    ESS_FIELD_NUMBER: _ClassVar[int]
+    INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_DETAIL_FIELD_NUMBER: _ClassVar[int]
+    p_stable: float
+    stable: bool
+    threshold: float
+    samples: int
+    ess: float
+    interval: _containers.RepeatedScalarFieldContainer[float]
+    seed: int
+    elapsed_ms: float
+    samples_detail: _containers.RepeatedCompositeFieldContainer[SampleDetail]
+    def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ...) -> None: ...
+
+class NextBestActionRequest(_message.Message):
+    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster")
+    TOWER_FIELD_NUMBER: _ClassVar[int]
+    BLOCK_FIELD_NUMBER: _ClassVar[int]
+    NOISE_FIELD_NUMBER: _ClassVar[int]
+    GRID_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    TAU_STABLE_FIELD_NUMBER: _ClassVar[int]
+    TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
+    tower: Tower
+    block: Block
+    noise: Noise
+    grid: _containers.RepeatedScalarFieldContainer[int]
+    samples: int
+    seed: int
+    tau_stable: float
+    tau_cluster: float
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ...) -> None: ...
+
+class Action(_message.Message):
+    __slots__ = ("x", "y", "p_stable")
+    X_FIELD_NUMBER: _ClassVar[int]
+    Y_FIELD_NUMBER: _ClassVar[int]
+    P_STABLE_FIELD_NUMBER: _ClassVar[int]
+    x: float
+    y: float
+    p_stable: float
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ...) -> None: ...
+
+class NextBestActionResponse(_message.Message):
+    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms")
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    FEASIBLE_FIELD_NUMBER: _ClassVar[int]
+    BEST_FIELD_NUMBER: _ClassVar[int]
+    BASELINE_FIELD_NUMBER: _ClassVar[int]
+    CANDIDATES_FIELD_NUMBER: _ClassVar[int]
+    STABLE_SET_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
+    action: Action
+    feasible: bool
+    best: Action
+    baseline: Action
+    candidates: _containers.RepeatedCompositeFieldContainer[Action]
+    stable_set: _containers.RepeatedScalarFieldContainer[int]
+    samples: int
+    seed: int
+    elapsed_ms: float
+    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ...) -> None: ...
+
+class InfoRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class InfoResponse(_message.Message):
+    __slots__ = ("json",)
+    JSON_FIELD_NUMBER: _ClassVar[int]
+    json: str
+    def __init__(self, json: _Optional[str] = ...) -> None: ...
