@@ -1,0 +1,5 @@
+import sys
+
+from cobra_ppm.cli import main
+
+sys.exit(main())
