@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-
 from cobra_ppm.core.types import PhysicsConfig
 
 
@@ -109,9 +108,7 @@ class Simulator(Protocol):
 def up_axes(quaternions: np.ndarray) -> np.ndarray:
     """The body z axis in world coordinates for quaternions (..., 4) in (x, y, z, w)."""
     x, y, z, w = (quaternions[..., i] for i in range(4))
-    return np.stack(
-        [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1
-    )
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
 
 def tilt_degrees(start: np.ndarray, end: np.ndarray) -> np.ndarray:

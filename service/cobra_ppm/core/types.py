@@ -238,9 +238,7 @@ class Tower:
                 f"{name}.blocks", f"holds {len(raw)} blocks; the limit is {limits.max_blocks}"
             )
         return cls(
-            tuple(
-                Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw)
-            )
+            tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
         )
 
     @property
@@ -252,6 +250,52 @@ class Tower:
 
     def to_dict(self) -> dict[str, Any]:
         return {"blocks": [b.to_dict() for b in self.blocks]}
+
+
+@dataclass(frozen=True)
+class PlacedBlock:
+    """The block to place: its size, mass, friction and, optionally, orientation.
+
+    Without an orientation it takes the orientation of the tower's top block (SPEC §2).
+    """
+
+    size: Vec3 = DEFAULT_SIZE
+    mass: float = DEFAULT_MASS
+    friction: float = DEFAULT_FRICTION
+    orientation: Quat | None = None
+    id: str | None = None
+
+    def validated(self, name: str = "block", limits: Limits = DEFAULT_LIMITS) -> PlacedBlock:
+        probe = Block(
+            (0.0, 0.0, 0.0),
+            self.orientation or IDENTITY,
+            self.size,
+            self.mass,
+            self.friction,
+            self.id,
+        ).validated(name, limits)
+        return PlacedBlock(
+            probe.size,
+            probe.mass,
+            probe.friction,
+            probe.orientation if self.orientation is not None else None,
+            probe.id,
+        )
+
+    def resolved_orientation(self, tower: Tower) -> Quat:
+        return self.orientation if self.orientation is not None else tower.top.orientation
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any] | None, name: str = "block", limits: Limits = DEFAULT_LIMITS
+    ) -> PlacedBlock:
+        if data is None:
+            return cls()
+        probe = Block.from_dict(data, name, limits, require_position=False)
+        given = _get(data, "orientation") is not None
+        return cls(
+            probe.size, probe.mass, probe.friction, probe.orientation if given else None, probe.id
+        )
 
 
 # ---------------------------------------------------------------------------
@@ -269,7 +313,8 @@ class Noise:
 
     @classmethod
     def isotropic(
-        cls, observation_sigma: float = DEFAULT_OBSERVATION_SIGMA,
+        cls,
+        observation_sigma: float = DEFAULT_OBSERVATION_SIGMA,
         action_sigma: float = DEFAULT_ACTION_SIGMA,
     ) -> Noise:
         return cls((observation_sigma,) * 3, (0.0, 0.0, 0.0), (action_sigma,) * 3, (0.0, 0.0, 0.0))  # type: ignore[arg-type]

@@ -1,0 +1,119 @@
+"""Vectorised importance sampling over a ``pyro.plate`` of samples (SPEC §2, §5).
+
+One guide trace draws every sample at once; the model is replayed against it
+(under ``poutine.do`` for an intervention). The log weight of sample i is the sum,
+over the sites of the ``samples`` plate, of ``log p - log q``: the prior p(S), the
+likelihood p(z | S), and the actuation noise, which the guide draws from the
+model's own distribution so that it cancels. An intervention is not evidence and
+carries no weight: in the mutilated graph of ``do(A = a)`` the action has no
+factor. Under ``poutine.do`` the trace's ``action`` site is the policy's own
+sample (Pyro splits the node; the intervened copy ``action__CF`` stops inside the
+handler), and the guide samples it from the same policy, so it cancels; sites
+named ``*__CF`` are skipped should a handler ever expose them.
+
+The estimate is self-normalised; the interval is the Wilson score interval at the
+effective sample size, which stays inside [0, 1] and is honest at p = 0 or 1.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import pyro
+import pyro.poutine as poutine
+import torch
+
+SAMPLE_PLATE = "samples"
+
+
+@dataclass(frozen=True)
+class WeightedSamples:
+    """A guide trace and the normalised importance weights of its samples."""
+
+    guide_trace: poutine.Trace
+    log_weights: torch.Tensor  # (N,)
+
+    @property
+    def weights(self) -> torch.Tensor:
+        return torch.softmax(self.log_weights, dim=0)
+
+    @property
+    def ess(self) -> float:
+        w = self.weights
+        return float(1.0 / torch.sum(w * w))
+
+
+def _in_sample_plate(site: dict[str, Any]) -> bool:
+    return any(frame.name == SAMPLE_PLATE for frame in site["cond_indep_stack"])
+
+
+def _per_sample_log_prob(trace: poutine.Trace, n_samples: int) -> torch.Tensor:
+    total = torch.zeros(n_samples, dtype=torch.float64)
+    for name, site in trace.nodes.items():
+        if site["type"] != "sample" or name.endswith("__CF") or not _in_sample_plate(site):
+            continue
+        log_prob = site["fn"].log_prob(site["value"])
+        total = total + log_prob.reshape(-1, n_samples).sum(0).to(torch.float64)
+    return total
+
+
+def importance(
+    model: Callable[..., Any],
+    guide: Callable[..., Any],
+    n_samples: int,
+    *args: Any,
+    intervention: dict[str, torch.Tensor] | None = None,
+) -> tuple[WeightedSamples, poutine.Trace]:
+    """Draw ``n_samples`` from the guide and replay the model on them.
+
+    With ``intervention`` the model runs under ``poutine.do(data=intervention)``.
+    Returns the weighted samples and the model trace (its ``is_stable`` site holds
+    the outcome of every sample).
+    """
+    guide_trace = poutine.trace(guide).get_trace(n_samples, *args)
+    target = model if intervention is None else poutine.do(model, data=intervention)
+    model_trace = poutine.trace(poutine.replay(target, trace=guide_trace)).get_trace(
+        n_samples, *args
+    )
+    log_w = _per_sample_log_prob(model_trace, n_samples) - _per_sample_log_prob(
+        guide_trace, n_samples
+    )
+    return WeightedSamples(guide_trace, log_w), model_trace
+
+
+def posterior_mean(weights: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
+    """Self-normalised estimate; ``values`` (..., N) against weights (N,)."""
+    return torch.sum(values * weights, dim=-1)
+
+
+def wilson_interval(p: float, n_eff: float, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval for a proportion ``p`` at effective sample size ``n_eff``."""
+    if n_eff <= 0:
+        return (0.0, 1.0)
+    denom = 1 + z * z / n_eff
+    centre = (p + z * z / (2 * n_eff)) / denom
+    half = z * math.sqrt(max(p * (1 - p) / n_eff + z * z / (4 * n_eff * n_eff), 0.0)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def seeded(seed: int) -> Any:
+    """A context in which Pyro/torch draw from ``seed``, leaving the caller's RNG untouched."""
+    return _Seeded(seed)
+
+
+class _Seeded:
+    def __init__(self, seed: int) -> None:
+        self.seed = seed
+        self._fork: Any = None
+
+    def __enter__(self) -> None:
+        self._fork = torch.random.fork_rng(devices=[])
+        self._fork.__enter__()
+        torch.manual_seed(self.seed)
+        pyro.clear_param_store()
+
+    def __exit__(self, *exc: object) -> None:
+        self._fork.__exit__(*exc)

@@ -1,0 +1,218 @@
+"""The causal Bayesian network of one time step, written in Pyro (SPEC §2).
+
+Nodes, in causal order, and their Pyro sites::
+
+    S_{k-1}  "true_state"        latent true block positions (N, B, 3); prior p(S)
+    Z_{k-1}  "observation"       z = S + W_Z, observed (obs=z): W_Z ~ N(mu_Z, sigma_Z)
+    A_k      "action"            the robot's policy given z (default: centre of the
+                                 perceived top block); a query overrides it with
+                                 pyro.poutine.do(data={"action": a})
+    W_A      "actuation_noise"   N(mu_A, sigma_A) per sample, shared by every
+                                 candidate (common random numbers)
+    S_k      transition          PyBullet simulation of S plus the new block
+                                 released at a + W_A
+    IsStable "is_stable"         deterministic verdict of the simulated end state
+
+All sample sites live in a ``pyro.plate("samples", N)``; the action lives in a
+``pyro.plate("candidates", C)`` so one trace evaluates every candidate of a
+next-best-action query against the same latent states and the same actuation
+noise. The observation noise W_Z enters as the likelihood of the observed site
+(z given S fixes W_Z = z - S).
+
+The proposal (``guide``) is observation-centred, q(S | z) = N(z - mu_Z, sigma_Z);
+it samples the actuation noise and the policy's action from the model's own
+distributions, so those factors cancel in the importance weights. Its sites are
+drawn in a fixed order, latent state first and candidate-dependent sites last, so
+the same seed gives the same latent states and actuation noise whatever the number
+of candidates: a query split across workers by candidates reproduces the
+single-process numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pyro
+import pyro.distributions as dist
+import torch
+from cobra_ppm.core.geometry import placement_batch, stability_batch
+from cobra_ppm.core.physics import RolloutResult, Simulator
+from cobra_ppm.core.types import Noise, PlacedBlock, Tower
+from pyro.distributions import constraints
+from pyro.distributions.torch_distribution import TorchDistribution
+
+Policy = Callable[[torch.Tensor], torch.Tensor]
+
+
+# ---------------------------------------------------------------------------
+# priors over the latent true state
+
+
+class Prior:
+    """A prior p(S) over true block positions (B, 3). The default is flat."""
+
+    def distribution(self, n_blocks: int) -> TorchDistribution:
+        return dist.ImproperUniform(constraints.real, (), (n_blocks, 3))
+
+
+class FlatPrior(Prior):
+    """p(S) ∝ 1: importance weights are all equal under the observation-centred proposal."""
+
+
+class GaussianPositionPrior(Prior):
+    """Known position of some blocks: N(mean, sigma) on the chosen blocks' x, y, z.
+
+    ``mean`` and ``sigma`` map a block index to 3-vectors; other blocks stay flat.
+    For example a table-mounted fixture whose bottom block position is known.
+    """
+
+    def __init__(
+        self,
+        mean: dict[int, tuple[float, float, float]],
+        sigma: dict[int, tuple[float, float, float]],
+    ) -> None:
+        if set(mean) != set(sigma):
+            raise ValueError("mean and sigma must name the same blocks")
+        self.mean = mean
+        self.sigma = sigma
+
+    def distribution(self, n_blocks: int) -> TorchDistribution:
+        loc = torch.zeros(n_blocks, 3, dtype=torch.float64)
+        scale = torch.ones(n_blocks, 3, dtype=torch.float64)
+        mask = torch.zeros(n_blocks, 3, dtype=torch.bool)
+        for index, m in self.mean.items():
+            loc[index] = torch.tensor(m, dtype=torch.float64)
+            scale[index] = torch.tensor(self.sigma[index], dtype=torch.float64)
+            mask[index] = True
+        return _PartlyGaussian(loc, scale, mask)
+
+
+class _PartlyGaussian(TorchDistribution):
+    """Gaussian on the masked coordinates, flat (log density 0) on the others."""
+
+    arg_constraints: dict[str, constraints.Constraint] = {}
+    support = constraints.real
+
+    def __init__(self, loc: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> None:
+        self.loc, self.scale, self.mask = loc, scale, mask
+        super().__init__(torch.Size(), loc.shape, validate_args=False)
+
+    def log_prob(self, value: torch.Tensor) -> torch.Tensor:
+        lp = dist.Normal(self.loc, self.scale).log_prob(value)
+        return torch.where(self.mask, lp, torch.zeros_like(lp)).sum((-1, -2))
+
+    def sample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:
+        raise NotImplementedError("a partly flat prior cannot be sampled; use the guide")
+
+
+# ---------------------------------------------------------------------------
+# the model
+
+
+def centre_policy(observation: torch.Tensor) -> torch.Tensor:
+    """The naive policy: the (x, y) centre of the perceived top block."""
+    return observation[-1, :2]
+
+
+@dataclass
+class TowerModel:
+    """The CBN of SPEC §2 for one perceived tower. Callables ``model`` and ``guide``.
+
+    ``model(n_samples)`` answers the stability query (no placement);
+    ``model(n_samples, n_candidates)`` adds the action, the actuation noise and the
+    placement of ``placed``. ``transition`` hands start states to ``simulator``.
+    """
+
+    observed: Tower
+    noise: Noise
+    simulator: Simulator
+    prior: Prior
+    placed: PlacedBlock | None = None
+    policy: Policy = centre_policy
+
+    def __post_init__(self) -> None:
+        self.z = torch.tensor([b.position for b in self.observed.blocks], dtype=torch.float64)
+        self.mu_z = torch.tensor(self.noise.observation_mean, dtype=torch.float64)
+        self.sigma_z = torch.tensor(self.noise.observation_sigma, dtype=torch.float64)
+        self.mu_a = torch.tensor(self.noise.action_mean, dtype=torch.float64)
+        self.sigma_a = torch.tensor(self.noise.action_sigma, dtype=torch.float64)
+        self.last_rollout: RolloutResult | None = None
+
+    @property
+    def n_blocks(self) -> int:
+        return len(self.observed)
+
+    def _policy_distribution(self) -> TorchDistribution:
+        return dist.Delta(self.policy(self.z), event_dim=1)
+
+    def _actuation_distribution(self) -> TorchDistribution:
+        return dist.Normal(self.mu_a, self.sigma_a).to_event(1)
+
+    def model(self, n_samples: int, n_candidates: int | None = None) -> torch.Tensor:
+        with pyro.plate("samples", n_samples, dim=-1):
+            state = pyro.sample("true_state", self.prior.distribution(self.n_blocks))
+            pyro.sample(
+                "observation",
+                dist.Normal(state + self.mu_z, self.sigma_z).to_event(2),
+                obs=self.z,
+            )
+            if n_candidates is not None:
+                actuation = pyro.sample("actuation_noise", self._actuation_distribution())
+        if n_candidates is None:
+            stable = self.transition(state)
+        else:
+            with pyro.plate("candidates", n_candidates, dim=-2):
+                # under poutine.do this returns the intervened value
+                action = pyro.sample("action", self._policy_distribution())
+                # what the transition receives: the intervention under do(), else the policy
+                pyro.deterministic("applied_action", action, event_dim=1)
+            stable = self.transition(state, action, actuation)
+        return pyro.deterministic("is_stable", stable)
+
+    def guide(self, n_samples: int, n_candidates: int | None = None) -> None:
+        with pyro.plate("samples", n_samples, dim=-1):
+            pyro.sample(
+                "true_state",
+                dist.Normal(self.z - self.mu_z, self.sigma_z).to_event(2),
+            )
+            if n_candidates is not None:
+                pyro.sample("actuation_noise", self._actuation_distribution())
+        if n_candidates is not None:
+            with pyro.plate("candidates", n_candidates, dim=-2):
+                pyro.sample("action", self._policy_distribution())
+
+    # -- the transition function S_{k-1}, A, W_A -> IsStable(S_k) ---------------
+
+    def transition(
+        self,
+        state: torch.Tensor,
+        action: torch.Tensor | None = None,
+        actuation: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        positions = state.detach().cpu().numpy()
+        if action is None:
+            result = self.simulator.rollout(stability_batch(positions, self.observed))
+            self.last_rollout = result
+            return torch.as_tensor(result.stable, dtype=torch.float64)
+        assert actuation is not None and self.placed is not None
+        actions = action.detach().cpu().numpy().reshape(-1, 2)  # (C, 2)
+        noise = actuation.detach().cpu().numpy()  # (N, 3)
+        n_cand, n_samp = actions.shape[0], positions.shape[0]
+        applied = np.empty((n_cand, n_samp, 3))
+        applied[..., :2] = actions[:, None, :] + noise[None, :, :2]
+        applied[..., 2] = noise[None, :, 2]
+        tower_positions = np.broadcast_to(positions, (n_cand, *positions.shape)).reshape(
+            n_cand * n_samp, *positions.shape[1:]
+        )
+        batch = placement_batch(
+            tower_positions,
+            self.observed,
+            self.placed,
+            applied.reshape(n_cand * n_samp, 3),
+            self.simulator.config,
+        )
+        result = self.simulator.rollout(batch)
+        self.last_rollout = result
+        return torch.as_tensor(result.stable.reshape(n_cand, n_samp), dtype=torch.float64)

@@ -1,0 +1,186 @@
+"""The model's transition function: headless PyBullet rigid-body simulation.
+
+One ``p.DIRECT`` client per simulator object (so one per worker process: PyBullet
+is single-threaded per client and not fork-safe once connected). Every start state
+is simulated in a world rebuilt with ``resetSimulation``: SPEC §5 notes that a pose
+reset or ``restoreState`` leaves contact caches behind, so the same start state
+would give bit-different end states depending on what ran before. A rebuild costs
+about 1 ms here, a small part of a rollout, and makes every rollout a pure function
+of its start state: the same seed gives the same answer whatever ran before.
+
+Two ways to run a rollout, behind the same ``rollout(batch)``:
+
+* ``early_stop=False`` (the reference): every start state is simulated for the
+  full horizon and judged on its end state.
+* ``early_stop=True``: a rollout stops as soon as its verdict is known. A block
+  past the movement or tilt threshold decides "unstable" (a toppled block in a
+  single column does not come back within the horizon); every block at rest for
+  ``rest_window`` seconds, after the placed block has landed, decides "stable"
+  and the current pose is taken as the end pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from cobra_ppm.core.physics import RolloutBatch, RolloutResult, tilt_degrees
+from cobra_ppm.core.types import PhysicsConfig
+
+
+@dataclass(frozen=True)
+class EarlyStop:
+    """When a rollout may stop before the horizon (thresholds in SI units)."""
+
+    check_every: int = 4  # physics steps between checks
+    rest_linear: float = 2e-3  # m/s: below this every block counts as at rest ...
+    rest_angular: float = 2e-2  # rad/s
+    rest_window: float = 0.15  # s ... for this long
+    min_time: float = 0.1  # s, never decide "stable" before this
+
+
+class PyBulletSimulator:
+    """A :class:`~cobra_ppm.core.physics.Simulator` backed by one headless PyBullet client."""
+
+    def __init__(
+        self,
+        config: PhysicsConfig | None = None,
+        *,
+        early_stop: bool = True,
+        stop_rule: EarlyStop | None = None,
+    ) -> None:
+        self.config = config or PhysicsConfig()
+        self.early_stop = early_stop
+        self.stop_rule = stop_rule or EarlyStop()
+        self._p: Any = None
+        self._client: int | None = None
+        self.rollouts = 0
+        self.steps = 0
+
+    # -- lifecycle ---------------------------------------------------------------
+
+    def _connect(self) -> tuple[Any, int]:
+        if self._client is None:
+            import pybullet  # imported here: the module must import without a client
+
+            self._p = pybullet
+            self._client = pybullet.connect(pybullet.DIRECT)
+        return self._p, self._client
+
+    def close(self) -> None:
+        """Disconnect the client; safe to call twice."""
+        if self._client is not None:
+            try:
+                self._p.disconnect(physicsClientId=self._client)
+            finally:
+                self._client = None
+
+    def __enter__(self) -> PyBulletSimulator:
+        self._connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # best effort; close() is the real API
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- the transition ----------------------------------------------------------
+
+    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+        n = batch.count
+        stable = np.zeros(n, dtype=bool)
+        displacement = np.zeros(n)
+        tilt = np.zeros(n)
+        steps = np.zeros(n, dtype=np.int64)
+        for i in range(n):
+            stable[i], displacement[i], tilt[i], steps[i] = self._simulate(batch, i)
+        self.rollouts += n
+        self.steps += int(steps.sum())
+        return RolloutResult(stable, displacement, tilt, steps)
+
+    def _build(self, batch: RolloutBatch, index: int) -> list[int]:
+        p, cid = self._connect()
+        cfg = self.config
+        p.resetSimulation(physicsClientId=cid)
+        p.setGravity(0.0, 0.0, cfg.gravity, physicsClientId=cid)
+        p.setTimeStep(1.0 / cfg.rate_hz, physicsClientId=cid)
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+        table = p.createMultiBody(0.0, plane, physicsClientId=cid)
+        p.changeDynamics(table, -1, lateralFriction=cfg.table_friction, physicsClientId=cid)
+        shapes: dict[tuple[float, float, float], int] = {}
+        bodies = []
+        for b in range(batch.n_blocks):
+            size = tuple(float(s) for s in batch.sizes[b])
+            if size not in shapes:
+                shapes[size] = p.createCollisionShape(
+                    p.GEOM_BOX, halfExtents=[s / 2 for s in size], physicsClientId=cid
+                )
+            body = p.createMultiBody(
+                float(batch.masses[b]),
+                shapes[size],
+                basePosition=batch.positions[index, b].tolist(),
+                baseOrientation=batch.orientations[index, b].tolist(),
+                physicsClientId=cid,
+            )
+            p.changeDynamics(
+                body, -1, lateralFriction=float(batch.frictions[b]), physicsClientId=cid
+            )
+            bodies.append(body)
+        return bodies
+
+    def _poses(self, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        p, cid = self._p, self._client
+        states = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def _judge(
+        self, batch: RolloutBatch, index: int, pos: np.ndarray, orn: np.ndarray
+    ) -> tuple[bool, float, float]:
+        disp = float(np.max(np.linalg.norm(pos - batch.rest_positions[index], axis=-1)))
+        tilt = float(np.max(tilt_degrees(batch.orientations[index], orn)))
+        cfg = self.config
+        return disp < cfg.move_threshold and tilt < cfg.tilt_threshold_deg, disp, tilt
+
+    def _simulate(self, batch: RolloutBatch, index: int) -> tuple[bool, float, float, int]:
+        bodies = self._build(batch, index)
+        p, cid = self._p, self._client
+        total = self.config.steps
+        if not self.early_stop:
+            for _ in range(total):
+                p.stepSimulation(physicsClientId=cid)
+            stable, disp, tilt = self._judge(batch, index, *self._poses(bodies))
+            return stable, disp, tilt, total
+
+        rule = self.stop_rule
+        dt = 1.0 / self.config.rate_hz
+        window = max(1, math.ceil(rule.rest_window / dt / rule.check_every))
+        # the drop of a released block must be over before "at rest" means anything
+        drop = float(np.max(batch.positions[index, :, 2] - batch.rest_positions[index, :, 2]))
+        min_steps = int(max(rule.min_time, math.sqrt(max(drop, 0.0) * 2 / 9.81) + 0.05) / dt)
+        quiet = 0
+        step = 0
+        while step < total:
+            for _ in range(min(rule.check_every, total - step)):
+                p.stepSimulation(physicsClientId=cid)
+            step = min(step + rule.check_every, total)
+            pos, orn = self._poses(bodies)
+            stable, disp, tilt = self._judge(batch, index, pos, orn)
+            if not stable and step >= min_steps:  # a falling released block is not toppling
+                return False, disp, tilt, step
+            resting = True
+            for body in bodies:
+                lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
+                if math.hypot(*lin) > rule.rest_linear or math.hypot(*ang) > rule.rest_angular:
+                    resting = False
+                    break
+            quiet = quiet + 1 if resting and step >= min_steps else 0
+            if quiet >= window:
+                return True, disp, tilt, step
+        stable, disp, tilt = self._judge(batch, index, *self._poses(bodies))
+        return stable, disp, tilt, total

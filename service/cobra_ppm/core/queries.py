@@ -1,0 +1,168 @@
+"""The two queries as validated values, parsed from wire dictionaries (SPEC §6).
+
+REST, gRPC and the Python API all build a :class:`StabilityQuery` or an
+:class:`ActionQuery` through these functions, so they validate the same way and
+name offending fields the same way (``samples``, ``tower.blocks[2].mass``, ...).
+"""
+
+from __future__ import annotations
+
+import math
+import secrets
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower
+from cobra_ppm.errors import InvalidInput
+
+MAX_SEED = 2**63
+
+
+@dataclass(frozen=True)
+class Defaults:
+    """What an omitted request field means. Settings override these."""
+
+    noise: Noise = field(default_factory=Noise)
+    samples: int = 50
+    threshold: float = 0.5
+    grid: tuple[int, int] = (5, 5)
+    tau_stable: float = 0.8
+    tau_cluster: float = 0.2
+    limits: Limits = DEFAULT_LIMITS
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "noise": self.noise.to_dict(),
+            "samples": self.samples,
+            "threshold": self.threshold,
+            "grid": list(self.grid),
+            "tau_stable": self.tau_stable,
+            "tau_cluster": self.tau_cluster,
+        }
+
+
+@dataclass(frozen=True)
+class StabilityQuery:
+    tower: Tower
+    noise: Noise
+    samples: int
+    seed: int
+    threshold: float
+    return_samples: bool = False
+
+
+@dataclass(frozen=True)
+class ActionQuery:
+    tower: Tower
+    block: PlacedBlock
+    noise: Noise
+    grid: tuple[int, int]
+    samples: int
+    seed: int
+    tau_stable: float
+    tau_cluster: float
+
+
+def check_int(value: Any, name: str, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise InvalidInput(name, "must be an integer")
+    if not low <= value <= high:
+        raise InvalidInput(name, f"must be an integer from {low} to {high}")
+    return int(value)
+
+
+def check_unit(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InvalidInput(name, "must be a finite number")
+    if not 0.0 <= float(value) <= 1.0:
+        raise InvalidInput(name, "must be in [0, 1]")
+    return float(value)
+
+
+def check_seed(value: Any) -> int:
+    if value is None:
+        return secrets.randbits(63)
+    return check_int(value, "seed", 0, MAX_SEED - 1)
+
+
+def check_grid(value: Any, limits: Limits) -> tuple[int, int]:
+    if isinstance(value, str | bytes) or not isinstance(value, list | tuple) or len(value) != 2:
+        raise InvalidInput("grid", "must be [L, W], two integers")
+    length = check_int(value[0], "grid[0]", 1, limits.max_grid)
+    width = check_int(value[1], "grid[1]", 1, limits.max_grid)
+    return (length, width)
+
+
+def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
+    if not isinstance(data, Mapping):
+        raise InvalidInput("body", "must be a JSON object")
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise InvalidInput(unknown[0], "unknown field")
+
+
+def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
+    raw = data.get("tower")
+    if raw is None:
+        raise InvalidInput("tower", "is required")
+    return Tower.from_dict(raw, "tower", limits)
+
+
+def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
+    """Parse and validate a ``POST /v1/stability`` body."""
+    _reject_unknown(data, {"tower", "noise", "samples", "seed", "threshold", "return_samples"})
+    limits = defaults.limits
+    return_samples = data.get("return_samples") or False
+    if not isinstance(return_samples, bool):
+        raise InvalidInput("return_samples", "must be a boolean")
+    samples = data.get("samples")
+    threshold = data.get("threshold")
+    return StabilityQuery(
+        tower=_tower(data, limits),
+        noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
+        samples=defaults.samples
+        if samples is None
+        else check_int(samples, "samples", 1, limits.max_samples),
+        seed=check_seed(data.get("seed")),
+        threshold=defaults.threshold if threshold is None else check_unit(threshold, "threshold"),
+        return_samples=return_samples,
+    )
+
+
+def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> ActionQuery:
+    """Parse and validate a ``POST /v1/next-best-action`` body."""
+    _reject_unknown(
+        data,
+        {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster"},
+    )
+    limits = defaults.limits
+    tower = _tower(data, limits)
+    if len(tower) >= limits.max_blocks:
+        raise InvalidInput(
+            "tower.blocks",
+            f"holds {len(tower)} blocks; with the placed block the limit is {limits.max_blocks}",
+        )
+    samples = data.get("samples")
+    grid = data.get("grid")
+    tau_stable = data.get("tau_stable")
+    tau_cluster = data.get("tau_cluster")
+    return ActionQuery(
+        tower=tower,
+        block=PlacedBlock.from_dict(data.get("block"), "block", limits),
+        noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
+        grid=defaults.grid if grid is None else check_grid(grid, limits),
+        samples=defaults.samples
+        if samples is None
+        else check_int(samples, "samples", 1, limits.max_samples),
+        seed=check_seed(data.get("seed")),
+        tau_stable=defaults.tau_stable
+        if tau_stable is None
+        else check_unit(tau_stable, "tau_stable"),
+        tau_cluster=defaults.tau_cluster
+        if tau_cluster is None
+        else check_unit(tau_cluster, "tau_cluster"),
+    )

@@ -1,0 +1,264 @@
+"""The Python API: ``Reasoner(...).stability(tower)`` and ``.next_best_action(tower)``.
+
+A :class:`Reasoner` owns one simulator (one PyBullet client) and answers both
+queries of SPEC §1 with the CBN of :mod:`cobra_ppm.core.model` and the importance
+sampler of :mod:`cobra_ppm.core.inference`.
+
+    >>> from cobra_ppm.core.reasoner import Reasoner
+    >>> from cobra_ppm.core.types import Block, Tower
+    >>> tower = Tower((Block((0, 0, 0.0375)), Block((0, 0, 0.1125))))
+    >>> with Reasoner() as reasoner:                       # doctest: +SKIP
+    ...     print(reasoner.stability(tower, samples=50, seed=1).p_stable)
+    1.0
+
+``mode="reference"`` simulates every sample for the full horizon (the
+straightforward computation, for checking and measuring the fast path);
+``mode="fast"`` is what the service runs: same samples, same answers, less work.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.geometry import candidate_grid
+from cobra_ppm.core.inference import importance, posterior_mean, seeded, wilson_interval
+from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
+from cobra_ppm.core.physics import Simulator
+from cobra_ppm.core.queries import (
+    ActionQuery,
+    Defaults,
+    StabilityQuery,
+    action_query,
+    stability_query,
+)
+from cobra_ppm.core.results import (
+    NextBestActionResult,
+    SampleDetail,
+    ScoredAction,
+    StabilityResult,
+)
+from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, Tower
+
+Mode = Literal["fast", "reference"]
+# evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, rollouts); the service
+# passes one that spreads the candidates over its worker pool
+Evaluator = Callable[[ActionQuery, np.ndarray], tuple[np.ndarray, float, int]]
+
+
+def make_simulator(mode: Mode, physics: PhysicsConfig) -> Simulator:
+    """The simulator behind a mode: reference = full horizon, fast = screened + early stop."""
+    from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+
+    if mode == "reference":
+        return PyBulletSimulator(physics, early_stop=False)
+    if mode == "fast":
+        return PyBulletSimulator(physics, early_stop=True)
+    raise ValueError(f"unknown mode {mode!r}; expected 'fast' or 'reference'")
+
+
+class Reasoner:
+    """Answers stability and next-best-action queries for perceived towers."""
+
+    def __init__(
+        self,
+        *,
+        defaults: Defaults | None = None,
+        physics: PhysicsConfig | None = None,
+        mode: Mode = "fast",
+        simulator: Simulator | None = None,
+        prior: Prior | None = None,
+    ) -> None:
+        torch.set_num_threads(1)
+        self.defaults = defaults or Defaults()
+        self.physics = physics or PhysicsConfig()
+        self.mode = mode
+        self.simulator = simulator or make_simulator(mode, self.physics)
+        self.prior = prior or FlatPrior()
+
+    def close(self) -> None:
+        close = getattr(self.simulator, "close", None)
+        if close is not None:
+            close()
+
+    def __enter__(self) -> Reasoner:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- building queries from Python values ------------------------------------
+
+    def stability_query(
+        self,
+        tower: Tower | dict[str, Any],
+        *,
+        samples: int | None = None,
+        seed: int | None = None,
+        noise: Noise | dict[str, Any] | None = None,
+        threshold: float | None = None,
+        return_samples: bool = False,
+    ) -> StabilityQuery:
+        body: dict[str, Any] = {
+            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
+            "samples": samples,
+            "seed": seed,
+            "threshold": threshold,
+            "return_samples": return_samples,
+        }
+        return stability_query(body, self.defaults)
+
+    def action_query(
+        self,
+        tower: Tower | dict[str, Any],
+        *,
+        block: PlacedBlock | dict[str, Any] | None = None,
+        grid: Sequence[int] | None = None,
+        samples: int | None = None,
+        seed: int | None = None,
+        noise: Noise | dict[str, Any] | None = None,
+        tau_stable: float | None = None,
+        tau_cluster: float | None = None,
+    ) -> ActionQuery:
+        if isinstance(block, PlacedBlock):
+            block_dict: dict[str, Any] | None = {
+                "size": list(block.size),
+                "mass": block.mass,
+                "friction": block.friction,
+                "orientation": None if block.orientation is None else list(block.orientation),
+            }
+        else:
+            block_dict = block
+        body: dict[str, Any] = {
+            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            "block": block_dict,
+            "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
+            "grid": None if grid is None else list(grid),
+            "samples": samples,
+            "seed": seed,
+            "tau_stable": tau_stable,
+            "tau_cluster": tau_cluster,
+        }
+        return action_query(body, self.defaults)
+
+    # -- stability ---------------------------------------------------------------
+
+    def stability(self, tower: Tower | dict[str, Any], **options: Any) -> StabilityResult:
+        """Φ_stable = P(IsStable(S_{k+1}) | z_k) for the perceived ``tower``.
+
+        Options: ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``.
+        """
+        return self.run_stability(self.stability_query(tower, **options))
+
+    def run_stability(self, query: StabilityQuery) -> StabilityResult:
+        started = time.perf_counter()
+        model = TowerModel(query.tower, query.noise, self.simulator, self.prior)
+        with seeded(query.seed):
+            weighted, trace = importance(model.model, model.guide, query.samples)
+        outcome = trace.nodes["is_stable"]["value"]
+        weights = weighted.weights
+        p = float(posterior_mean(weights, outcome))
+        ess = weighted.ess
+        detail = None
+        if query.return_samples:
+            states = weighted.guide_trace.nodes["true_state"]["value"].numpy()
+            detail = tuple(
+                SampleDetail(
+                    tuple(tuple(float(c) for c in block) for block in states[i]),
+                    float(weights[i]),
+                    bool(outcome[i] > 0.5),
+                )
+                for i in range(query.samples)
+            )
+        rollouts = query.samples
+        return StabilityResult(
+            p_stable=p,
+            stable=p >= query.threshold,
+            threshold=query.threshold,
+            samples=query.samples,
+            ess=ess,
+            interval=wilson_interval(p, ess),
+            seed=query.seed,
+            elapsed_ms=(time.perf_counter() - started) * 1e3,
+            samples_detail=detail,
+            rollouts=rollouts,
+        )
+
+    # -- next-best action --------------------------------------------------------
+
+    def candidate_probabilities(
+        self, query: ActionQuery, candidates: np.ndarray
+    ) -> tuple[np.ndarray, float, int]:
+        """Φ_a for each candidate (C, 2) under do(A = a), same draws for all (CRN).
+
+        The draws depend only on the seed, never on which or how many candidates are
+        asked: any split of the candidates gives the same numbers.
+        """
+        model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
+        actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
+        with seeded(query.seed):
+            weighted, trace = importance(
+                model.model,
+                model.guide,
+                query.samples,
+                actions.shape[0],
+                intervention={"action": actions},
+            )
+        outcome = trace.nodes["is_stable"]["value"]  # (C, N)
+        p = posterior_mean(weighted.weights, outcome).numpy()
+        return p, weighted.ess, int(outcome.numel())
+
+    def next_best_action(
+        self, tower: Tower | dict[str, Any], **options: Any
+    ) -> NextBestActionResult:
+        """Score every grid candidate and choose the placement (SPEC §3).
+
+        Options: ``block``, ``grid``, ``samples``, ``seed``, ``noise``, ``tau_stable``,
+        ``tau_cluster``.
+        """
+        return self.run_next_best_action(self.action_query(tower, **options))
+
+    def run_next_best_action(
+        self, query: ActionQuery, evaluate: Evaluator | None = None
+    ) -> NextBestActionResult:
+        return decide_next_best_action(query, evaluate or self.candidate_probabilities)
+
+
+def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBestActionResult:
+    """SPEC §3 over any evaluator: grid + baseline in one pass, then the centroid's Φ."""
+    started = time.perf_counter()
+    grid = candidate_grid(query.tower.top, query.grid)
+    baseline_xy = np.array(query.tower.top.position[:2], dtype=float)
+    points = np.vstack([grid, baseline_xy[None]])
+    p_points, ess, rollouts = evaluate(query, points)
+    p_grid, p_baseline = p_points[:-1], float(p_points[-1])
+    selection = select_action(grid, p_grid, query.tau_stable, query.tau_cluster)
+    action_xy = np.array(selection.action_xy)
+    known = np.flatnonzero(np.all(points == action_xy, axis=1))
+    if known.size:
+        p_action = float(p_points[known[0]])
+    else:
+        p_extra, _, extra_rollouts = evaluate(query, action_xy[None])
+        p_action = float(p_extra[0])
+        rollouts += extra_rollouts
+    candidates = tuple(
+        ScoredAction(float(x), float(y), float(p)) for (x, y), p in zip(grid, p_grid, strict=True)
+    )
+    return NextBestActionResult(
+        action=ScoredAction(float(action_xy[0]), float(action_xy[1]), p_action),
+        feasible=selection.feasible,
+        best=candidates[selection.best_index],
+        baseline=ScoredAction(float(baseline_xy[0]), float(baseline_xy[1]), p_baseline),
+        candidates=candidates,
+        stable_set=selection.stable_set,
+        samples=query.samples,
+        seed=query.seed,
+        elapsed_ms=(time.perf_counter() - started) * 1e3,
+        ess=ess,
+        rollouts=rollouts,
+    )

@@ -1,0 +1,91 @@
+"""Typed answers of the two queries; ``to_dict`` gives the wire JSON of SPEC §6."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class SampleDetail:
+    """One importance sample: the sampled true positions, its weight and verdict."""
+
+    positions: tuple[tuple[float, float, float], ...]
+    weight: float
+    stable: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "positions": [list(p) for p in self.positions],
+            "weight": self.weight,
+            "stable": self.stable,
+        }
+
+
+@dataclass(frozen=True)
+class StabilityResult:
+    p_stable: float
+    stable: bool
+    threshold: float
+    samples: int
+    ess: float
+    interval: tuple[float, float]
+    seed: int
+    elapsed_ms: float = 0.0
+    samples_detail: tuple[SampleDetail, ...] | None = None
+    rollouts: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "p_stable": self.p_stable,
+            "stable": self.stable,
+            "threshold": self.threshold,
+            "samples": self.samples,
+            "ess": self.ess,
+            "interval": list(self.interval),
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+        }
+        if self.samples_detail is not None:
+            out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
+        return out
+
+
+@dataclass(frozen=True)
+class ScoredAction:
+    """A placement (x, y) in the world frame, m, and its success probability."""
+
+    x: float
+    y: float
+    p_stable: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+
+
+@dataclass(frozen=True)
+class NextBestActionResult:
+    action: ScoredAction
+    feasible: bool
+    best: ScoredAction
+    baseline: ScoredAction
+    candidates: tuple[ScoredAction, ...]
+    stable_set: tuple[int, ...]
+    samples: int
+    seed: int
+    elapsed_ms: float = 0.0
+    ess: float = 0.0
+    rollouts: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "action": self.action.to_dict(),
+            "feasible": self.feasible,
+            "best": self.best.to_dict(),
+            "baseline": self.baseline.to_dict(),
+            "candidates": [c.to_dict() for c in self.candidates],
+            "stable_set": list(self.stable_set),
+            "samples": self.samples,
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+        }

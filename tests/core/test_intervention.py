@@ -1,0 +1,83 @@
+"""do(A = a) is a real Pyro intervention on the action site."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyro.poutine as poutine
+import pytest
+import torch
+from cobra_ppm.core.inference import seeded
+from cobra_ppm.core.model import FlatPrior, TowerModel
+from cobra_ppm.core.types import Block, Noise, PlacedBlock, Tower
+
+from .toys import PlacementWindowSimulator
+
+TOWER = Tower((Block((0.0, 0.0, 0.0375)), Block((0.01, -0.02, 0.1125))))
+
+
+def model_and_simulator() -> tuple[TowerModel, PlacementWindowSimulator]:
+    simulator = PlacementWindowSimulator(0.03)
+    return TowerModel(TOWER, Noise(), simulator, FlatPrior(), PlacedBlock()), simulator
+
+
+def test_without_do_the_action_comes_from_the_policy():
+    model, simulator = model_and_simulator()
+    with seeded(0):
+        guide = poutine.trace(model.guide).get_trace(8, 1)
+        trace = poutine.trace(poutine.replay(model.model, trace=guide)).get_trace(8, 1)
+    action = trace.nodes["action"]["value"]
+    assert torch.allclose(action.reshape(2), torch.tensor([0.01, -0.02], dtype=torch.float64))
+    assert torch.equal(trace.nodes["applied_action"]["value"], action)
+    applied = simulator.batches[-1].positions[:, -1, :2]
+    noise = trace.nodes["actuation_noise"]["value"][:, :2].numpy()
+    np.testing.assert_allclose(applied, np.array([0.01, -0.02]) + noise)
+
+
+def test_with_do_the_action_comes_from_the_intervention():
+    model, simulator = model_and_simulator()
+    chosen = torch.tensor([[[0.025, 0.005]], [[-0.02, 0.0]]], dtype=torch.float64)
+    with seeded(0):
+        guide = poutine.trace(model.guide).get_trace(8, 2)
+        do_model = poutine.do(model.model, data={"action": chosen})
+        trace = poutine.trace(poutine.replay(do_model, trace=guide)).get_trace(8, 2)
+    applied_action = trace.nodes["applied_action"]["value"]
+    assert torch.equal(applied_action, chosen)  # downstream sees the intervention
+    # the trace's "action" site still holds the policy's sample: do() split the node
+    assert torch.allclose(
+        trace.nodes["action"]["value"][0, 0], torch.tensor([0.01, -0.02], dtype=torch.float64)
+    )
+    applied = simulator.batches[-1].positions[:, -1, :2].reshape(2, 8, 2)
+    noise = trace.nodes["actuation_noise"]["value"][:, :2].numpy()
+    np.testing.assert_allclose(applied[0], np.array([0.025, 0.005]) + noise)
+    np.testing.assert_allclose(applied[1], np.array([-0.02, 0.0]) + noise)
+    # common random numbers: both candidates saw the same latent states
+    bottoms = simulator.batches[-1].positions[:, 0, :2].reshape(2, 8, 2)
+    np.testing.assert_array_equal(bottoms[0], bottoms[1])
+
+
+def test_intervention_gives_the_closed_form_success_probability():
+    from cobra_ppm.core.queries import Defaults
+    from cobra_ppm.core.reasoner import Reasoner
+    from cobra_ppm.core.types import Limits
+
+    BIG = Defaults(limits=Limits(max_samples=20_000))
+
+    half_width, sigma_a = 0.03, 0.0157
+    reasoner = Reasoner(defaults=BIG, simulator=PlacementWindowSimulator(half_width))
+    query = reasoner.action_query(TOWER, samples=20_000, seed=5)
+    targets = np.array([[0.01, 0.0], [0.03, 0.0]])  # on the top block's centre, and 2 cm off
+    p, ess, _ = reasoner.candidate_probabilities(query, targets)
+    # offset = (a - x_top_true) + w_ax, with x_top_true ~ N(0.01, sigma_z), w ~ N(0, sigma_a)
+    from math import erf, sqrt
+
+    sd = sqrt(0.00469**2 + sigma_a**2)
+
+    def window(mu: float) -> float:
+        def cdf(v: float) -> float:
+            return 0.5 * (1 + erf(v / sqrt(2)))
+
+        return cdf((half_width - mu) / sd) - cdf((-half_width - mu) / sd)
+
+    assert ess == pytest.approx(20_000)
+    assert p[0] == pytest.approx(window(0.0), abs=0.015)
+    assert p[1] == pytest.approx(window(0.02), abs=0.015)

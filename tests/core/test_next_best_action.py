@@ -1,0 +1,80 @@
+"""Next-best-action selection through the real PyBullet model, and the decision rule."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.geometry import candidate_grid
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.types import Block, Tower
+
+OFFSET = Tower((Block((0.0, 0.0, 0.0375)), Block((0.03, 0.0, 0.1125))))
+
+
+@pytest.fixture(scope="module")
+def offset_answer():
+    with Reasoner() as reasoner:
+        return reasoner.next_best_action(OFFSET, samples=30, seed=7)
+
+
+def test_chosen_placement_is_a_counterweight_on_the_minus_x_side(offset_answer):
+    assert offset_answer.action.x < 0.03 - 0.005
+    assert offset_answer.feasible
+
+
+def test_centre_baseline_is_less_likely_to_stand_than_the_chosen_action(offset_answer):
+    assert offset_answer.baseline.x == pytest.approx(0.03)
+    assert offset_answer.baseline.p_stable < offset_answer.action.p_stable
+
+
+def test_answer_holds_every_candidate_and_a_consistent_stable_set(offset_answer):
+    assert len(offset_answer.candidates) == 25
+    p = np.array([c.p_stable for c in offset_answer.candidates])
+    chosen = list(offset_answer.stable_set)
+    assert chosen and all(p[i] >= 0.8 for i in chosen)
+    assert max(p) - min(p[chosen]) <= 0.2 + 1e-9
+    centroid = np.mean(
+        [[offset_answer.candidates[i].x, offset_answer.candidates[i].y] for i in chosen], axis=0
+    )
+    assert offset_answer.action.x == pytest.approx(centroid[0])
+    assert offset_answer.action.y == pytest.approx(centroid[1])
+
+
+def test_decision_rule_takes_the_centroid_of_the_near_best_set():
+    candidates = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])
+    selection = select_action(candidates, np.array([0.95, 0.9, 0.7, 0.85]), 0.8, 0.1)
+    assert selection.feasible
+    assert selection.best_index == 0
+    assert selection.stable_set == (0, 1, 3)
+    assert selection.action_xy == pytest.approx((4 / 3, 0.0))
+
+
+def test_decision_rule_falls_back_to_the_argmax_when_nothing_reaches_tau():
+    candidates = np.array([[0.0, 0.0], [1.0, 1.0]])
+    selection = select_action(candidates, np.array([0.3, 0.6]), 0.8, 0.2)
+    assert not selection.feasible
+    assert selection.best_index == 1
+    assert selection.stable_set == ()
+    assert selection.action_xy == (1.0, 1.0)
+
+
+def test_infeasible_query_still_answers_with_every_candidate():
+    hopeless = Tower((Block((0.0, 0.0, 0.0375)), Block((0.07, 0.0, 0.1125))))
+    with Reasoner() as reasoner:
+        answer = reasoner.next_best_action(hopeless, samples=8, seed=2, grid=(2, 2))
+    assert not answer.feasible
+    assert len(answer.candidates) == 4
+    assert answer.stable_set == ()
+    assert answer.action.p_stable == pytest.approx(max(c.p_stable for c in answer.candidates))
+
+
+def test_grid_lies_in_the_top_blocks_own_frame():
+    yaw = np.pi / 4
+    top = Block((0.1, 0.2, 0.0375), orientation=(0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)))
+    grid = candidate_grid(top, (3, 1))
+    step = 0.075 / 3
+    expected = np.array(
+        [[0.1 + k * step * np.cos(yaw), 0.2 + k * step * np.sin(yaw)] for k in (-1, 0, 1)]
+    )
+    np.testing.assert_allclose(grid, expected, atol=1e-12)

@@ -1,0 +1,38 @@
+"""Toy simulators whose answer is known in closed form (no physics engine)."""
+
+from __future__ import annotations
+
+import numpy as np
+from cobra_ppm.core.physics import RolloutBatch, RolloutResult
+from cobra_ppm.core.types import PhysicsConfig
+
+
+class ThresholdSimulator:
+    """'Stable' iff the bottom block's true x exceeds ``cut``; records what it was given."""
+
+    def __init__(self, cut: float) -> None:
+        self.cut = cut
+        self.config = PhysicsConfig()
+        self.batches: list[RolloutBatch] = []
+
+    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+        self.batches.append(batch)
+        stable = batch.positions[:, 0, 0] > self.cut
+        zeros = np.zeros(batch.count)
+        return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
+
+
+class PlacementWindowSimulator:
+    """'Stable' iff the placed block lands within ``half_width`` of x = 0 (top block's x)."""
+
+    def __init__(self, half_width: float) -> None:
+        self.half_width = half_width
+        self.config = PhysicsConfig()
+        self.batches: list[RolloutBatch] = []
+
+    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+        self.batches.append(batch)
+        offset = batch.positions[:, -1, 0] - batch.positions[:, -2, 0]
+        stable = np.abs(offset) < self.half_width
+        zeros = np.zeros(batch.count)
+        return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
