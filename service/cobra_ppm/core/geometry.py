@@ -14,6 +14,7 @@ as movement.
 from __future__ import annotations
 
 import numpy as np
+
 from cobra_ppm.core.physics import RolloutBatch
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 

@@ -32,16 +32,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 import pyro
 import pyro.distributions as dist
 import torch
+from pyro.distributions import constraints
+from pyro.distributions.torch_distribution import TorchDistribution
+
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutResult, Simulator
 from cobra_ppm.core.types import Noise, PlacedBlock, Tower
-from pyro.distributions import constraints
-from pyro.distributions.torch_distribution import TorchDistribution
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -92,7 +94,7 @@ class GaussianPositionPrior(Prior):
 class _PartlyGaussian(TorchDistribution):
     """Gaussian on the masked coordinates, flat (log density 0) on the others."""
 
-    arg_constraints: dict[str, constraints.Constraint] = {}
+    arg_constraints: ClassVar[dict[str, constraints.Constraint]] = {}
     support = constraints.real
 
     def __init__(self, loc: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> None:
@@ -103,7 +105,7 @@ class _PartlyGaussian(TorchDistribution):
         lp = dist.Normal(self.loc, self.scale).log_prob(value)
         return torch.where(self.mask, lp, torch.zeros_like(lp)).sum((-1, -2))
 
-    def sample(self, sample_shape: torch.Size = torch.Size()) -> torch.Tensor:
+    def sample(self, sample_shape: torch.Size | None = None) -> torch.Tensor:
         raise NotImplementedError("a partly flat prior cannot be sampled; use the guide")
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+
 from cobra_ppm.core.types import PhysicsConfig
 
 

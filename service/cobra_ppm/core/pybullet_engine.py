@@ -21,11 +21,13 @@ Two ways to run a rollout, behind the same ``rollout(batch)``:
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult, tilt_degrees
 from cobra_ppm.core.types import PhysicsConfig
 
@@ -85,10 +87,8 @@ class PyBulletSimulator:
         self.close()
 
     def __del__(self) -> None:  # best effort; close() is the real API
-        try:
+        with contextlib.suppress(Exception):
             self.close()
-        except Exception:
-            pass
 
     # -- the transition ----------------------------------------------------------
 

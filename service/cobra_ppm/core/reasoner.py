@@ -24,6 +24,7 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
+
 from cobra_ppm.core.decision import select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.inference import importance, posterior_mean, seeded, wilson_interval

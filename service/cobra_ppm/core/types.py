@@ -367,7 +367,7 @@ class PhysicsConfig:
 
     @property
     def steps(self) -> int:
-        return int(round(self.horizon * self.rate_hz))
+        return round(self.horizon * self.rate_hz)
 
 
 @dataclass(frozen=True)
