@@ -1,0 +1,355 @@
+"""Typed requests and results mirroring the wire contract (SPEC §6) field for field.
+
+Requests can be plain dictionaries shaped like the REST bodies, or built from the
+small helpers here (:class:`Block`, :class:`Tower`, :class:`Noise`,
+:class:`StabilityRequest`, :class:`NextBestActionRequest`); ``to_dict()`` gives the
+REST body, leaving out what was not set so that the server's defaults apply.
+Results are frozen dataclasses (:class:`StabilityResult`,
+:class:`NextBestActionResult`, :class:`Action`) whose ``to_dict()`` gives back
+the REST response JSON, whichever transport carried it.
+
+Units are SI (metres, kilograms, seconds); positions are block centres in the
+world frame with the table top at z = 0; quaternions are ``[qx, qy, qz, qw]``.
+
+Example::
+
+    >>> from cobra_ppm_client.models import Block, Tower, StabilityRequest
+    >>> tower = Tower([Block((0, 0, 0.0375)), Block((0.01, 0, 0.1125))])
+    >>> body = StabilityRequest(tower, samples=20, seed=7).to_dict()
+    >>> body["tower"]["blocks"][1], body["samples"], body["seed"]
+    ({'position': [0.01, 0.0, 0.1125]}, 20, 7)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any, TypeAlias
+
+from cobra_ppm_client.errors import InvalidArgument
+
+Vec3: TypeAlias = tuple[float, float, float]
+JSONDict: TypeAlias = dict[str, Any]
+
+
+def _floats(values: Sequence[float]) -> list[float]:
+    return [float(v) for v in values]
+
+
+def _sigma(value: float | Sequence[float]) -> float | list[float]:
+    if isinstance(value, int | float):
+        return float(value)
+    return _floats(value)
+
+
+# ---------------------------------------------------------------------------
+# request helpers
+
+
+@dataclass(frozen=True)
+class Block:
+    """One box: centre ``position`` [x, y, z] (m); the rest take the server's defaults if None.
+
+    For the block to place in a next-best-action query, ``position`` is ignored and
+    may be None.
+    """
+
+    position: Sequence[float] | None
+    orientation: Sequence[float] | None = None  # [qx, qy, qz, qw]
+    size: Sequence[float] | None = None  # full edge lengths [sx, sy, sz], m
+    mass: float | None = None  # kg
+    friction: float | None = None
+    id: str | None = None
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {}
+        if self.id is not None:
+            out["id"] = self.id
+        if self.position is not None:
+            out["position"] = _floats(self.position)
+        if self.orientation is not None:
+            out["orientation"] = _floats(self.orientation)
+        if self.size is not None:
+            out["size"] = _floats(self.size)
+        if self.mass is not None:
+            out["mass"] = float(self.mass)
+        if self.friction is not None:
+            out["friction"] = float(self.friction)
+        return out
+
+
+@dataclass(frozen=True)
+class Tower:
+    """An ordered single-column stack, bottom block first."""
+
+    blocks: Sequence[Block | Mapping[str, Any]]
+
+    def to_dict(self) -> JSONDict:
+        return {"blocks": [block_dict(b) for b in self.blocks]}
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Gaussian noise: a sigma is one number (isotropic) or three (x, y, z), in metres."""
+
+    observation_sigma: float | Sequence[float] | None = None
+    observation_mean: Sequence[float] | None = None
+    action_sigma: float | Sequence[float] | None = None
+    action_mean: Sequence[float] | None = None
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {}
+        if self.observation_sigma is not None:
+            out["observation_sigma"] = _sigma(self.observation_sigma)
+        if self.observation_mean is not None:
+            out["observation_mean"] = _floats(self.observation_mean)
+        if self.action_sigma is not None:
+            out["action_sigma"] = _sigma(self.action_sigma)
+        if self.action_mean is not None:
+            out["action_mean"] = _floats(self.action_mean)
+        return out
+
+
+TowerLike: TypeAlias = Tower | Mapping[str, Any]
+BlockLike: TypeAlias = Block | Mapping[str, Any]
+NoiseLike: TypeAlias = Noise | Mapping[str, Any]
+
+
+def block_dict(block: BlockLike) -> JSONDict:
+    return block.to_dict() if isinstance(block, Block) else dict(block)
+
+
+def tower_dict(tower: TowerLike) -> JSONDict:
+    """The wire Tower for a :class:`Tower` or a ``{"blocks": [...]}`` mapping."""
+    return tower.to_dict() if isinstance(tower, Tower) else dict(tower)
+
+
+def noise_dict(noise: NoiseLike) -> JSONDict:
+    return noise.to_dict() if isinstance(noise, Noise) else dict(noise)
+
+
+def _check_known(body: Mapping[str, Any], cls: type) -> None:
+    if not isinstance(body, Mapping):
+        raise InvalidArgument("body: must be an object", field="body")
+    known = {f.name for f in fields(cls)}
+    for key in body:
+        if key not in known:
+            raise InvalidArgument(f"{key}: unknown field", field=str(key))
+    if "tower" not in body:
+        raise InvalidArgument("tower: is required", field="tower")
+
+
+@dataclass(frozen=True)
+class StabilityRequest:
+    """Body of ``POST /v1/stability`` / ``PredictStability``."""
+
+    tower: TowerLike
+    noise: NoiseLike | None = None
+    samples: int | None = None
+    seed: int | None = None
+    threshold: float | None = None
+    return_samples: bool | None = None
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {"tower": tower_dict(self.tower)}
+        if self.noise is not None:
+            out["noise"] = noise_dict(self.noise)
+        for name in ("samples", "seed", "threshold", "return_samples"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, body: Mapping[str, Any]) -> StabilityRequest:
+        """From a full REST body; an unknown field raises InvalidArgument naming it."""
+        _check_known(body, cls)
+        return cls(**dict(body))
+
+
+@dataclass(frozen=True)
+class NextBestActionRequest:
+    """Body of ``POST /v1/next-best-action`` / ``SelectNextBestAction``."""
+
+    tower: TowerLike
+    block: BlockLike | None = None
+    noise: NoiseLike | None = None
+    grid: Sequence[int] | None = None  # [L, W]
+    samples: int | None = None
+    seed: int | None = None
+    tau_stable: float | None = None
+    tau_cluster: float | None = None
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {"tower": tower_dict(self.tower)}
+        if self.block is not None:
+            out["block"] = block_dict(self.block)
+        if self.noise is not None:
+            out["noise"] = noise_dict(self.noise)
+        if self.grid is not None:
+            out["grid"] = list(self.grid)
+        for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, body: Mapping[str, Any]) -> NextBestActionRequest:
+        """From a full REST body; an unknown field raises InvalidArgument naming it."""
+        _check_known(body, cls)
+        return cls(**dict(body))
+
+
+# ---------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True)
+class Action:
+    """A placement (x, y) in the world frame (m) with its success probability ``p_stable``."""
+
+    x: float
+    y: float
+    p_stable: float
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Action:
+        return cls(float(data["x"]), float(data["y"]), float(data["p_stable"]))
+
+    def to_dict(self) -> JSONDict:
+        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+
+
+@dataclass(frozen=True)
+class SampleDetail:
+    """One importance sample of a stability query (present when ``return_samples`` was set).
+
+    ``positions`` holds [x, y, z] per block of the sampled true state, bottom first.
+    """
+
+    positions: tuple[Vec3, ...]
+    weight: float
+    stable: bool
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SampleDetail:
+        return cls(_positions(data["positions"]), float(data["weight"]), bool(data["stable"]))
+
+    def to_dict(self) -> JSONDict:
+        return {
+            "positions": [list(p) for p in self.positions],
+            "weight": self.weight,
+            "stable": self.stable,
+        }
+
+
+def _positions(raw: Sequence[Any]) -> tuple[Vec3, ...]:
+    """Per-block [x, y, z] from either nested triples or one flat list (the proto form)."""
+    items = list(raw)
+    if items and not isinstance(items[0], int | float):
+        return tuple((float(p[0]), float(p[1]), float(p[2])) for p in items)
+    flat = [float(v) for v in items]
+    return tuple((flat[i], flat[i + 1], flat[i + 2]) for i in range(0, len(flat) - 2, 3))
+
+
+@dataclass(frozen=True)
+class StabilityResult:
+    """Answer of a stability query: ``p_stable`` = P(IsStable(S) | z), with its diagnostics.
+
+    ``stable`` is ``p_stable >= threshold``; ``ess`` is the effective sample size of
+    the importance weights; ``interval`` a 95 % interval of ``p_stable``; ``seed``
+    the seed used (the server picks one when the request had none).
+    """
+
+    p_stable: float
+    stable: bool
+    threshold: float
+    samples: int
+    ess: float
+    interval: tuple[float, float]
+    seed: int
+    elapsed_ms: float
+    samples_detail: tuple[SampleDetail, ...] | None = field(default=None, compare=True)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> StabilityResult:
+        lo, hi = data["interval"]
+        detail = data.get("samples_detail")
+        return cls(
+            p_stable=float(data["p_stable"]),
+            stable=bool(data["stable"]),
+            threshold=float(data["threshold"]),
+            samples=int(data["samples"]),
+            ess=float(data["ess"]),
+            interval=(float(lo), float(hi)),
+            seed=int(data["seed"]),
+            elapsed_ms=float(data["elapsed_ms"]),
+            samples_detail=None
+            if detail is None
+            else tuple(SampleDetail.from_dict(d) for d in detail),
+        )
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {
+            "p_stable": self.p_stable,
+            "stable": self.stable,
+            "threshold": self.threshold,
+            "samples": self.samples,
+            "ess": self.ess,
+            "interval": list(self.interval),
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+        }
+        if self.samples_detail is not None:
+            out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
+        return out
+
+
+@dataclass(frozen=True)
+class NextBestActionResult:
+    """Answer of a next-best-action query.
+
+    ``action`` is the chosen placement (centroid of the stable set), ``best`` the
+    argmax candidate, ``baseline`` the centre of the perceived top block;
+    ``candidates`` are in grid order (row-major over the top block's frame) and
+    ``stable_set`` indexes them. ``feasible`` is false when no candidate reached
+    ``tau_stable``: then ``action`` is the argmax fallback.
+    """
+
+    action: Action
+    feasible: bool
+    best: Action
+    baseline: Action
+    candidates: tuple[Action, ...]
+    stable_set: tuple[int, ...]
+    samples: int
+    seed: int
+    elapsed_ms: float
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> NextBestActionResult:
+        return cls(
+            action=Action.from_dict(data["action"]),
+            feasible=bool(data["feasible"]),
+            best=Action.from_dict(data["best"]),
+            baseline=Action.from_dict(data["baseline"]),
+            candidates=tuple(Action.from_dict(c) for c in data["candidates"]),
+            stable_set=tuple(int(i) for i in data["stable_set"]),
+            samples=int(data["samples"]),
+            seed=int(data["seed"]),
+            elapsed_ms=float(data["elapsed_ms"]),
+        )
+
+    def to_dict(self) -> JSONDict:
+        return {
+            "action": self.action.to_dict(),
+            "feasible": self.feasible,
+            "best": self.best.to_dict(),
+            "baseline": self.baseline.to_dict(),
+            "candidates": [c.to_dict() for c in self.candidates],
+            "stable_set": list(self.stable_set),
+            "samples": self.samples,
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+        }
