@@ -82,12 +82,12 @@ def test_proto_request_carries_every_field() -> None:
         0.2,
         0.5,
     )
-    assert block.HasField("friction") is not False
+    assert block.HasField("friction")
     assert list(message.noise.observation_sigma) == [0.003]
     assert list(message.noise.action_mean) == [0.0, 0.001, 0.0]
     assert (message.samples, message.seed, message.threshold) == (8, 2**63 - 1, 0.4)
     assert message.return_samples is True
-    assert message.HasField("noise") is not False
+    assert message.HasField("noise")
 
 
 def test_proto_conversion_names_bad_fields() -> None:

@@ -1,0 +1,313 @@
+"""``cobra-ppm stability`` and ``cobra-ppm next-best-action``: query a running server.
+
+For people at a terminal: read a tower from a JSON file, send it over REST
+(``--url``, the default) or gRPC (``--grpc HOST:PORT``) with the client library,
+and print a readable table, or the response JSON with ``--json``.
+
+The file is either a full request body (an object with a ``tower`` key, plus any
+of the request's other fields) or just a Tower (``{"blocks": [...]}``).
+``-`` reads standard input; ``example:NAME`` reads a tower shipped with the
+package (``example:aligned_3``). Flags given on the command line win over the
+same fields in the file.
+
+Client-only: this module and its handlers import neither torch, pyro nor pybullet.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from importlib import resources
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from cobra_ppm_client import NextBestActionResult, StabilityResult
+
+DEFAULT_URL = "http://127.0.0.1:8000"
+EXAMPLE_PREFIX = "example:"
+EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
+
+TOWER_FILE_HELP = """\
+TOWER.json is either a full request body, e.g.
+  {"tower": {"blocks": [...]}, "samples": 50, "seed": 1, "noise": {"observation_sigma": 0.005}}
+or just a Tower:
+  {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.01, 0, 0.1125]}]}
+Positions are block centres in metres (table top at z = 0), bottom block first;
+orientation [qx, qy, qz, qw], size [sx, sy, sz] (m), mass (kg) and friction are
+optional. '-' reads standard input; example:NAME reads a shipped example
+(EXAMPLES). Flags win over the file's fields.
+
+environment: COBRA_URL (default DEFAULT_URL), COBRA_GRPC (HOST:PORT), COBRA_API_KEY
+exit status: 0 answered, 1 the server or the connection failed, 2 bad input file
+"""
+
+
+def example_names() -> list[str]:
+    """Names of the example towers shipped in ``cobra_ppm/examples``."""
+    folder = resources.files("cobra_ppm").joinpath("examples")
+    return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+def _grid(text: str) -> tuple[int, int]:
+    """``5x5``, ``5,5`` or ``5`` (square) as (L, W)."""
+    parts = text.lower().replace(",", "x").split("x")
+    try:
+        dims = [int(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}") from None
+    if len(dims) == 1:
+        dims = dims * 2
+    if len(dims) != 2:
+        raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}")
+    return dims[0], dims[1]
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    epilog = TOWER_FILE_HELP.replace("EXAMPLES", ", ".join(example_names())).replace(
+        "DEFAULT_URL", DEFAULT_URL
+    )
+    stability = subparsers.add_parser(
+        "stability",
+        help="P(the perceived tower really stands), from a running server",
+        description="Ask a running COBRA-PPM server whether a perceived tower really stands.",
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _common(stability)
+    stability.add_argument("--threshold", type=float, help="decision threshold on p_stable")
+    stability.add_argument(
+        "--return-samples", action="store_true", default=None, help="include per-sample detail"
+    )
+    stability.set_defaults(func=run_stability)
+
+    nba = subparsers.add_parser(
+        "next-best-action",
+        help="where to place the next block, from a running server",
+        description=(
+            "Ask a running COBRA-PPM server where to place the next block: every grid "
+            "candidate's P(stable), the chosen action and the centre baseline."
+        ),
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _common(nba)
+    nba.add_argument("--grid", type=_grid, metavar="LxW", help="candidate grid, e.g. 5x5")
+    nba.add_argument("--tau-stable", type=float, help="feasibility threshold τ_stable,A")
+    nba.add_argument("--tau-cluster", type=float, help="stable-set width τ_cluster")
+    nba.set_defaults(func=run_next_best_action)
+
+
+def _common(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("tower_file", metavar="TOWER.json", help="request or tower file")
+    target = parser.add_mutually_exclusive_group()
+    target.add_argument("--url", help=f"REST base URL (default $COBRA_URL or {DEFAULT_URL})")
+    target.add_argument("--grpc", metavar="HOST:PORT", help="use gRPC at HOST:PORT instead")
+    parser.add_argument("--api-key", help="API key (default $COBRA_API_KEY)")
+    parser.add_argument("--samples", type=int, help="importance samples (server default 50)")
+    parser.add_argument("--seed", type=int, help="random seed (omitted: the server picks one)")
+    parser.add_argument(
+        "--timeout", type=float, default=120.0, help="deadline in seconds (default 120)"
+    )
+    parser.add_argument(
+        "--retries", type=int, default=3, help="attempts on 429/503 (default 3; 1 = none)"
+    )
+    parser.add_argument("--json", action="store_true", help="print the response JSON")
+
+
+# ---------------------------------------------------------------------------
+# handlers
+
+
+class InputFileError(Exception):
+    """The TOWER.json argument cannot be read as a request."""
+
+
+def load_body(path: str) -> dict[str, Any]:
+    """The request body in ``path`` (a full body, or a bare Tower wrapped as ``tower``)."""
+    try:
+        if path == "-":
+            text = sys.stdin.read()
+        elif path.startswith(EXAMPLE_PREFIX):
+            name = path[len(EXAMPLE_PREFIX) :]
+            if name not in example_names():
+                raise InputFileError(
+                    f"no example {name!r}; the examples are: {', '.join(example_names())}"
+                )
+            file = resources.files("cobra_ppm").joinpath("examples", f"{name}.json")
+            text = file.read_text(encoding="utf-8")
+        else:
+            with open(path, encoding="utf-8") as handle:
+                text = handle.read()
+    except OSError as exc:
+        raise InputFileError(f"cannot read {path}: {exc.strerror or exc}") from exc
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputFileError(f"{path} is not JSON: {exc}") from exc
+    if not isinstance(data, dict):
+        raise InputFileError(f"{path} must hold a JSON object (a request or a tower)")
+    if "tower" in data:
+        return data
+    if "blocks" in data:
+        return {"tower": data}
+    raise InputFileError(f"{path} has neither 'tower' (a request) nor 'blocks' (a tower)")
+
+
+def _overrides(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
+    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+
+
+def run_stability(args: argparse.Namespace) -> int:
+    from cobra_ppm_client import StabilityRequest
+
+    return _run(
+        args,
+        lambda body: StabilityRequest.from_dict(body),
+        ("samples", "seed", "threshold", "return_samples"),
+        format_stability,
+    )
+
+
+def run_next_best_action(args: argparse.Namespace) -> int:
+    from cobra_ppm_client import NextBestActionRequest
+
+    def build(body: dict[str, Any]) -> Any:
+        if "grid" in body and body["grid"] is not None:
+            body["grid"] = list(body["grid"])
+        return NextBestActionRequest.from_dict(body)
+
+    return _run(
+        args,
+        build,
+        ("samples", "seed", "grid", "tau_stable", "tau_cluster"),
+        format_next_best_action,
+    )
+
+
+def _run(args: argparse.Namespace, build: Any, fields: tuple[str, ...], table: Any) -> int:
+    from cobra_ppm_client import (
+        ApiError,
+        CobraClientError,
+        GrpcClient,
+        HttpClient,
+        InvalidArgument,
+        RetryPolicy,
+    )
+
+    try:
+        body = load_body(args.tower_file)
+        body.update(_overrides(args, fields))
+        request = build(body)
+    except InputFileError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except InvalidArgument as exc:
+        print(f"error: {args.tower_file}: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.retries < 1:
+        print("error: --retries must be at least 1", file=sys.stderr)
+        return EXIT_USAGE
+
+    api_key = args.api_key or os.environ.get("COBRA_API_KEY") or None
+    retry = RetryPolicy(max_attempts=args.retries)
+    grpc_target = args.grpc or (None if args.url else os.environ.get("COBRA_GRPC"))
+    client: GrpcClient | HttpClient
+    if grpc_target:
+        client = GrpcClient(grpc_target, api_key=api_key, timeout=args.timeout, retry=retry)
+        where = f"grpc://{grpc_target}"
+    else:
+        where = args.url or os.environ.get("COBRA_URL") or DEFAULT_URL
+        client = HttpClient(where, api_key=api_key, timeout=args.timeout, retry=retry)
+    try:
+        with client:
+            result = client.send(request)
+    except ApiError as exc:
+        field = f" (field: {exc.field})" if exc.field else ""
+        print(f"error from {where}: {exc}{field}", file=sys.stderr)
+        return EXIT_ERROR
+    except CobraClientError as exc:
+        print(f"error: cannot query {where}: {exc.message}", file=sys.stderr)
+        return EXIT_ERROR
+
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(table(result, request.to_dict(), where))
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------
+# tables
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
+def format_stability(result: StabilityResult, body: dict[str, Any], where: str) -> str:
+    lo, hi = result.interval
+    rows = [
+        ("p_stable", f"{result.p_stable:.3f}   (95 % interval {lo:.3f} – {hi:.3f})"),
+        ("stable", f"{_yes(result.stable)}   (threshold {result.threshold:.2f})"),
+        ("samples", f"{result.samples}   (effective sample size {result.ess:.1f})"),
+        ("seed", str(result.seed)),
+        ("blocks", str(len(body["tower"].get("blocks", [])))),
+        ("elapsed", f"{result.elapsed_ms:.1f} ms"),
+        ("server", where),
+    ]
+    lines = [f"{name:<10}{value}" for name, value in rows]
+    if result.samples_detail:
+        lines.append("")
+        lines.append(f"{'#':>4}  {'weight':>8}  stable  top block position (m)")
+        for i, detail in enumerate(result.samples_detail):
+            x, y, z = detail.positions[-1]
+            lines.append(
+                f"{i:>4}  {detail.weight:>8.4f}  {_yes(detail.stable):<6}  "
+                f"{x:+.4f} {y:+.4f} {z:+.4f}"
+            )
+    return "\n".join(lines)
+
+
+def format_next_best_action(result: NextBestActionResult, body: dict[str, Any], where: str) -> str:
+    def place(action: Any) -> str:
+        return f"x={action.x:+.4f} m  y={action.y:+.4f} m  p_stable={action.p_stable:.3f}"
+
+    chosen = (
+        f"centroid of {len(result.stable_set)} stable candidate(s)"
+        if result.feasible
+        else "no candidate reaches tau_stable: argmax fallback"
+    )
+    lines = [
+        f"{'action':<10}{place(result.action)}   ({chosen})",
+        f"{'feasible':<10}{_yes(result.feasible)}",
+        f"{'best':<10}{place(result.best)}",
+        f"{'baseline':<10}{place(result.baseline)}   (centre of the top block)",
+        f"{'samples':<10}{result.samples}   seed {result.seed}   "
+        f"elapsed {result.elapsed_ms:.1f} ms   server {where}",
+        "",
+        f"{'#':>4}  {'x (m)':>8}  {'y (m)':>8}  p_stable",
+    ]
+    best_index = max(range(len(result.candidates)), key=lambda i: result.candidates[i].p_stable)
+    stable = set(result.stable_set)
+    for i, candidate in enumerate(result.candidates):
+        mark = ("*" if i in stable else " ") + ("<" if i == best_index else "")
+        lines.append(
+            f"{i:>4}  {candidate.x:>+8.4f}  {candidate.y:>+8.4f}  {candidate.p_stable:.3f} {mark}"
+        )
+    lines.append("(* stable set, < best)")
+    grid = body.get("grid") or _square(len(result.candidates))
+    if grid and grid[0] * grid[1] == len(result.candidates):
+        rows, cols = grid
+        lines.append("")
+        lines.append(f"p_stable over the {rows} x {cols} grid (row-major, top block's frame):")
+        for r in range(rows):
+            cells = result.candidates[r * cols : (r + 1) * cols]
+            lines.append("  " + "  ".join(f"{c.p_stable:.2f}" for c in cells))
+    return "\n".join(lines)
+
+
+def _square(count: int) -> tuple[int, int] | None:
+    side = round(count**0.5)
+    return (side, side) if side * side == count else None
