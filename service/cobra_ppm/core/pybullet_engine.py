@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,6 +31,7 @@ import numpy as np
 
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult, tilt_degrees
 from cobra_ppm.core.types import PhysicsConfig
+from cobra_ppm.errors import DeadlineExceeded
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,8 @@ class PyBulletSimulator:
         self._client: int | None = None
         self.rollouts = 0
         self.steps = 0
+        # checked between rollouts; a worker sets it to its cancel event's is_set
+        self.interrupt: Callable[[], bool] | None = None
 
     # -- lifecycle ---------------------------------------------------------------
 
@@ -99,6 +103,8 @@ class PyBulletSimulator:
         tilt = np.zeros(n)
         steps = np.zeros(n, dtype=np.int64)
         for i in range(n):
+            if self.interrupt is not None and self.interrupt():
+                raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             stable[i], displacement[i], tilt[i], steps[i] = self._simulate(batch, i)
         self.rollouts += n
         self.steps += int(steps.sum())

@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
-from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.inference import importance, posterior_mean, seeded, wilson_interval
 from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
@@ -230,31 +230,43 @@ class Reasoner:
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
 
-def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBestActionResult:
-    """SPEC §3 over any evaluator: grid + baseline in one pass, then the centroid's Φ."""
-    started = time.perf_counter()
+def action_points(query: ActionQuery) -> tuple[np.ndarray, np.ndarray]:
+    """The grid (C, 2) and the points of the first pass: the grid plus the baseline."""
     grid = candidate_grid(query.tower.top, query.grid)
-    baseline_xy = np.array(query.tower.top.position[:2], dtype=float)
-    points = np.vstack([grid, baseline_xy[None]])
-    p_points, ess, rollouts = evaluate(query, points)
-    p_grid, p_baseline = p_points[:-1], float(p_points[-1])
-    selection = select_action(grid, p_grid, query.tau_stable, query.tau_cluster)
-    action_xy = np.array(selection.action_xy)
-    known = np.flatnonzero(np.all(points == action_xy, axis=1))
-    if known.size:
-        p_action = float(p_points[known[0]])
-    else:
-        p_extra, _, extra_rollouts = evaluate(query, action_xy[None])
-        p_action = float(p_extra[0])
-        rollouts += extra_rollouts
+    baseline = np.array(query.tower.top.position[:2], dtype=float)
+    return grid, np.vstack([grid, baseline[None]])
+
+
+def choose(
+    query: ActionQuery, grid: np.ndarray, points: np.ndarray, p_points: np.ndarray
+) -> tuple[Selection, float | None]:
+    """Apply the decision rule; also Φ of the chosen point if the first pass scored it."""
+    selection = select_action(grid, p_points[:-1], query.tau_stable, query.tau_cluster)
+    known = np.flatnonzero(np.all(points == np.array(selection.action_xy), axis=1))
+    return selection, (float(p_points[known[0]]) if known.size else None)
+
+
+def assemble(
+    query: ActionQuery,
+    grid: np.ndarray,
+    p_points: np.ndarray,
+    selection: Selection,
+    p_action: float,
+    *,
+    ess: float,
+    rollouts: int,
+    started: float,
+) -> NextBestActionResult:
     candidates = tuple(
-        ScoredAction(float(x), float(y), float(p)) for (x, y), p in zip(grid, p_grid, strict=True)
+        ScoredAction(float(x), float(y), float(p))
+        for (x, y), p in zip(grid, p_points[:-1], strict=True)
     )
+    x, y = query.tower.top.position[:2]
     return NextBestActionResult(
-        action=ScoredAction(float(action_xy[0]), float(action_xy[1]), p_action),
+        action=ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action),
         feasible=selection.feasible,
         best=candidates[selection.best_index],
-        baseline=ScoredAction(float(baseline_xy[0]), float(baseline_xy[1]), p_baseline),
+        baseline=ScoredAction(float(x), float(y), float(p_points[-1])),
         candidates=candidates,
         stable_set=selection.stable_set,
         samples=query.samples,
@@ -262,4 +274,22 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
         elapsed_ms=(time.perf_counter() - started) * 1e3,
         ess=ess,
         rollouts=rollouts,
+    )
+
+
+def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBestActionResult:
+    """SPEC §3 over any evaluator: grid + baseline in one pass, then the centroid's Φ.
+
+    The service runs the same three steps (``action_points``, ``choose``,
+    ``assemble``) with its worker pool as the evaluator.
+    """
+    started = time.perf_counter()
+    grid, points = action_points(query)
+    p_points, ess, rollouts = evaluate(query, points)
+    selection, p_action = choose(query, grid, points, p_points)
+    if p_action is None:
+        p_extra, _, extra = evaluate(query, np.array([selection.action_xy]))
+        p_action, rollouts = float(p_extra[0]), rollouts + extra
+    return assemble(
+        query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
     )

@@ -1,0 +1,241 @@
+"""The gRPC transport (grpc.aio): package ``cobra_ppm.v1``, service ``CobraPPM``.
+
+Thin: a proto request becomes the same dict the REST handler builds, goes through
+:class:`InferenceService`, and the answer dict becomes the proto response. Errors
+map through :mod:`cobra_ppm.server.status`; the trailing metadata carries
+``cobra-code`` and ``cobra-field`` so clients can name the offending field.
+
+Requests are decoded by a deserializer that never raises: garbage bytes on the
+wire are INVALID_ARGUMENT, not an INTERNAL from inside grpc. Unknown fields
+(from a newer or a wrong client) are rejected, as on REST.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+import uuid
+from collections.abc import Awaitable, Callable
+from typing import Any
+
+import grpc
+from google.protobuf import unknown_fields
+from google.protobuf.message import DecodeError, Message
+
+from cobra_ppm.errors import CobraError, InvalidInput, Unauthenticated
+from cobra_ppm.server.service import CallContext, InferenceService
+from cobra_ppm.server.status import grpc_status
+from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+
+SERVICE_NAME = "cobra_ppm.v1.CobraPPM"
+
+
+class _Undecodable:
+    def __init__(self, why: str) -> None:
+        self.why = why
+
+
+def _safe_decoder(message_type: type[Message]) -> Callable[[bytes], Any]:
+    def decode(data: bytes) -> Any:
+        try:
+            return message_type.FromString(data)
+        except (DecodeError, RuntimeError, ValueError) as exc:
+            return _Undecodable(str(exc) or "malformed protobuf")
+
+    return decode
+
+
+def _check_unknown(message: Message, path: str = "") -> None:
+    if len(unknown_fields.UnknownFieldSet(message)):
+        numbers = sorted({f.field_number for f in unknown_fields.UnknownFieldSet(message)})
+        raise InvalidInput(path or "body", f"unknown field number {numbers[0]}")
+    for descriptor, value in message.ListFields():
+        if descriptor.message_type is None:
+            continue
+        name = f"{path}.{descriptor.name}" if path else descriptor.name
+        if descriptor.is_repeated:
+            for i, item in enumerate(value):
+                _check_unknown(item, f"{name}[{i}]")
+        else:
+            _check_unknown(value, name)
+
+
+# -- proto -> dict (the REST body's shape) ----------------------------------------
+
+
+def _opt(message: Message, name: str) -> Any:
+    return getattr(message, name) if message.HasField(name) else None
+
+
+def _vec(values: Any) -> list[float] | None:
+    return list(values) if len(values) else None
+
+
+def _sigma(values: Any) -> float | list[float] | None:
+    if len(values) == 1:
+        return float(values[0])
+    return _vec(values)
+
+
+def _block(b: pb.Block) -> dict[str, Any]:
+    out = {
+        "id": _opt(b, "id"),
+        "position": _vec(b.position),
+        "orientation": _vec(b.orientation),
+        "size": _vec(b.size),
+        "mass": _opt(b, "mass"),
+        "friction": _opt(b, "friction"),
+    }
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _noise(n: pb.Noise) -> dict[str, Any]:
+    out = {
+        "observation_sigma": _sigma(n.observation_sigma),
+        "observation_mean": _vec(n.observation_mean),
+        "action_sigma": _sigma(n.action_sigma),
+        "action_mean": _vec(n.action_mean),
+    }
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _tower(request: Any) -> dict[str, Any]:
+    return {"blocks": [_block(b) for b in request.tower.blocks]}
+
+
+def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
+    body: dict[str, Any] = {"tower": _tower(request)}
+    if request.HasField("noise"):
+        body["noise"] = _noise(request.noise)
+    for name in ("samples", "seed", "threshold", "return_samples"):
+        if request.HasField(name):
+            body[name] = getattr(request, name)
+    return body
+
+
+def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
+    body: dict[str, Any] = {"tower": _tower(request)}
+    if request.HasField("block"):
+        body["block"] = _block(request.block)
+    if request.HasField("noise"):
+        body["noise"] = _noise(request.noise)
+    if len(request.grid):
+        body["grid"] = list(request.grid)
+    for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+        if request.HasField(name):
+            body[name] = getattr(request, name)
+    return body
+
+
+# -- dict -> proto ------------------------------------------------------------------
+
+
+def stability_response(answer: dict[str, Any]) -> pb.StabilityResponse:
+    detail = [
+        pb.SampleDetail(
+            positions=[c for p in d["positions"] for c in p], weight=d["weight"], stable=d["stable"]
+        )
+        for d in answer.get("samples_detail") or []
+    ]
+    return pb.StabilityResponse(
+        p_stable=answer["p_stable"],
+        stable=answer["stable"],
+        threshold=answer["threshold"],
+        samples=answer["samples"],
+        ess=answer["ess"],
+        interval=answer["interval"],
+        seed=answer["seed"],
+        elapsed_ms=answer["elapsed_ms"],
+        samples_detail=detail,
+    )
+
+
+def _action(a: dict[str, float]) -> pb.Action:
+    return pb.Action(x=a["x"], y=a["y"], p_stable=a["p_stable"])
+
+
+def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
+    return pb.NextBestActionResponse(
+        action=_action(answer["action"]),
+        feasible=answer["feasible"],
+        best=_action(answer["best"]),
+        baseline=_action(answer["baseline"]),
+        candidates=[_action(c) for c in answer["candidates"]],
+        stable_set=answer["stable_set"],
+        samples=answer["samples"],
+        seed=answer["seed"],
+        elapsed_ms=answer["elapsed_ms"],
+    )
+
+
+# -- the handlers -------------------------------------------------------------------
+
+
+class CobraServicer:
+    def __init__(self, service: InferenceService) -> None:
+        self.service = service
+        self._keys = [k.encode() for k in service.settings.api_keys]
+
+    async def _call(
+        self,
+        request: Any,
+        context: grpc.aio.ServicerContext,
+        to_body: Callable[[Any], dict[str, Any]],
+        run: Callable[[dict[str, Any], CallContext], Awaitable[dict[str, Any]]] | None,
+    ) -> dict[str, Any]:
+        metadata = {k: v for k, v in (context.invocation_metadata() or ())}
+        request_id = str(metadata.get("x-request-id") or uuid.uuid4().hex)
+        await context.send_initial_metadata((("x-request-id", request_id),))
+        try:
+            self._authenticate(metadata)
+            if isinstance(request, _Undecodable):
+                raise InvalidInput("body", f"could not decode the protobuf message: {request.why}")
+            _check_unknown(request)
+            body = to_body(request)
+            if run is None:
+                return body
+            return await run(body, CallContext("grpc", request_id, context.time_remaining()))
+        except CobraError as exc:
+            trailing = [("cobra-code", exc.code)]
+            if exc.field is not None:
+                trailing.append(("cobra-field", exc.field))
+            context.set_trailing_metadata(tuple(trailing))
+            await context.abort(grpc_status(exc), exc.message)
+            raise AssertionError("unreachable") from exc  # abort raises
+
+    def _authenticate(self, metadata: dict[str, Any]) -> None:
+        if not self._keys:
+            return
+        given = str(metadata.get("authorization", ""))
+        token = given[7:].encode() if given.lower().startswith("bearer ") else b""
+        if not any([hmac.compare_digest(token, k) for k in self._keys]):
+            raise Unauthenticated("missing or wrong API key (metadata authorization: Bearer KEY)")
+
+    async def PredictStability(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
+        answer = await self._call(request, context, stability_body, self.service.stability)
+        return stability_response(answer)
+
+    async def SelectNextBestAction(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
+        answer = await self._call(request, context, action_body, self.service.next_best_action)
+        return action_response(answer)
+
+    async def GetInfo(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
+        await self._call(request, context, lambda r: {}, None)
+        return pb.InfoResponse(json=json.dumps(self.service.info()))
+
+    def handler(self) -> grpc.GenericRpcHandler:
+        def rpc(fn: Any, request_type: type[Message]) -> grpc.RpcMethodHandler:
+            return grpc.unary_unary_rpc_method_handler(
+                fn,
+                request_deserializer=_safe_decoder(request_type),
+                response_serializer=lambda m: m.SerializeToString(),
+            )
+
+        return grpc.method_handlers_generic_handler(
+            SERVICE_NAME,
+            {
+                "PredictStability": rpc(self.PredictStability, pb.StabilityRequest),
+                "SelectNextBestAction": rpc(self.SelectNextBestAction, pb.NextBestActionRequest),
+                "GetInfo": rpc(self.GetInfo, pb.InfoRequest),
+            },
+        )

@@ -1,0 +1,71 @@
+"""Prometheus metrics, fed by both transports through the service layer.
+
+Names follow Prometheus conventions (``_total`` counters, ``_seconds`` histograms).
+A private registry per server keeps tests independent of each other.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from prometheus_client.exposition import CONTENT_TYPE_LATEST
+
+LATENCY_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0)
+
+CONTENT_TYPE = CONTENT_TYPE_LATEST
+
+
+@dataclass
+class Metrics:
+    registry: CollectorRegistry = field(default_factory=CollectorRegistry)
+
+    def __post_init__(self) -> None:
+        r = self.registry
+        self.requests = Counter(
+            "cobra_requests",
+            "Requests answered, by transport, method and status.",
+            ["transport", "method", "status"],
+            registry=r,
+        )
+        self.duration = Histogram(
+            "cobra_request_duration_seconds",
+            "Whole request latency in the server.",
+            ["transport", "method"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.queue_wait = Histogram(
+            "cobra_queue_wait_seconds",
+            "Time a request's jobs waited for an idle worker.",
+            ["method"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.compute = Histogram(
+            "cobra_compute_seconds",
+            "Worker compute time of a request (sum over its jobs).",
+            ["method"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.rollouts = Counter(
+            "cobra_rollouts", "Physics rollouts simulated or screened.", ["method"], registry=r
+        )
+        self.workers_busy = Gauge("cobra_workers_busy", "Workers computing a job.", registry=r)
+        self.workers_total = Gauge("cobra_workers_total", "Workers in the pool.", registry=r)
+        self.inflight = Gauge(
+            "cobra_inflight_requests", "Requests admitted, not answered.", registry=r
+        )
+        self.restarts = Counter(
+            "cobra_worker_restarts", "Workers replaced after dying.", registry=r
+        )
+        self.rejected = Counter(
+            "cobra_rejected", "Requests refused before any work, by reason.", ["reason"], registry=r
+        )
+        self.cache_hits = Counter(
+            "cobra_cache_hits", "Answers served from the cache.", ["method"], registry=r
+        )
+
+    def render(self) -> bytes:
+        return generate_latest(self.registry)

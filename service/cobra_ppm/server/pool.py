@@ -1,0 +1,294 @@
+"""A pool of spawned worker processes, driven from the server's asyncio loop.
+
+Each worker (``worker.py``) holds one headless PyBullet client. The pool hands a
+job to an idle worker over a pipe and awaits the reply on the event loop
+(``loop.add_reader``, no threads). It also keeps the pool whole:
+
+* a worker that dies (EOF on its pipe) fails its job with :class:`WorkerCrashed`
+  and is replaced; the restart is counted;
+* a job past the request's deadline is cancelled through the worker's event; a
+  worker that does not answer within ``cancel_grace_s``, or a job running past
+  ``job_timeout_s`` (a hang inside PyBullet), gets its worker killed and replaced.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import itertools
+import logging
+import multiprocessing as mp
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
+from multiprocessing.synchronize import Event
+from typing import Any
+
+from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Unavailable, WorkerCrashed
+from cobra_ppm.server.settings import Settings
+from cobra_ppm.server.worker import worker_main
+
+log = logging.getLogger("cobra_ppm.pool")
+
+
+class WorkerBug(RuntimeError):
+    """A worker raised an unexpected exception (a bug): becomes a 500 / INTERNAL."""
+
+
+@dataclass
+class JobOutcome:
+    result: Any
+    compute_s: float
+    rollouts: int
+    queue_wait_s: float
+    worker_pid: int
+
+
+@dataclass
+class _Worker:
+    index: int
+    process: BaseProcess
+    conn: Connection
+    cancel: Event
+    pid: int = 0
+    alive: bool = True
+    job_id: int | None = None
+    future: asyncio.Future[Any] | None = None
+
+
+@dataclass
+class PoolHooks:
+    """Callbacks the metrics layer plugs in (all optional)."""
+
+    on_restart: Callable[[], None] = lambda: None
+    on_busy_change: Callable[[int, int], None] = lambda busy, total: None
+
+
+@dataclass
+class WorkerPool:
+    settings: Settings
+    hooks: PoolHooks = field(default_factory=PoolHooks)
+
+    def __post_init__(self) -> None:
+        self._ctx = mp.get_context("spawn")
+        self._settings_json = self.settings.model_dump_json()
+        self._workers: dict[int, _Worker] = {}
+        self._idle: asyncio.Queue[_Worker] | None = None
+        self._ids = itertools.count(1)
+        self._stopping = False
+        self._restarting: set[asyncio.Task[None]] = set()
+        self.restarts = 0
+        self.started_at: float | None = None
+
+    # -- state -------------------------------------------------------------------
+
+    @property
+    def size(self) -> int:
+        return self.settings.workers
+
+    @property
+    def alive(self) -> int:
+        return sum(1 for w in self._workers.values() if w.alive)
+
+    @property
+    def busy(self) -> int:
+        return sum(1 for w in self._workers.values() if w.alive and w.job_id is not None)
+
+    @property
+    def ready(self) -> bool:
+        return not self._stopping and self.alive == self.size
+
+    def pids(self) -> list[int]:
+        return [w.pid for w in self._workers.values() if w.alive]
+
+    # -- lifecycle ---------------------------------------------------------------
+
+    async def start(self) -> None:
+        self._idle = asyncio.Queue()
+        await asyncio.gather(*(self._spawn(i) for i in range(self.size)))
+        self.started_at = time.monotonic()
+
+    async def _spawn(self, index: int) -> None:
+        parent, child = self._ctx.Pipe(duplex=True)
+        cancel = self._ctx.Event()
+        process = self._ctx.Process(
+            target=worker_main,
+            args=(child, cancel, self._settings_json),
+            name=f"cobra-worker-{index}",
+            daemon=True,
+        )
+        process.start()
+        child.close()
+        worker = _Worker(index, process, parent, cancel)
+        loop = asyncio.get_running_loop()
+        ready = await loop.run_in_executor(None, parent.poll, self.settings.start_timeout_s)
+        try:
+            message = parent.recv() if ready else None
+        except (EOFError, OSError):
+            message = None
+        if not message or message[0] != "ready":
+            process.kill()
+            raise Unavailable(
+                f"worker {index} did not start within {self.settings.start_timeout_s} s"
+            )
+        worker.pid = int(message[1])
+        self._workers[index] = worker
+        loop.add_reader(parent.fileno(), self._on_readable, worker)
+        assert self._idle is not None
+        self._idle.put_nowait(worker)
+        self._report_busy()
+        log.info("worker started", extra={"worker": index, "pid": worker.pid})
+
+    async def stop(self, timeout: float = 5.0) -> None:
+        """Stop every worker: a polite "stop" first, a kill after ``timeout``."""
+        self._stopping = True
+        for task in list(self._restarting):
+            task.cancel()
+        loop = asyncio.get_running_loop()
+        for worker in self._workers.values():
+            if worker.alive:
+                with contextlib.suppress(OSError, ValueError):
+                    loop.remove_reader(worker.conn.fileno())
+                with contextlib.suppress(OSError, BrokenPipeError):
+                    worker.conn.send((0, "stop", None))
+        deadline = time.monotonic() + timeout
+        for worker in self._workers.values():
+            remaining = max(0.0, deadline - time.monotonic())
+            await loop.run_in_executor(None, worker.process.join, remaining)
+            if worker.process.is_alive():
+                worker.process.kill()
+                await loop.run_in_executor(None, worker.process.join, 1.0)
+            worker.alive = False
+            with contextlib.suppress(OSError):
+                worker.conn.close()
+
+    # -- events from workers -------------------------------------------------------
+
+    def _on_readable(self, worker: _Worker) -> None:
+        try:
+            message = worker.conn.recv()
+        except (EOFError, OSError):
+            self._on_death(worker, "its pipe closed")
+            return
+        job_id = message[0]
+        if worker.future is not None and job_id == worker.job_id and not worker.future.done():
+            worker.future.set_result(message[1:])
+        self._release(worker)
+
+    def _release(self, worker: _Worker) -> None:
+        worker.job_id = None
+        worker.future = None
+        worker.cancel.clear()
+        if worker.alive and not self._stopping and self._idle is not None:
+            self._idle.put_nowait(worker)
+        self._report_busy()
+
+    def _on_death(self, worker: _Worker, why: str) -> None:
+        if not worker.alive:
+            return
+        worker.alive = False
+        loop = asyncio.get_running_loop()
+        with contextlib.suppress(OSError, ValueError):
+            loop.remove_reader(worker.conn.fileno())
+        with contextlib.suppress(OSError):
+            worker.conn.close()
+        if worker.future is not None and not worker.future.done():
+            worker.future.set_exception(
+                WorkerCrashed(f"worker {worker.index} (pid {worker.pid}) died: {why}")
+            )
+        worker.future = None
+        worker.job_id = None
+        self._report_busy()
+        log.warning("worker lost", extra={"worker": worker.index, "pid": worker.pid, "reason": why})
+        if not self._stopping:
+            task = asyncio.ensure_future(self._replace(worker))
+            self._restarting.add(task)
+            task.add_done_callback(self._restarting.discard)
+
+    async def _replace(self, worker: _Worker) -> None:
+        loop = asyncio.get_running_loop()
+        if worker.process.is_alive():
+            worker.process.kill()
+        await loop.run_in_executor(None, worker.process.join, 5.0)
+        self.restarts += 1
+        self.hooks.on_restart()
+        while not self._stopping:
+            try:
+                await self._spawn(worker.index)
+                return
+            except Unavailable:
+                log.exception("worker restart failed; retrying")
+                await asyncio.sleep(1.0)
+
+    def _kill(self, worker: _Worker, why: str) -> None:
+        if worker.process.is_alive():
+            worker.process.kill()
+        self._on_death(worker, why)
+
+    def _report_busy(self) -> None:
+        self.hooks.on_busy_change(self.busy, self.size)
+
+    # -- running jobs --------------------------------------------------------------
+
+    async def _acquire(self, deadline: float) -> _Worker:
+        assert self._idle is not None
+        while True:
+            if self._stopping:
+                raise NotReady("the worker pool is stopping")
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise DeadlineExceeded("deadline exceeded while waiting for a worker")
+            try:
+                worker = await asyncio.wait_for(self._idle.get(), remaining)
+            except TimeoutError:
+                raise DeadlineExceeded("deadline exceeded while waiting for a worker") from None
+            if worker.alive and worker.job_id is None:
+                return worker
+
+    async def run(self, kind: str, payload: Any, *, deadline: float) -> JobOutcome:
+        """Run one job on an idle worker; ``deadline`` is a ``time.monotonic()`` instant."""
+        queued = time.monotonic()
+        worker = await self._acquire(deadline)
+        waited = time.monotonic() - queued
+        loop = asyncio.get_running_loop()
+        job_id = next(self._ids)
+        future: asyncio.Future[Any] = loop.create_future()
+        worker.job_id, worker.future = job_id, future
+        self._report_busy()
+        try:
+            worker.conn.send((job_id, kind, payload))
+        except (BrokenPipeError, OSError):
+            self._on_death(worker, "its pipe broke")
+        remaining = deadline - time.monotonic()
+        hang_limit = self.settings.job_timeout_s
+        try:
+            reply = await asyncio.wait_for(asyncio.shield(future), min(remaining, hang_limit))
+        except TimeoutError:
+            if remaining <= hang_limit:
+                await self._cancel(worker, future)
+                raise DeadlineExceeded("deadline exceeded; the computation was cancelled") from None
+            self._kill(worker, f"job ran past job_timeout_s={hang_limit}")
+            raise Unavailable("a worker hung and was replaced; try again") from None
+        except asyncio.CancelledError:
+            await self._cancel(worker, future)  # the caller went away: free the worker
+            raise
+        status, result, compute_s, rollouts = reply
+        if status == "error":
+            if isinstance(result, CobraError):
+                raise result
+            raise WorkerBug(str(result))
+        return JobOutcome(result, compute_s, int(rollouts), waited, worker.pid)
+
+    async def _cancel(self, worker: _Worker, future: asyncio.Future[Any]) -> None:
+        """Ask the worker to drop the job; kill it if it does not within the grace."""
+        if future.done():
+            return
+        worker.cancel.set()
+        try:
+            await asyncio.wait_for(asyncio.shield(future), self.settings.cancel_grace_s)
+        except (TimeoutError, CobraError):
+            pass
+        if not future.done() and worker.job_id is not None:
+            self._kill(worker, "it did not stop within cancel_grace_s")

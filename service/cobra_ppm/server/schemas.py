@@ -1,0 +1,115 @@
+"""Pydantic models of the REST contract (SPEC §6), for validation and OpenAPI.
+
+These mirror the wire exactly (``extra="forbid"``: unknown fields are rejected).
+Range checks with domain meaning (sizes, masses, limits from settings) are done
+once, in :mod:`cobra_ppm.core.queries`, for every transport alike.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
+Sigma = float | Vec3
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class BlockModel(_Strict):
+    id: str | None = None
+    position: Vec3 = Field(description="block centre [x, y, z], m, world frame, table at z = 0")
+    orientation: Quat | None = Field(None, description="quaternion [qx, qy, qz, qw]")
+    size: Vec3 | None = Field(None, description="full edge lengths [sx, sy, sz], m")
+    mass: float | None = Field(None, description="kg")
+    friction: float | None = Field(None, description="Coulomb friction coefficient")
+
+
+class PlacedBlockModel(_Strict):
+    id: str | None = None
+    position: Vec3 | None = Field(None, description="ignored: the query chooses it")
+    orientation: Quat | None = None
+    size: Vec3 | None = None
+    mass: float | None = None
+    friction: float | None = None
+
+
+class TowerModel(_Strict):
+    blocks: list[BlockModel] = Field(description="bottom block first")
+
+
+class NoiseModel(_Strict):
+    observation_sigma: Sigma | None = Field(None, description="m, one value or [sx, sy, sz]")
+    observation_mean: Vec3 | None = None
+    action_sigma: Sigma | None = Field(None, description="m, one value or [sx, sy, sz]")
+    action_mean: Vec3 | None = None
+
+
+class StabilityRequest(_Strict):
+    tower: TowerModel
+    noise: NoiseModel | None = None
+    samples: int | None = Field(None, description="importance samples (default 50)")
+    seed: int | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
+    threshold: float | None = Field(None, description="decision threshold on p_stable")
+    return_samples: bool | None = None
+
+
+class NextBestActionRequest(_Strict):
+    tower: TowerModel
+    block: PlacedBlockModel | None = None
+    noise: NoiseModel | None = None
+    grid: Annotated[list[int], Field(min_length=2, max_length=2)] | None = None
+    samples: int | None = None
+    seed: int | None = None
+    tau_stable: float | None = None
+    tau_cluster: float | None = None
+
+
+class SampleDetailModel(BaseModel):
+    positions: list[list[float]]
+    weight: float
+    stable: bool
+
+
+class StabilityResponse(BaseModel):
+    p_stable: float
+    stable: bool
+    threshold: float
+    samples: int
+    ess: float
+    interval: list[float]
+    seed: int
+    elapsed_ms: float
+    samples_detail: list[SampleDetailModel] | None = None
+
+
+class ActionModel(BaseModel):
+    x: float
+    y: float
+    p_stable: float
+
+
+class NextBestActionResponse(BaseModel):
+    action: ActionModel
+    feasible: bool
+    best: ActionModel
+    baseline: ActionModel
+    candidates: list[ActionModel]
+    stable_set: list[int]
+    samples: int
+    seed: int
+    elapsed_ms: float
+
+
+class ErrorDetail(BaseModel):
+    code: str
+    message: str
+    field: str | None = None
+
+
+class ErrorBody(BaseModel):
+    error: ErrorDetail

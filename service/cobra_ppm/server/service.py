@@ -1,0 +1,275 @@
+"""The transport-neutral service: what a request goes through, whoever carries it.
+
+REST and gRPC handlers map their wire message to a plain dict, call
+:meth:`InferenceService.stability` or :meth:`InferenceService.next_best_action`,
+and map the answer (a dict of SPEC §6) or the :class:`CobraError` back. Here live
+admission control, deadlines, the answer cache, splitting a next-best-action
+query over the pool, metrics and the one log line per request.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import time
+from collections import OrderedDict
+from collections.abc import Awaitable, Callable, Mapping
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from cobra_ppm import __version__
+from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
+from cobra_ppm.core.reasoner import action_points, assemble, choose
+from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Overloaded
+from cobra_ppm.server.metrics import Metrics
+from cobra_ppm.server.pool import JobOutcome, WorkerPool
+from cobra_ppm.server.settings import Settings
+
+log = logging.getLogger("cobra_ppm.request")
+
+
+@dataclass
+class CallContext:
+    """Per-request facts the transports pass in."""
+
+    transport: str  # "rest" | "grpc"
+    request_id: str
+    timeout_s: float | None = None  # the client's deadline, if it sent one
+
+
+class _Cache:
+    """A small LRU of answers to identical requests (explicit seed only)."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._items: OrderedDict[str, dict[str, Any]] = OrderedDict()
+
+    def get(self, key: str) -> dict[str, Any] | None:
+        if self.size == 0 or key not in self._items:
+            return None
+        self._items.move_to_end(key)
+        return self._items[key]
+
+    def put(self, key: str, value: dict[str, Any]) -> None:
+        if self.size == 0:
+            return
+        self._items[key] = value
+        self._items.move_to_end(key)
+        while len(self._items) > self.size:
+            self._items.popitem(last=False)
+
+
+def _cache_key(kind: str, query: StabilityQuery | ActionQuery) -> str:
+    return kind + json.dumps(asdict(query), sort_keys=True, default=str)
+
+
+class InferenceService:
+    def __init__(self, settings: Settings, pool: WorkerPool, metrics: Metrics) -> None:
+        self.settings = settings
+        self.pool = pool
+        self.metrics = metrics
+        self.defaults = settings.defaults()
+        self.draining = False
+        self.inflight = 0
+        self._idle = asyncio.Event()
+        self._idle.set()
+        self._cache = _Cache(settings.cache_size)
+        self.started_at = time.monotonic()
+
+    # -- state ---------------------------------------------------------------------
+
+    @property
+    def ready(self) -> bool:
+        return self.pool.ready and not self.draining
+
+    def info(self) -> dict[str, Any]:
+        import pybullet
+        import pyro
+        import torch
+
+        return {
+            "service": "cobra-ppm",
+            "version": __version__,
+            "versions": {
+                "cobra_ppm": __version__,
+                "torch": torch.__version__,
+                "pyro": pyro.__version__,
+                "pybullet": str(pybullet.getAPIVersion()),
+            },
+            "defaults": self.defaults.as_dict(),
+            "limits": {
+                **self.defaults.limits.as_dict(),
+                "max_body_bytes": self.settings.max_body_bytes,
+                "max_timeout_s": self.settings.max_timeout_s,
+            },
+            "physics": asdict(self.settings.physics()),
+            "pool": {
+                "workers": self.pool.size,
+                "alive": self.pool.alive,
+                "busy": self.pool.busy,
+                "restarts": self.pool.restarts,
+            },
+            "settings": self.settings.public(),
+            "ready": self.ready,
+        }
+
+    async def drain(self, timeout: float) -> bool:
+        """Refuse new requests and wait for the admitted ones; True if all finished."""
+        self.draining = True
+        try:
+            await asyncio.wait_for(self._idle.wait(), timeout)
+            return True
+        except TimeoutError:
+            return False
+
+    # -- the two queries -------------------------------------------------------------
+
+    async def stability(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
+        return await self._handle("stability", body, ctx, self._stability)
+
+    async def next_best_action(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
+        return await self._handle("next_best_action", body, ctx, self._next_best_action)
+
+    async def _handle(
+        self,
+        method: str,
+        body: Mapping[str, Any],
+        ctx: CallContext,
+        compute: Callable[[Any, float], Awaitable[dict[str, Any]]],
+    ) -> dict[str, Any]:
+        started = time.perf_counter()
+        status = "ok"
+        answer: dict[str, Any] | None = None
+        query: Any = None
+        try:
+            self._admit()
+            try:
+                query = (stability_query if method == "stability" else action_query)(
+                    body, self.defaults
+                )
+                deadline = time.monotonic() + self._timeout(ctx)
+                key = _cache_key(method, query) if body.get("seed") is not None else None
+                cached = self._cache.get(key) if key else None
+                if cached is not None:
+                    self.metrics.cache_hits.labels(method).inc()
+                    answer = dict(cached)
+                else:
+                    answer = await compute(query, deadline)
+                    if key:
+                        self._cache.put(key, answer)
+                answer["elapsed_ms"] = (time.perf_counter() - started) * 1e3
+                return answer
+            finally:
+                self._leave()
+        except CobraError as exc:
+            status = exc.code
+            raise
+        except asyncio.CancelledError:
+            status = "cancelled"
+            raise
+        except Exception:
+            status = "internal"
+            log.exception("internal error", extra={"request_id": ctx.request_id})
+            raise
+        finally:
+            elapsed = time.perf_counter() - started
+            self.metrics.requests.labels(ctx.transport, method, status).inc()
+            self.metrics.duration.labels(ctx.transport, method).observe(elapsed)
+            log.info(
+                "request",
+                extra={
+                    "transport": ctx.transport,
+                    "method": method,
+                    "status": status,
+                    "latency_ms": round(elapsed * 1e3, 3),
+                    "request_id": ctx.request_id,
+                    "samples": getattr(query, "samples", None),
+                    "seed": getattr(query, "seed", None),
+                    "p_stable": None if answer is None else answer.get("p_stable"),
+                },
+            )
+
+    def _admit(self) -> None:
+        if self.draining or not self.pool.ready:
+            self.metrics.rejected.labels("not_ready").inc()
+            raise NotReady(
+                "the service is not ready" if not self.draining else "the service is draining"
+            )
+        if self.inflight >= self.settings.max_inflight:
+            self.metrics.rejected.labels("overloaded").inc()
+            raise Overloaded(
+                f"{self.inflight} requests in flight (limit {self.settings.max_inflight})",
+                retry_after=self.settings.retry_after_s,
+            )
+        self.inflight += 1
+        self._idle.clear()
+        self.metrics.inflight.set(self.inflight)
+
+    def _leave(self) -> None:
+        self.inflight -= 1
+        self.metrics.inflight.set(self.inflight)
+        if self.inflight == 0:
+            self._idle.set()
+
+    def _timeout(self, ctx: CallContext) -> float:
+        timeout = ctx.timeout_s if ctx.timeout_s is not None else self.settings.default_timeout_s
+        if timeout <= 0:
+            raise DeadlineExceeded("the request's deadline had already passed")
+        return min(timeout, self.settings.max_timeout_s)
+
+    async def _run(self, method: str, kind: str, payload: Any, deadline: float) -> JobOutcome:
+        """One pool job; a worker that crashes under it gets the job retried once."""
+        try:
+            outcome = await self.pool.run(kind, payload, deadline=deadline)
+        except CobraError as exc:
+            from cobra_ppm.errors import WorkerCrashed
+
+            if not isinstance(exc, WorkerCrashed):
+                raise
+            log.warning("retrying a job after a worker crash", extra={"reason": exc.message})
+            outcome = await self.pool.run(kind, payload, deadline=deadline)
+        self.metrics.queue_wait.labels(method).observe(outcome.queue_wait_s)
+        self.metrics.compute.labels(method).observe(outcome.compute_s)
+        self.metrics.rollouts.labels(method).inc(outcome.rollouts)
+        return outcome
+
+    async def _stability(self, query: StabilityQuery, deadline: float) -> dict[str, Any]:
+        outcome = await self._run("stability", "stability", query, deadline)
+        return outcome.result.to_dict()
+
+    async def _evaluate(
+        self, query: ActionQuery, points: np.ndarray, deadline: float
+    ) -> tuple[np.ndarray, float, int]:
+        """Φ of every point, the points spread over the pool (same draws in every part)."""
+        parts = min(self.pool.size, len(points))
+        chunks = np.array_split(points, parts)
+        outcomes = await asyncio.gather(
+            *(
+                self._run("next_best_action", "candidates", (query, chunk), deadline)
+                for chunk in chunks
+            )
+        )
+        p = np.concatenate([o.result[0] for o in outcomes])
+        rollouts = sum(o.result[2] for o in outcomes)
+        return p, float(outcomes[0].result[1]), rollouts
+
+    async def _next_best_action(self, query: ActionQuery, deadline: float) -> dict[str, Any]:
+        started = time.perf_counter()
+        grid, points = action_points(query)
+        p_points, ess, rollouts = await self._evaluate(query, points, deadline)
+        selection, p_action = choose(query, grid, points, p_points)
+        if p_action is None:
+            extra = await self._run(
+                "next_best_action",
+                "candidates",
+                (query, np.array([selection.action_xy])),
+                deadline,
+            )
+            p_action, rollouts = float(extra.result[0][0]), rollouts + extra.result[2]
+        result = assemble(
+            query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+        )
+        return result.to_dict()

@@ -1,0 +1,125 @@
+"""All service settings in one pydantic-settings class (env prefix ``COBRA_``).
+
+CLI flags win over environment variables, which win over these defaults. Tests
+build ``Settings(...)`` directly, so nothing reads the environment behind their back.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from cobra_ppm.core.queries import Defaults
+from cobra_ppm.core.types import Limits, Noise, PhysicsConfig
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="COBRA_", extra="ignore")
+
+    # network
+    host: str = "127.0.0.1"
+    http_port: int = Field(8000, ge=0, le=65535)
+    grpc_port: int = Field(50051, ge=0, le=65535)
+    # worker pool
+    workers: int = Field(default_factory=_cores, ge=1, le=256)
+    mode: Literal["fast", "reference"] = "fast"
+    start_timeout_s: float = Field(60.0, gt=0)
+    job_timeout_s: float = Field(120.0, gt=0, description="a job running longer is a hung worker")
+    cancel_grace_s: float = Field(2.0, gt=0)
+    # admission and deadlines
+    max_inflight: int = Field(64, ge=1, description="requests admitted at once; more get 429")
+    retry_after_s: float = Field(1.0, gt=0)
+    default_timeout_s: float = Field(30.0, gt=0)
+    max_timeout_s: float = Field(120.0, gt=0)
+    max_body_bytes: int = Field(1_000_000, ge=1024)
+    drain_timeout_s: float = Field(30.0, ge=0)
+    cache_size: int = Field(256, ge=0, description="answers kept for identical requests")
+    # security
+    api_keys: list[str] = Field(default_factory=list)
+    tls_cert: str | None = None
+    tls_key: str | None = None
+    # logging
+    log_level: str = "info"
+    # limits (SPEC §6 validation)
+    max_blocks: int = Field(10, ge=1, le=100)
+    max_samples: int = Field(1000, ge=1, le=100_000)
+    max_grid: int = Field(15, ge=1, le=100)
+    # defaults of omitted request fields (SPEC §2–3)
+    default_samples: int = Field(50, ge=1)
+    observation_sigma: float = Field(0.00469, gt=0)
+    action_sigma: float = Field(0.0157, gt=0)
+    stability_threshold: float = Field(0.5, ge=0, le=1)
+    tau_stable: float = Field(0.8, ge=0, le=1)
+    tau_cluster: float = Field(0.2, ge=0, le=1)
+    grid_length: int = Field(5, ge=1)
+    grid_width: int = Field(5, ge=1)
+    # physics (SPEC §2)
+    horizon_s: float = Field(2.0, gt=0, le=30)
+    rate_hz: float = Field(240.0, ge=60, le=2000)
+
+    @field_validator("api_keys", mode="before")
+    @classmethod
+    def _split_keys(cls, value: object) -> object:
+        if isinstance(value, str):
+            return [k.strip() for k in value.split(",") if k.strip()]
+        return value
+
+    @model_validator(mode="after")
+    def _check(self) -> Settings:
+        if (self.tls_cert is None) != (self.tls_key is None):
+            raise ValueError("tls_cert and tls_key go together")
+        if self.default_samples > self.max_samples:
+            raise ValueError("default_samples exceeds max_samples")
+        if max(self.grid_length, self.grid_width) > self.max_grid:
+            raise ValueError("default grid exceeds max_grid")
+        return self
+
+    def limits(self) -> Limits:
+        return Limits(
+            max_blocks=self.max_blocks, max_samples=self.max_samples, max_grid=self.max_grid
+        )
+
+    def defaults(self) -> Defaults:
+        return Defaults(
+            noise=Noise.isotropic(self.observation_sigma, self.action_sigma),
+            samples=self.default_samples,
+            threshold=self.stability_threshold,
+            grid=(self.grid_length, self.grid_width),
+            tau_stable=self.tau_stable,
+            tau_cluster=self.tau_cluster,
+            limits=self.limits(),
+        )
+
+    def physics(self) -> PhysicsConfig:
+        return PhysicsConfig(horizon=self.horizon_s, rate_hz=self.rate_hz)
+
+    @property
+    def auth_enabled(self) -> bool:
+        return bool(self.api_keys)
+
+    @property
+    def tls_enabled(self) -> bool:
+        return self.tls_cert is not None
+
+    def public(self) -> dict[str, object]:
+        """Settings safe to show in ``/v1/info`` (no keys, no file paths)."""
+        return {
+            "workers": self.workers,
+            "mode": self.mode,
+            "max_inflight": self.max_inflight,
+            "default_timeout_s": self.default_timeout_s,
+            "max_timeout_s": self.max_timeout_s,
+            "max_body_bytes": self.max_body_bytes,
+            "auth": self.auth_enabled,
+            "tls": self.tls_enabled,
+        }
