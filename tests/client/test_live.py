@@ -122,13 +122,14 @@ def test_an_omitted_seed_is_picked_by_the_server_and_reproduces(server: Any) -> 
 def test_a_validation_error_names_the_field(server: Any, transport: str) -> None:
     client = HttpClient(server.http_url) if transport == "http" else GrpcClient(server.grpc_target)
     bad = {"blocks": [{"position": [0.0, 0.0, 0.0375], "mass": -1.0}]}
-    with client, pytest.raises(InvalidArgument) as caught:
-        client.stability(bad, samples=SAMPLES, seed=1)
-    assert caught.value.field == "tower.blocks[0].mass"
-    assert "tower.blocks[0].mass" in caught.value.message
-    with client, pytest.raises(InvalidArgument) as caught:
-        client.stability(OVERHANG, samples=0)
-    assert caught.value.field == "samples"
+    with client:
+        with pytest.raises(InvalidArgument) as caught:
+            client.stability(bad, samples=SAMPLES, seed=1)
+        assert caught.value.field == "tower.blocks[0].mass"
+        assert "tower.blocks[0].mass" in caught.value.message
+        with pytest.raises(InvalidArgument) as caught:
+            client.stability(OVERHANG, samples=0)
+        assert caught.value.field == "samples"
 
 
 def test_async_validation_errors_name_the_field(server: Any) -> None:
