@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from cobra_ppm.core.physics import RolloutBatch
 from cobra_ppm.evaluation.mujoco_engine import MuJoCoSimulator
 

@@ -93,6 +93,11 @@ class MuJoCoSimulator:
         default_factory=dict, repr=False
     )
 
+    @property
+    def steps(self) -> int:
+        """MuJoCo steps per rollout: the horizon at ``rate_hz * substeps``."""
+        return round(self.config.horizon * self.config.rate_hz * self.substeps)
+
     def _world(self, batch: RolloutBatch) -> tuple[mujoco.MjModel, mujoco.MjData]:
         key = (
             np.concatenate([batch.sizes.ravel(), batch.masses, batch.frictions])
@@ -120,8 +125,7 @@ class MuJoCoSimulator:
             [batch.positions[index], _xyzw_to_wxyz(batch.orientations[index])], axis=-1
         )
         data.qpos[:] = qpos.ravel()
-        steps = int(round(self.config.horizon * self.config.rate_hz * self.substeps))
-        mujoco.mj_step(model, data, nstep=steps)
+        mujoco.mj_step(model, data, nstep=self.steps)
         end = data.qpos.reshape(batch.n_blocks, 7)
         return end[:, :3].copy(), _wxyz_to_xyzw(end[:, 3:])
 
@@ -130,13 +134,12 @@ class MuJoCoSimulator:
         stable = np.zeros(batch.count, dtype=bool)
         displacement = np.zeros(batch.count)
         tilt = np.zeros(batch.count)
-        steps = int(round(self.config.horizon * self.config.rate_hz * self.substeps))
         for m in range(batch.count):
             end_pos, end_orn = self.simulate(batch, m)
             stable[m], displacement[m], tilt[m] = verdict(
                 self.config, batch.rest_positions[m], batch.orientations[m], end_pos, end_orn
             )
-        return RolloutResult(stable, displacement, tilt, np.full(batch.count, steps))
+        return RolloutResult(stable, displacement, tilt, np.full(batch.count, self.steps))
 
     def close(self) -> None:
         self._models.clear()

@@ -1,0 +1,174 @@
+"""``cobra-ppm eval``: reproduce the paper's evaluation against MuJoCo (SPEC §4).
+
+    cobra-ppm eval stability --towers 1000 --samples 50 --seed 0 --out results/stability
+    cobra-ppm eval action    --towers 50 --trials 10 --out results/action
+    cobra-ppm eval heatmap   --out results/heatmap
+    cobra-ppm eval simgap    --towers 200 --out results/simgap
+
+Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
+spreads the cases over spawned processes (default: every core), each with its own
+Reasoner and MuJoCo. Needs the server and eval extras (torch, pyro, pybullet,
+mujoco, matplotlib, tqdm); they are imported inside the handlers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+EXIT_OK = 0
+
+
+def _grid(text: str) -> tuple[int, int]:
+    parts = [int(p) for p in text.lower().replace(",", "x").split("x")]
+    if len(parts) == 1:
+        parts *= 2
+    if len(parts) != 2 or min(parts) < 1:
+        raise argparse.ArgumentTypeError(f"grid must look like 5x5, got {text!r}")
+    return parts[0], parts[1]
+
+
+def _common(parser: argparse.ArgumentParser, default_out: str) -> None:
+    parser.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    parser.add_argument("--out", type=Path, default=Path(default_out), help="output folder")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes (default: every core; 1 = in-process)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def _model(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--samples", type=int, default=50, help="importance samples per query")
+    parser.add_argument(
+        "--model-noise",
+        choices=("isotropic", "anisotropic"),
+        default="isotropic",
+        help="noise the model reasons with: the paper's averages or Table I per axis",
+    )
+
+
+def _print_summary(summary: dict[str, Any], out: Path) -> int:
+    json.dump(summary, sys.stdout, indent=1)
+    print(f"\nwrote {out}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _stability(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.stability_task import StabilitySettings, run_stability
+
+    settings = StabilitySettings(
+        towers=args.towers, samples=args.samples, seed=args.seed, model_noise=args.model_noise
+    )
+    report = run_stability(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    m = report["metrics"]
+    keys = ("accuracy", "f1", "precision", "recall", "threshold")
+    summary = {
+        "towers": m["n"],
+        "stand": m["positives"],
+        "auc": m["auc"],
+        "brier": m["brier"],
+        **{k: m["youden"][k] for k in keys},
+        "paper": report["paper"],
+        "elapsed_s": report["elapsed_s"],
+    }
+    return _print_summary(summary, args.out)
+
+
+def _action(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.action_task import ActionSettings, run_action
+
+    settings = ActionSettings(
+        towers=args.towers,
+        trials=args.trials,
+        samples=args.samples,
+        seed=args.seed,
+        grid=args.grid,
+        model_noise=args.model_noise,
+    )
+    report = run_action(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    summary = {
+        "table": report["table"],
+        "infeasible": report["infeasible"],
+        "elapsed_s": report["elapsed_s"],
+    }
+    return _print_summary(summary, args.out)
+
+
+def _heatmap(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.heatmap import HeatmapSettings, run_heatmap
+
+    settings = HeatmapSettings(
+        samples=args.samples,
+        seed=args.seed,
+        grid=args.grid,
+        truth_grid=args.truth_grid,
+        truth_trials=args.truth_trials,
+    )
+    report = run_heatmap(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    summary = {
+        p["level"]: {
+            "action": p["action"],
+            "stable_set": p["stable_set"],
+            "truth_centroid": p["truth"]["centroid"],
+        }
+        for p in report["panels"]
+    }
+    return _print_summary(summary, args.out)
+
+
+def _simgap(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.simgap import SimGapSettings, run_simgap
+
+    report = run_simgap(
+        SimGapSettings(towers=args.towers, seed=args.seed),
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    summary = {k: report[k] for k in ("overall", "by_kind", "tipping_offset_m", "elapsed_s")}
+    return _print_summary(summary, args.out)
+
+
+def register(subparsers: Any) -> None:
+    """Add ``eval`` with its sub-commands ``stability``, ``action``, ``heatmap``, ``simgap``."""
+    parser = subparsers.add_parser(
+        "eval",
+        help="reproduce the paper's evaluation against MuJoCo ground truth",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    tasks = parser.add_subparsers(dest="task", required=True, metavar="TASK")
+
+    stability = tasks.add_parser("stability", help="Task 1: stability prediction")
+    stability.add_argument("--towers", type=int, default=1000)
+    _model(stability)
+    _common(stability, "results/stability")
+    stability.set_defaults(func=_stability)
+
+    action = tasks.add_parser("action", help="Task 2: next-best action vs the centre baseline")
+    action.add_argument("--towers", type=int, default=50)
+    action.add_argument("--trials", type=int, default=10, help="noisy executions per choice")
+    action.add_argument("--grid", type=_grid, default=(5, 5), help="candidate grid, e.g. 5x5")
+    _model(action)
+    _common(action, "results/action")
+    action.set_defaults(func=_action)
+
+    heatmap = tasks.add_parser("heatmap", help="Fig. 7: candidate heatmap vs true region")
+    heatmap.add_argument("--samples", type=int, default=50)
+    heatmap.add_argument("--grid", type=_grid, default=(5, 5))
+    heatmap.add_argument("--truth-grid", type=int, default=15, help="MuJoCo grid per side")
+    heatmap.add_argument("--truth-trials", type=int, default=10, help="executions per cell")
+    _common(heatmap, "results/heatmap")
+    heatmap.set_defaults(func=_heatmap)
+
+    simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
+    simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")
+    _common(simgap, "results/simgap")
+    simgap.set_defaults(func=_simgap)

@@ -1,0 +1,153 @@
+"""PNG figures of the evaluation: ROC, PR and reliability curves, and the Fig.-7 heatmap.
+
+Every function takes the JSON-ready dictionaries the tasks write, so a figure can
+be redrawn from a saved ``*.json`` without re-running anything.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless; must precede pyplot
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Rectangle
+
+_DPI = 120
+
+
+def _save(fig: Any, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
+
+
+def roc_png(report: dict[str, Any], path: Path, title: str = "") -> None:
+    """ROC curve with the Youden-optimal operating point marked."""
+    fig, ax = plt.subplots(figsize=(4.5, 4.2))
+    ax.plot(report["roc"]["x"], report["roc"]["y"], lw=2, label=f"AUC = {report['auc']:.3f}")
+    ax.plot([0, 1], [0, 1], ls="--", c="grey", lw=1)
+    y = report["youden"]
+    ax.scatter(
+        [y["false_positive_rate"]],
+        [y["recall"]],
+        c="red",
+        zorder=3,
+        label=f"Youden τ = {y['threshold']:.2f}",
+    )
+    ax.set(xlabel="false-positive rate", ylabel="true-positive rate", title=title or "ROC")
+    ax.legend(loc="lower right")
+    _save(fig, path)
+
+
+def pr_png(report: dict[str, Any], path: Path, title: str = "") -> None:
+    """Precision-recall curve with the Youden operating point marked."""
+    fig, ax = plt.subplots(figsize=(4.5, 4.2))
+    ax.step(
+        report["pr"]["x"],
+        report["pr"]["y"],
+        where="post",
+        lw=2,
+        label=f"AP = {report['average_precision']:.3f}",
+    )
+    base = report["positives"] / report["n"]
+    ax.axhline(base, ls="--", c="grey", lw=1, label=f"prevalence {base:.2f}")
+    y = report["youden"]
+    ax.scatter(
+        [y["recall"]], [y["precision"]], c="red", zorder=3, label=f"Youden τ = {y['threshold']:.2f}"
+    )
+    ax.set(xlabel="recall", ylabel="precision", ylim=(0, 1.02), title=title or "PR")
+    ax.legend(loc="lower left")
+    _save(fig, path)
+
+
+def reliability_png(report: dict[str, Any], path: Path, title: str = "") -> None:
+    """Reliability (calibration) curve with bin counts underneath."""
+    rel = report["reliability"]
+    edges = np.array(rel["bin_edges"])
+    centres = (edges[:-1] + edges[1:]) / 2
+    pred = np.array([np.nan if v is None else v for v in rel["mean_predicted"]])
+    obs = np.array([np.nan if v is None else v for v in rel["observed"]])
+    fig, (ax, axc) = plt.subplots(
+        2, 1, figsize=(4.5, 5.2), sharex=True, gridspec_kw={"height_ratios": [3, 1]}
+    )
+    ax.plot([0, 1], [0, 1], ls="--", c="grey", lw=1, label="perfectly calibrated")
+    ax.plot(pred, obs, marker="o", lw=2, label=f"Brier = {report['brier']:.3f}")
+    ax.set(ylabel="observed stable fraction", title=title or "Reliability")
+    ax.legend(loc="upper left")
+    axc.bar(centres, rel["counts"], width=edges[1] - edges[0], color="tab:blue", alpha=0.6)
+    axc.set(xlabel="predicted Φ_stable", ylabel="towers", xlim=(0, 1))
+    _save(fig, path)
+
+
+def _heatmap_panel(ax: Any, panel: dict[str, Any]) -> Any:
+    top = panel["top"]
+    sx, sy = top["size"][:2]
+    x0, y0 = top["position"][0] - sx / 2, top["position"][1] - sy / 2
+    cm = 100.0  # plot in centimetres
+    extent = [x0 * cm, (x0 + sx) * cm, y0 * cm, (y0 + sy) * cm]
+    grid = np.array(panel["predicted"])  # (L, W): L along x
+    image = ax.imshow(grid.T, origin="lower", extent=extent, vmin=0, vmax=1, cmap="viridis")
+    truth = np.array(panel["truth"]["success"])
+    gx, gy = np.array(panel["truth"]["x"]) * cm, np.array(panel["truth"]["y"]) * cm
+    ax.contour(gx, gy, truth.T, levels=[panel["tau_stable"]], colors="lime", linewidths=2)
+    cand = np.array(panel["candidates"]) * cm
+    chosen = panel["stable_set"]
+    if chosen:
+        ax.scatter(
+            cand[chosen, 0],
+            cand[chosen, 1],
+            s=40,
+            facecolors="none",
+            edgecolors="red",
+            linewidths=1.5,
+            label="predicted stable set",
+        )
+    ax.scatter(
+        [panel["action"][0] * cm],
+        [panel["action"][1] * cm],
+        marker="x",
+        c="red",
+        s=90,
+        linewidths=2.5,
+        label="chosen centroid",
+    )
+    if panel["truth"]["centroid"] is not None:
+        gxc, gyc = (c * cm for c in panel["truth"]["centroid"])
+        ax.scatter(
+            [gxc], [gyc], marker="+", c="lime", s=120, linewidths=2.5, label="ground-truth centroid"
+        )
+    bottom = panel["support"]
+    ax.add_patch(
+        Rectangle(
+            (
+                (bottom["position"][0] - bottom["size"][0] / 2) * cm,
+                (bottom["position"][1] - bottom["size"][1] / 2) * cm,
+            ),
+            bottom["size"][0] * cm,
+            bottom["size"][1] * cm,
+            fill=False,
+            ls=":",
+            ec="white",
+            lw=1.5,
+        )
+    )
+    ax.set(xlabel="x (cm)", ylabel="y (cm)", title=panel["title"])
+    ax.set_xlim(extent[0], extent[1])
+    ax.set_ylim(extent[2], extent[3])
+    return image
+
+
+def heatmap_png(panels: list[dict[str, Any]], path: Path) -> None:
+    """Paper Fig. 7: predicted Φ_a per grid cell, stable set, centroid, true stable region."""
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 4.8), squeeze=False)
+    images = [_heatmap_panel(ax, panel) for ax, panel in zip(axes[0], panels, strict=True)]
+    axes[0][-1].legend(loc="lower right", fontsize=7, framealpha=0.8)
+    fig.colorbar(images[-1], ax=axes[0].tolist(), label="predicted Φ_a", shrink=0.85)
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)

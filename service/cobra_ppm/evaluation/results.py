@@ -1,0 +1,38 @@
+"""Seeds and JSON output shared by the evaluation tasks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+_SEED_STRIDE = 1_000_003  # a prime: (seed, index) pairs never collide for index < stride
+
+
+def case_seed(seed: int, index: int) -> int:
+    """The model's query seed for case ``index`` of a run seeded ``seed``."""
+    return seed * _SEED_STRIDE + index
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        return number if np.isfinite(number) else None
+    return value
+
+
+def write_json(path: Path, report: dict[str, Any]) -> None:
+    """Write a report as strict JSON (numpy values made plain, non-finite numbers null)."""
+    path.write_text(json.dumps(_plain(report), indent=1, allow_nan=False) + "\n")
