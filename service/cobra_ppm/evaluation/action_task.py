@@ -28,7 +28,7 @@ from cobra_ppm.evaluation.noise import (
     placement_sigma,
 )
 from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_cases
-from cobra_ppm.evaluation.results import case_seed, write_json
+from cobra_ppm.evaluation.results import case_seed, provenance, write_json
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
 POLICIES = ("model", "baseline")
@@ -160,6 +160,7 @@ def run_action(
         "infeasible": sum(not r["feasible"] for r in records),
         "paper": PAPER,
         "elapsed_s": time.perf_counter() - started,
+        "provenance": provenance(),
         "workers": workers,
         "towers": records,
     }

@@ -22,7 +22,7 @@ from cobra_ppm.core.types import Noise, Tower
 from cobra_ppm.evaluation import plots
 from cobra_ppm.evaluation.action_task import execute
 from cobra_ppm.evaluation.pool import reasoner, run_cases
-from cobra_ppm.evaluation.results import write_json
+from cobra_ppm.evaluation.results import provenance, write_json
 from cobra_ppm.evaluation.towers import column
 
 DEMO_TOWER = column(np.array([[0.0, 0.0], [0.022, -0.012]]))
@@ -139,7 +139,12 @@ def run_heatmap(
                 "support": {"position": list(support.position), "size": list(support.size)},
             }
         )
-    report = {"task": "heatmap", "tower": settings.tower.to_dict(), "panels": panels}
+    report = {
+        "task": "heatmap",
+        "tower": settings.tower.to_dict(),
+        "panels": panels,
+        "provenance": provenance(),
+    }
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "heatmap.json", report)
     plots.heatmap_png(panels, out / "heatmap.png")

@@ -36,3 +36,29 @@ def _plain(value: Any) -> Any:
 def write_json(path: Path, report: dict[str, Any]) -> None:
     """Write a report as strict JSON (numpy values made plain, non-finite numbers null)."""
     path.write_text(json.dumps(_plain(report), indent=1, allow_nan=False) + "\n")
+
+
+def provenance() -> dict[str, Any]:
+    """Where a report's numbers came from: the commit and the engine versions."""
+    import platform
+    import subprocess
+
+    import mujoco
+    import torch
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(
+                ["git", *args], capture_output=True, text=True, timeout=5, check=False
+            ).stdout.strip()
+        except OSError:
+            return ""
+
+    return {
+        "commit": git("rev-parse", "HEAD"),
+        "dirty_files": len(git("status", "--porcelain", "--untracked-files=no").splitlines()),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "torch": torch.__version__,
+        "mujoco": mujoco.__version__,
+    }

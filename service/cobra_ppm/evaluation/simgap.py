@@ -24,7 +24,7 @@ from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutBatch, Simulator
 from cobra_ppm.core.types import PhysicsConfig, PlacedBlock
 from cobra_ppm.evaluation.pool import ground_truth, model_simulator, run_cases
-from cobra_ppm.evaluation.results import write_json
+from cobra_ppm.evaluation.results import provenance, write_json
 from cobra_ppm.evaluation.towers import (
     ACTION_OFFSET_SIGMA,
     EDGE,
@@ -133,6 +133,7 @@ def run_simgap(
             "rigid_body": EDGE / 2,
         },
         "elapsed_s": time.perf_counter() - started,
+        "provenance": provenance(),
         "states": records,
     }
     out.mkdir(parents=True, exist_ok=True)

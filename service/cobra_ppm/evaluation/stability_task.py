@@ -25,7 +25,7 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
 )
 from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_cases
-from cobra_ppm.evaluation.results import case_seed, write_json
+from cobra_ppm.evaluation.results import case_seed, provenance, write_json
 from cobra_ppm.evaluation.towers import STABILITY_OFFSET_SIGMA, random_tower, stands
 
 PAPER = {
@@ -97,6 +97,7 @@ def run_stability(
         "metrics": metrics.stability_report(labels, scores),
         "paper": PAPER,
         "elapsed_s": time.perf_counter() - started,
+        "provenance": provenance(),
         "workers": workers,
         "towers": records,
     }
