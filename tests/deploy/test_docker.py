@@ -373,3 +373,15 @@ def test_every_dashboard_metric_is_exported_by_the_server(server: Any) -> None:
     exported |= {f"{name}_total" for name in exported}
     missing = sorted(dashboard_metric_names() - exported)
     assert missing == []
+
+
+def test_image_and_compose_cobra_variables_are_real_settings() -> None:
+    """Settings ignores unknown COBRA_ variables, so a typo would silently do nothing."""
+    from cobra_ppm.server.settings import Settings
+
+    compose = load_yaml(DOCKER / "compose.yaml")
+    keys = set(env_of(stages()[-1])) | set(compose["services"]["cobra-ppm"]["environment"])
+    cobra_keys = {k for k in keys if k.startswith("COBRA_")}
+    assert len(cobra_keys) >= 5
+    for key in cobra_keys:
+        assert key.removeprefix("COBRA_").lower() in Settings.model_fields, key
