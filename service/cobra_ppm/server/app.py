@@ -25,7 +25,7 @@ import uvicorn
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from cobra_ppm.server.grpc_service import SERVICE_NAME, CobraServicer
+from cobra_ppm.server.grpc_service import SERVICE_NAME, ApiKeyInterceptor, CobraServicer
 from cobra_ppm.server.logging import configure_logging
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import PoolHooks, WorkerPool
@@ -113,10 +113,11 @@ async def create_servers(settings: Settings) -> Running:
     service = InferenceService(settings, pool, metrics)
 
     grpc_server = grpc.aio.server(
+        interceptors=[ApiKeyInterceptor(settings.api_keys)],
         options=[
             ("grpc.max_receive_message_length", settings.max_body_bytes),
             ("grpc.so_reuseport", 0),
-        ]
+        ],
     )
     grpc_server.add_generic_rpc_handlers((CobraServicer(service).handler(),))
     health_servicer = health.aio.HealthServicer()

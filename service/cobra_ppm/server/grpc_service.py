@@ -12,8 +12,8 @@ wire are INVALID_ARGUMENT, not an INTERNAL from inside grpc. Unknown fields
 
 from __future__ import annotations
 
-import hmac
 import json
+import math
 import uuid
 from collections.abc import Awaitable, Callable
 from typing import Any
@@ -22,12 +22,55 @@ import grpc
 from google.protobuf import unknown_fields
 from google.protobuf.message import DecodeError, Message
 
-from cobra_ppm.errors import CobraError, InvalidInput, Unauthenticated
+from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, Unauthenticated
+from cobra_ppm.server.auth import key_matches
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import grpc_status
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 
 SERVICE_NAME = "cobra_ppm.v1.CobraPPM"
+OPEN_METHOD_PREFIXES = ("/grpc.health.v1.Health/",)
+
+
+def trailing_metadata(error: CobraError) -> tuple[tuple[str, str], ...]:
+    """``cobra-code``, ``cobra-field`` and, when overloaded, ``retry-after`` (seconds)."""
+    trailing = [("cobra-code", error.code)]
+    if error.field is not None:
+        trailing.append(("cobra-field", error.field))
+    if isinstance(error, Overloaded):
+        trailing.append(("retry-after", str(max(1, math.ceil(error.retry_after)))))
+    return tuple(trailing)
+
+
+class ApiKeyInterceptor(grpc.aio.ServerInterceptor):
+    """UNAUTHENTICATED for every method but health when API keys are on.
+
+    An interceptor, not a check in the servicer, so reflection is covered too.
+    """
+
+    def __init__(self, keys: list[str]) -> None:
+        self._keys = [k.encode() for k in keys]
+        error = Unauthenticated("missing or wrong API key (metadata authorization: Bearer KEY)")
+
+        async def deny(request_iterator: Any, context: grpc.aio.ServicerContext) -> None:
+            context.set_trailing_metadata(trailing_metadata(error))
+            await context.abort(grpc.StatusCode.UNAUTHENTICATED, error.message)
+
+        # stream-stream: the server then reads nothing, whatever the method's shape
+        self._deny = grpc.stream_stream_rpc_method_handler(deny)
+
+    async def intercept_service(
+        self,
+        continuation: Callable[[grpc.HandlerCallDetails], Awaitable[grpc.RpcMethodHandler]],
+        handler_call_details: grpc.HandlerCallDetails,
+    ) -> grpc.RpcMethodHandler:
+        method = handler_call_details.method or ""
+        if not self._keys or method.startswith(OPEN_METHOD_PREFIXES):
+            return await continuation(handler_call_details)
+        metadata = dict(handler_call_details.invocation_metadata or ())
+        if key_matches(metadata.get("authorization"), self._keys):
+            return await continuation(handler_call_details)
+        return self._deny
 
 
 class _Undecodable:
@@ -174,7 +217,6 @@ def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
 class CobraServicer:
     def __init__(self, service: InferenceService) -> None:
         self.service = service
-        self._keys = [k.encode() for k in service.settings.api_keys]
 
     async def _call(
         self,
@@ -187,7 +229,6 @@ class CobraServicer:
         request_id = str(metadata.get("x-request-id") or uuid.uuid4().hex)
         await context.send_initial_metadata((("x-request-id", request_id),))
         try:
-            self._authenticate(metadata)
             if isinstance(request, _Undecodable):
                 raise InvalidInput("body", f"could not decode the protobuf message: {request.why}")
             _check_unknown(request)
@@ -196,20 +237,9 @@ class CobraServicer:
                 return body
             return await run(body, CallContext("grpc", request_id, context.time_remaining()))
         except CobraError as exc:
-            trailing = [("cobra-code", exc.code)]
-            if exc.field is not None:
-                trailing.append(("cobra-field", exc.field))
-            context.set_trailing_metadata(tuple(trailing))
+            context.set_trailing_metadata(trailing_metadata(exc))
             await context.abort(grpc_status(exc), exc.message)
             raise AssertionError("unreachable") from exc  # abort raises
-
-    def _authenticate(self, metadata: dict[str, Any]) -> None:
-        if not self._keys:
-            return
-        given = str(metadata.get("authorization", ""))
-        token = given[7:].encode() if given.lower().startswith("bearer ") else b""
-        if not any([hmac.compare_digest(token, k) for k in self._keys]):
-            raise Unauthenticated("missing or wrong API key (metadata authorization: Bearer KEY)")
 
     async def PredictStability(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
         answer = await self._call(request, context, stability_body, self.service.stability)

@@ -60,6 +60,12 @@ class Metrics:
         self.restarts = Counter(
             "cobra_worker_restarts", "Workers replaced after dying.", registry=r
         )
+        self.retries = Counter(
+            "cobra_job_retries",
+            "Jobs retried on another worker after theirs crashed.",
+            ["method"],
+            registry=r,
+        )
         self.rejected = Counter(
             "cobra_rejected", "Requests refused before any work, by reason.", ["reason"], registry=r
         )

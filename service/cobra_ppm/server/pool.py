@@ -26,15 +26,35 @@ from multiprocessing.process import BaseProcess
 from multiprocessing.synchronize import Event
 from typing import Any
 
-from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Unavailable, WorkerCrashed
+from cobra_ppm.errors import (
+    CobraError,
+    DeadlineExceeded,
+    NotReady,
+    Unavailable,
+    WorkerCrashed,
+    all_error_classes,
+)
 from cobra_ppm.server.settings import Settings
-from cobra_ppm.server.worker import worker_main
+from cobra_ppm.server.worker import PortableError, worker_main
 
 log = logging.getLogger("cobra_ppm.pool")
 
 
 class WorkerBug(RuntimeError):
     """A worker raised an unexpected exception (a bug): becomes a 500 / INTERNAL."""
+
+
+def rebuild_error(error: PortableError) -> CobraError:
+    """The domain error a worker reported, as its own class (see ``worker.portable``)."""
+    name, message, field_name, retry_after = error
+    classes = {cls.__name__: cls for cls in all_error_classes()}
+    cls = classes.get(name, CobraError)
+    rebuilt = cls.__new__(cls)
+    Exception.__init__(rebuilt, message)
+    rebuilt.message, rebuilt.field = message, field_name
+    if retry_after is not None:
+        rebuilt.retry_after = retry_after  # type: ignore[attr-defined]
+    return rebuilt
 
 
 @dataclass
@@ -98,10 +118,16 @@ class WorkerPool:
 
     @property
     def ready(self) -> bool:
+        """Every worker up: what ``/readyz`` reports (false while one is being replaced)."""
         return not self._stopping and self.alive == self.size
 
+    @property
+    def serving(self) -> bool:
+        """At least one worker up: requests are still taken while another is replaced."""
+        return not self._stopping and self.started_at is not None and self.alive > 0
+
     def pids(self) -> list[int]:
-        return [w.pid for w in self._workers.values() if w.alive]
+        return sorted(w.pid for w in self._workers.values() if w.alive)
 
     # -- lifecycle ---------------------------------------------------------------
 
@@ -172,8 +198,18 @@ class WorkerPool:
         except (EOFError, OSError):
             self._on_death(worker, "its pipe closed")
             return
-        job_id = message[0]
-        if worker.future is not None and job_id == worker.job_id and not worker.future.done():
+        except Exception as exc:  # a reply that does not unpickle: fail the job, not the loop
+            log.exception("unreadable reply from a worker", extra={"worker": worker.index})
+            if worker.future is not None and not worker.future.done():
+                worker.future.set_exception(WorkerBug(f"unreadable worker reply: {exc!r}"))
+            self._release(worker)
+            return
+        if message[0] != worker.job_id:
+            # a late reply to a job already given up on: the worker is still busy with
+            # (or idle after) it; only the reply to the current job frees the worker
+            log.warning("stale reply from a worker", extra={"worker": worker.index})
+            return
+        if worker.future is not None and not worker.future.done():
             worker.future.set_result(message[1:])
         self._release(worker)
 
@@ -276,8 +312,8 @@ class WorkerPool:
             raise
         status, result, compute_s, rollouts = reply
         if status == "error":
-            if isinstance(result, CobraError):
-                raise result
+            if isinstance(result, tuple):
+                raise rebuild_error(result)
             raise WorkerBug(str(result))
         return JobOutcome(result, compute_s, int(rollouts), waited, worker.pid)
 
@@ -286,9 +322,7 @@ class WorkerPool:
         if future.done():
             return
         worker.cancel.set()
-        try:
+        with contextlib.suppress(TimeoutError, CobraError, WorkerBug):
             await asyncio.wait_for(asyncio.shield(future), self.settings.cancel_grace_s)
-        except (TimeoutError, CobraError):
-            pass
         if not future.done() and worker.job_id is not None:
             self._kill(worker, "it did not stop within cancel_grace_s")

@@ -7,7 +7,6 @@ the body-size limit, and errors: every :class:`CobraError` through one handler
 
 from __future__ import annotations
 
-import hmac
 import math
 import uuid
 from collections.abc import Awaitable, Callable
@@ -28,6 +27,7 @@ from cobra_ppm.errors import (
     PayloadTooLarge,
     Unauthenticated,
 )
+from cobra_ppm.server.auth import key_matches
 from cobra_ppm.server.metrics import CONTENT_TYPE
 from cobra_ppm.server.schemas import (
     ErrorBody,
@@ -67,17 +67,16 @@ def field_path(loc: tuple[Any, ...]) -> str:
     return ".".join(parts) or "body"
 
 
-class _TooLarge(StarletteHTTPException):
-    def __init__(self, error: PayloadTooLarge) -> None:
-        super().__init__(413, error.message)
-        self.error = error
-
-
 HTTP_CODES = {404: "not_found", 405: "method_not_allowed", 413: PayloadTooLarge.code}
 
 
 class BodyLimit:
-    """Pure ASGI middleware: 413 for bodies past ``limit`` bytes, declared or streamed."""
+    """Pure ASGI middleware: 413 for bodies past ``limit`` bytes, declared or streamed.
+
+    A declared ``content-length`` past the limit is refused before any byte is read;
+    a chunked body is read here, up to the limit, and refused the moment it passes
+    it. The (bounded) body is then replayed to the app, so no handler can read more.
+    """
 
     def __init__(self, app: ASGIApp, limit: int) -> None:
         self.app, self.limit = app, limit
@@ -86,24 +85,37 @@ class BodyLimit:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        too_large = PayloadTooLarge(f"request body exceeds {self.limit} bytes")
+        too_large = error_response(PayloadTooLarge(f"request body exceeds {self.limit} bytes"))
+        too_large.headers["connection"] = "close"
         for name, value in scope.get("headers", []):
             if name == b"content-length" and value.isdigit() and int(value) > self.limit:
-                await error_response(too_large)(scope, receive, send)
+                await too_large(scope, receive, send)
                 return
+        chunks: list[bytes] = []
         seen = 0
-
-        async def limited() -> Message:
-            nonlocal seen
+        while True:
             message = await receive()
-            seen += len(message.get("body", b""))
+            if message["type"] != "http.request":  # the client went away
+                return
+            chunk = message.get("body", b"")
+            seen += len(chunk)
             if seen > self.limit:
-                # an HTTPException passes FastAPI's body parsing unchanged (anything else
-                # would become a 400); the HTTPException handler gives the contract's body
-                raise _TooLarge(too_large)
-            return message
+                await too_large(scope, receive, send)
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        replayed = False
 
-        await self.app(scope, limited, send)
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
 
 
 def create_app(service: InferenceService) -> FastAPI:
@@ -122,16 +134,16 @@ def create_app(service: InferenceService) -> FastAPI:
     ) -> Response:
         request_id = request.headers.get("x-request-id") or uuid.uuid4().hex
         request.state.request_id = request_id
-        if keys and request.url.path not in OPEN_PATHS:
-            given = request.headers.get("authorization", "")
-            token = given[7:].encode() if given.lower().startswith("bearer ") else b""
-            # compare against every key, always, in constant time per key
-            if not any([hmac.compare_digest(token, k) for k in keys]):
-                response: Response = error_response(
-                    Unauthenticated("missing or wrong API key (Authorization: Bearer KEY)")
-                )
-                response.headers["x-request-id"] = request_id
-                return response
+        if (
+            keys
+            and request.url.path not in OPEN_PATHS
+            and not key_matches(request.headers.get("authorization"), keys)
+        ):
+            response: Response = error_response(
+                Unauthenticated("missing or wrong API key (Authorization: Bearer KEY)")
+            )
+            response.headers["x-request-id"] = request_id
+            return response
         response = await call_next(request)
         response.headers["x-request-id"] = request_id
         return response
@@ -144,6 +156,9 @@ def create_app(service: InferenceService) -> FastAPI:
 
     @app.exception_handler(StarletteHTTPException)
     async def on_http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        if exc.status_code == 400:
+            # FastAPI's "error parsing the body" (e.g. JSON nested past the parser's depth)
+            return error_response(InvalidInput("body", f"could not be parsed: {exc.detail}"))
         code = HTTP_CODES.get(exc.status_code, "http_error")
         return JSONResponse(
             {"error": {"code": code, "message": str(exc.detail)}},
@@ -162,10 +177,14 @@ def create_app(service: InferenceService) -> FastAPI:
     @app.exception_handler(RequestValidationError)
     async def on_validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
         first = exc.errors()[0] if exc.errors() else {"loc": ("body",), "msg": "invalid"}
-        field = field_path(tuple(first.get("loc", ("body",))))
+        loc = tuple(first.get("loc", ("body",)))
+        field = field_path(loc)
         message = str(first.get("msg", "invalid"))
         if first.get("type") == "extra_forbidden":
             message = "unknown field"
+        elif first.get("type") == "json_invalid":
+            where = f" at character {loc[1]}" if len(loc) > 1 else ""
+            field, message = "body", f"is not valid JSON{where}"
         return error_response(InvalidInput(field, message))
 
     def context(request: Request, transport: str = "rest") -> CallContext:
@@ -176,8 +195,8 @@ def create_app(service: InferenceService) -> FastAPI:
                 timeout = float(raw) / 1e3
             except ValueError:
                 raise InvalidInput("x-timeout-ms", "must be a number of milliseconds") from None
-            if not math.isfinite(timeout):
-                raise InvalidInput("x-timeout-ms", "must be a finite number of milliseconds")
+            if not math.isfinite(timeout) or timeout <= 0:
+                raise InvalidInput("x-timeout-ms", "must be a positive number of milliseconds")
         return CallContext(transport, request.state.request_id, timeout)
 
     @app.post(

@@ -17,7 +17,8 @@ Sigma = float | Vec3
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # strict: no silent coercion ("5" -> 5, true -> 1, 2.0 -> 2); JSON ints still fill floats
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class BlockModel(_Strict):

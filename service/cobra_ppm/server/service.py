@@ -23,7 +23,7 @@ import numpy as np
 from cobra_ppm import __version__
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
 from cobra_ppm.core.reasoner import action_points, assemble, choose
-from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Overloaded
+from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Overloaded, WorkerCrashed
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
 from cobra_ppm.server.settings import Settings
@@ -111,6 +111,7 @@ class InferenceService:
                 "alive": self.pool.alive,
                 "busy": self.pool.busy,
                 "restarts": self.pool.restarts,
+                "pids": self.pool.pids(),
             },
             "settings": self.settings.public(),
             "ready": self.ready,
@@ -193,7 +194,9 @@ class InferenceService:
             )
 
     def _admit(self) -> None:
-        if self.draining or not self.pool.ready:
+        # pool.serving, not pool.ready: while one worker is being replaced the others
+        # keep answering (readiness says false, so balancers can steer away meanwhile)
+        if self.draining or not self.pool.serving:
             self.metrics.rejected.labels("not_ready").inc()
             raise NotReady(
                 "the service is not ready" if not self.draining else "the service is draining"
@@ -224,11 +227,8 @@ class InferenceService:
         """One pool job; a worker that crashes under it gets the job retried once."""
         try:
             outcome = await self.pool.run(kind, payload, deadline=deadline)
-        except CobraError as exc:
-            from cobra_ppm.errors import WorkerCrashed
-
-            if not isinstance(exc, WorkerCrashed):
-                raise
+        except WorkerCrashed as exc:
+            self.metrics.retries.labels(method).inc()
             log.warning("retrying a job after a worker crash", extra={"reason": exc.message})
             outcome = await self.pool.run(kind, payload, deadline=deadline)
         self.metrics.queue_wait.labels(method).observe(outcome.queue_wait_s)
@@ -246,12 +246,21 @@ class InferenceService:
         """Φ of every point, the points spread over the pool (same draws in every part)."""
         parts = min(self.pool.size, len(points))
         chunks = np.array_split(points, parts)
-        outcomes = await asyncio.gather(
-            *(
+        tasks = [
+            asyncio.ensure_future(
                 self._run("next_best_action", "candidates", (query, chunk), deadline)
-                for chunk in chunks
             )
-        )
+            for chunk in chunks
+        ]
+        try:
+            # the first failure fails the request: cancel the other parts at once, so
+            # their workers are freed instead of computing an answer nobody reads
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+        outcomes = [task.result() for task in tasks]
         p = np.concatenate([o.result[0] for o in outcomes])
         rollouts = sum(o.result[2] for o in outcomes)
         return p, float(outcomes[0].result[1]), rollouts

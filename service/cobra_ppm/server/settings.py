@@ -7,10 +7,10 @@ build ``Settings(...)`` directly, so nothing reads the environment behind their 
 from __future__ import annotations
 
 import os
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.types import Limits, Noise, PhysicsConfig
@@ -24,7 +24,10 @@ def _cores() -> int:
 
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="COBRA_", extra="ignore")
+    # hide_input_in_errors: a bad setting must not print the others (API keys) in its error
+    model_config = SettingsConfigDict(
+        env_prefix="COBRA_", extra="ignore", hide_input_in_errors=True
+    )
 
     # network
     host: str = "127.0.0.1"
@@ -45,7 +48,8 @@ class Settings(BaseSettings):
     drain_timeout_s: float = Field(30.0, ge=0)
     cache_size: int = Field(256, ge=0, description="answers kept for identical requests")
     # security
-    api_keys: list[str] = Field(default_factory=list)
+    # NoDecode: COBRA_API_KEYS is comma-separated text, not JSON (split below)
+    api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list, repr=False)
     tls_cert: str | None = None
     tls_key: str | None = None
     # logging

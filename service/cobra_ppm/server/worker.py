@@ -3,10 +3,16 @@
 Started with the ``spawn`` method (PyBullet is not fork-safe once connected), torch
 limited to one thread. It talks to the server over a pipe:
 
-    server -> worker   (job_id, kind, payload)      kind: "stability" | "candidates" | "ping" | "stop"
+    server -> worker   (job_id, kind, payload)
+                       kind: "stability" | "candidates" | "ping" | "sleep" (test) | "stop"
     worker -> server   ("ready", pid)                once, after a warm-up query
                        (job_id, "ok", result, compute_s, rollouts)
-                       (job_id, "error", CobraError | str, compute_s, 0)
+                       (job_id, "error", PortableError | str, compute_s, 0)
+
+Domain errors cross the pipe as a :data:`PortableError` tuple, not pickled: an
+exception whose ``__init__`` takes other arguments than ``args`` (``InvalidInput``)
+does not survive unpickling, and a reply the server cannot read would leave the
+request waiting.
 
 A job is cancelled through a shared event the simulator checks between rollouts;
 a cancelled job answers with a DeadlineExceeded error and the worker takes the
@@ -24,6 +30,13 @@ from multiprocessing.synchronize import Event
 from typing import Any
 
 JobMessage = tuple[int, str, Any]
+# (class name, message, field, retry_after): rebuilt by the pool into the same class
+PortableError = tuple[str, str, str | None, float | None]
+
+
+def portable(error: Any) -> PortableError:
+    """A domain error as plain values that always unpickle."""
+    return (type(error).__name__, error.message, error.field, getattr(error, "retry_after", None))
 
 
 def _apply_interrupt(simulator: Any, check: Any) -> None:
@@ -83,7 +96,7 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
                 raise ValueError(f"unknown job kind {kind!r}")
             reply: tuple[Any, ...] = (job_id, "ok", result, time.perf_counter() - started, rollouts)
         except CobraError as exc:
-            reply = (job_id, "error", exc, time.perf_counter() - started, 0)
+            reply = (job_id, "error", portable(exc), time.perf_counter() - started, 0)
         except Exception:  # a bug: report it, keep serving
             reply = (job_id, "error", traceback.format_exc(), time.perf_counter() - started, 0)
         try:
