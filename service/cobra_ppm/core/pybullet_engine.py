@@ -2,11 +2,13 @@
 
 One ``p.DIRECT`` client per simulator object (so one per worker process: PyBullet
 is single-threaded per client and not fork-safe once connected). Every start state
-is simulated in a world rebuilt with ``resetSimulation``: SPEC §5 notes that a pose
-reset or ``restoreState`` leaves contact caches behind, so the same start state
-would give bit-different end states depending on what ran before. A rebuild costs
-about 1 ms here, a small part of a rollout, and makes every rollout a pure function
-of its start state: the same seed gives the same answer whatever ran before.
+gets fresh bodies: SPEC §5 notes that a pose reset or ``restoreState`` leaves
+contact caches behind, so the same start state would give bit-different end
+states depending on what ran before. Removing the blocks and creating new ones on
+the kept table (with ``resetSimulation`` only every ``REBUILD_EVERY`` rollouts)
+measured bit-for-bit equal to a fresh world after any history, at half the cost
+of a full rebuild; every rollout is a pure function of its start state, so the
+same seed gives the same answer whatever ran before (tested).
 
 Two ways to run a rollout, behind the same ``rollout(batch)``:
 
@@ -29,9 +31,14 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult, tilt_degrees
+from cobra_ppm.core.physics import RolloutBatch, RolloutResult, up_axes
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
+
+# the table world is kept between rollouts (blocks are added, simulated and removed,
+# which was measured bit-for-bit equal to a fresh world); a periodic full rebuild
+# bounds whatever a long-lived client accumulates
+REBUILD_EVERY = 5000
 
 
 @dataclass(frozen=True)
@@ -41,8 +48,8 @@ class EarlyStop:
     check_every: int = 4  # physics steps between checks
     rest_linear: float = 2e-3  # m/s: below this every block counts as at rest ...
     rest_angular: float = 2e-2  # rad/s
-    rest_window: float = 0.15  # s ... for this long
-    min_time: float = 0.1  # s, never decide "stable" before this
+    rest_window: float = 0.08  # s ... for this long
+    min_time: float = 0.05  # s, never decide "stable" before this (plus a drop's fall)
 
 
 class PyBulletSimulator:
@@ -60,6 +67,9 @@ class PyBulletSimulator:
         self.stop_rule = stop_rule or EarlyStop()
         self._p: Any = None
         self._client: int | None = None
+        self._table: int | None = None
+        self._shapes: dict[tuple[float, float, float], int] = {}
+        self._since_rebuild = 0
         self.rollouts = 0
         self.steps = 0
         # checked between rollouts; a worker sets it to its cancel event's is_set
@@ -82,6 +92,7 @@ class PyBulletSimulator:
                 self._p.disconnect(physicsClientId=self._client)
             finally:
                 self._client = None
+                self._table = None
 
     def __enter__(self) -> PyBulletSimulator:
         self._connect()
@@ -110,26 +121,39 @@ class PyBulletSimulator:
         self.steps += int(steps.sum())
         return RolloutResult(stable, displacement, tilt, steps)
 
-    def _build(self, batch: RolloutBatch, index: int) -> list[int]:
+    def _world(self) -> tuple[Any, int]:
+        """The table world, built once per client and rebuilt every ``REBUILD_EVERY`` rollouts."""
         p, cid = self._connect()
-        cfg = self.config
-        p.resetSimulation(physicsClientId=cid)
-        p.setGravity(0.0, 0.0, cfg.gravity, physicsClientId=cid)
-        p.setTimeStep(1.0 / cfg.rate_hz, physicsClientId=cid)
-        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
-        table = p.createMultiBody(0.0, plane, physicsClientId=cid)
-        p.changeDynamics(table, -1, lateralFriction=cfg.table_friction, physicsClientId=cid)
-        shapes: dict[tuple[float, float, float], int] = {}
+        if self._table is None or self._since_rebuild >= REBUILD_EVERY:
+            cfg = self.config
+            p.resetSimulation(physicsClientId=cid)
+            p.setGravity(0.0, 0.0, cfg.gravity, physicsClientId=cid)
+            p.setTimeStep(1.0 / cfg.rate_hz, physicsClientId=cid)
+            plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+            self._table = p.createMultiBody(0.0, plane, physicsClientId=cid)
+            p.changeDynamics(
+                self._table, -1, lateralFriction=cfg.table_friction, physicsClientId=cid
+            )
+            self._shapes = {}
+            self._since_rebuild = 0
+        self._since_rebuild += 1
+        return p, cid
+
+    def _build(self, batch: RolloutBatch, index: int) -> list[int]:
+        """Add the blocks of one start state to the table world."""
+        p, cid = self._world()
         bodies = []
         for b in range(batch.n_blocks):
-            size = tuple(float(s) for s in batch.sizes[b])
-            if size not in shapes:
-                shapes[size] = p.createCollisionShape(
+            size = (float(batch.sizes[b, 0]), float(batch.sizes[b, 1]), float(batch.sizes[b, 2]))
+            shape = self._shapes.get(size)
+            if shape is None:
+                shape = p.createCollisionShape(
                     p.GEOM_BOX, halfExtents=[s / 2 for s in size], physicsClientId=cid
                 )
+                self._shapes[size] = shape
             body = p.createMultiBody(
                 float(batch.masses[b]),
-                shapes[size],
+                shape,
                 basePosition=batch.positions[index, b].tolist(),
                 baseOrientation=batch.orientations[index, b].tolist(),
                 physicsClientId=cid,
@@ -140,27 +164,48 @@ class PyBulletSimulator:
             bodies.append(body)
         return bodies
 
-    def _poses(self, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        p, cid = self._p, self._client
-        states = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    def _clear(self, bodies: list[int]) -> None:
+        for body in bodies:
+            self._p.removeBody(body, physicsClientId=self._client)
 
     def _judge(
-        self, batch: RolloutBatch, index: int, pos: np.ndarray, orn: np.ndarray
+        self,
+        reference: list[tuple[float, float, float]],
+        up0: list[tuple[float, float, float]],
+        bodies: list[int],
     ) -> tuple[bool, float, float]:
-        disp = float(np.max(np.linalg.norm(pos - batch.rest_positions[index], axis=-1)))
-        tilt = float(np.max(tilt_degrees(batch.orientations[index], orn)))
+        """IsStable of the current poses (plain floats: this runs every few steps)."""
+        p, cid = self._p, self._client
+        disp = 0.0
+        min_cos = 1.0
+        for body, ref, up in zip(bodies, reference, up0, strict=True):
+            (x, y, z), (qx, qy, qz, qw) = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            disp = max(disp, math.dist((x, y, z), ref))
+            ux, uy = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx)
+            uz = 1 - 2 * (qx * qx + qy * qy)
+            min_cos = min(min_cos, ux * up[0] + uy * up[1] + uz * up[2])
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, min_cos))))
         cfg = self.config
         return disp < cfg.move_threshold and tilt < cfg.tilt_threshold_deg, disp, tilt
 
     def _simulate(self, batch: RolloutBatch, index: int) -> tuple[bool, float, float, int]:
         bodies = self._build(batch, index)
+        try:
+            return self._run(batch, index, bodies)
+        finally:
+            self._clear(bodies)
+
+    def _run(
+        self, batch: RolloutBatch, index: int, bodies: list[int]
+    ) -> tuple[bool, float, float, int]:
         p, cid = self._p, self._client
         total = self.config.steps
+        reference = [tuple(map(float, r)) for r in batch.rest_positions[index]]
+        up0 = [tuple(map(float, u)) for u in up_axes(batch.orientations[index])]
         if not self.early_stop:
             for _ in range(total):
                 p.stepSimulation(physicsClientId=cid)
-            stable, disp, tilt = self._judge(batch, index, *self._poses(bodies))
+            stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
             return stable, disp, tilt, total
 
         rule = self.stop_rule
@@ -175,8 +220,7 @@ class PyBulletSimulator:
             for _ in range(min(rule.check_every, total - step)):
                 p.stepSimulation(physicsClientId=cid)
             step = min(step + rule.check_every, total)
-            pos, orn = self._poses(bodies)
-            stable, disp, tilt = self._judge(batch, index, pos, orn)
+            stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
             if not stable and step >= min_steps:  # a falling released block is not toppling
                 return False, disp, tilt, step
             resting = True
@@ -188,5 +232,5 @@ class PyBulletSimulator:
             quiet = quiet + 1 if resting and step >= min_steps else 0
             if quiet >= window:
                 return True, disp, tilt, step
-        stable, disp, tilt = self._judge(batch, index, *self._poses(bodies))
+        stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
         return stable, disp, tilt, total

@@ -58,7 +58,9 @@ def make_simulator(mode: Mode, physics: PhysicsConfig) -> Simulator:
     if mode == "reference":
         return PyBulletSimulator(physics, early_stop=False)
     if mode == "fast":
-        return PyBulletSimulator(physics, early_stop=True)
+        from cobra_ppm.core.screen import ScreenedSimulator
+
+        return ScreenedSimulator(PyBulletSimulator(physics, early_stop=True))
     raise ValueError(f"unknown mode {mode!r}; expected 'fast' or 'reference'")
 
 
@@ -192,13 +194,14 @@ class Reasoner:
 
     # -- next-best action --------------------------------------------------------
 
-    def candidate_probabilities(
+    def candidate_outcomes(
         self, query: ActionQuery, candidates: np.ndarray
-    ) -> tuple[np.ndarray, float, int]:
-        """Φ_a for each candidate (C, 2) under do(A = a), same draws for all (CRN).
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-sample IsStable (C, N) of each candidate under do(A = a), and the weights (N,).
 
-        The draws depend only on the seed, never on which or how many candidates are
-        asked: any split of the candidates gives the same numbers.
+        The same draws serve every candidate (common random numbers), and they depend
+        only on the seed, never on which or how many candidates are asked: any split
+        of the candidates gives the same numbers.
         """
         model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
@@ -210,9 +213,15 @@ class Reasoner:
                 actions.shape[0],
                 intervention={"action": actions},
             )
-        outcome = trace.nodes["is_stable"]["value"]  # (C, N)
-        p = posterior_mean(weighted.weights, outcome).numpy()
-        return p, weighted.ess, int(outcome.numel())
+        return trace.nodes["is_stable"]["value"], weighted.weights
+
+    def candidate_probabilities(
+        self, query: ActionQuery, candidates: np.ndarray
+    ) -> tuple[np.ndarray, float, int]:
+        """Φ_a for each candidate (C, 2), the ESS, and the rollouts it took."""
+        outcome, weights = self.candidate_outcomes(query, candidates)
+        ess = float(1.0 / torch.sum(weights * weights))
+        return posterior_mean(weights, outcome).numpy(), ess, int(outcome.numel())
 
     def next_best_action(
         self, tower: Tower | dict[str, Any], **options: Any
