@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 from cobra_ppm.evaluation.action_task import ActionSettings, run_action
 from cobra_ppm.evaluation.heatmap import HeatmapSettings, run_heatmap
+from cobra_ppm.evaluation.oracle import OracleSettings, posterior, run_oracle
 from cobra_ppm.evaluation.simgap import SimGapSettings, run_simgap
 from cobra_ppm.evaluation.stability_task import StabilitySettings, run_stability, stability_case
 
@@ -72,3 +74,21 @@ def test_reduced_simgap_reports_agreement_and_tipping_offsets(tmp_path: Path) ->
     assert tipping["pybullet"] == pytest.approx(0.0375, abs=0.0015)
     assert tipping["mujoco"] == pytest.approx(0.0375, abs=0.0015)
     assert (tmp_path / "simgap.json").exists()
+
+
+def test_oracle_posterior_of_one_free_block_is_the_conjugate_answer() -> None:
+    s, sigma, z = 0.02, 0.01, 0.03
+    mean, cov = posterior(np.array([0.005, z]), s, sigma)
+    shrink = s**2 / (s**2 + sigma**2)
+    assert mean.tolist() == pytest.approx([0.0, z * shrink])
+    assert cov[1, 1] == pytest.approx(s**2 * sigma**2 / (s**2 + sigma**2))
+    assert cov[0].tolist() == [0.0, 0.0]
+
+
+def test_oracle_scores_a_saved_run(tmp_path: Path) -> None:
+    run_stability(StabilitySettings(towers=3, samples=4, seed=4), tmp_path, progress=False)
+    report = run_oracle(
+        tmp_path / "stability.json", OracleSettings(samples=5), tmp_path / "o", progress=False
+    )
+    assert [t["index"] for t in report["towers"]] == [0, 1, 2]
+    assert all(t["p_stable"] in {0.0, 0.2, 0.4, 0.6, 0.8, 1.0} for t in report["towers"])

@@ -3,6 +3,7 @@
     cobra-ppm eval stability --towers 1000 --samples 50 --seed 0 --out results/stability
     cobra-ppm eval action    --towers 50 --trials 10 --out results/action
     cobra-ppm eval heatmap   --out results/heatmap
+    cobra-ppm eval oracle    --from results/stability/stability.json --out results/oracle
     cobra-ppm eval simgap    --towers 200 --out results/simgap
 
 Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
@@ -136,8 +137,30 @@ def _simgap(args: argparse.Namespace) -> int:
     return _print_summary(summary, args.out)
 
 
+def _oracle(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.oracle import OracleSettings, run_oracle
+
+    report = run_oracle(
+        args.source,
+        OracleSettings(samples=args.samples, seed=args.seed),
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+    m = report["metrics"]
+    keys = ("accuracy", "f1", "precision", "recall", "threshold")
+    summary = {
+        "towers": m["n"],
+        "auc": m["auc"],
+        "brier": m["brier"],
+        **{k: m["youden"][k] for k in keys},
+        "elapsed_s": report["elapsed_s"],
+    }
+    return _print_summary(summary, args.out)
+
+
 def register(subparsers: Any) -> None:
-    """Add ``eval`` with its sub-commands ``stability``, ``action``, ``heatmap``, ``simgap``."""
+    """Add ``eval`` and its sub-commands (stability, action, heatmap, oracle, simgap)."""
     parser = subparsers.add_parser(
         "eval",
         help="reproduce the paper's evaluation against MuJoCo ground truth",
@@ -167,6 +190,20 @@ def register(subparsers: Any) -> None:
     heatmap.add_argument("--truth-trials", type=int, default=10, help="executions per cell")
     _common(heatmap, "results/heatmap")
     heatmap.set_defaults(func=_heatmap)
+
+    oracle = tasks.add_parser(
+        "oracle", help="Task 1's Bayes ceiling: exact posterior + MuJoCo on a saved run"
+    )
+    oracle.add_argument(
+        "--from",
+        dest="source",
+        type=Path,
+        default=Path("results/stability/stability.json"),
+        help="stability.json of a Task-1 run",
+    )
+    oracle.add_argument("--samples", type=int, default=50, help="posterior samples per tower")
+    _common(oracle, "results/oracle")
+    oracle.set_defaults(func=_oracle)
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")
