@@ -9,10 +9,10 @@ Quickstart (a server running with ``cobra-ppm serve``)::
 
     tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.01, 0.0, 0.1125]}]}
 
-    with HttpClient("http://127.0.0.1:8000", timeout=10.0) as client:
+    with HttpClient("http://127.0.0.1:8000", timeout=60.0) as client:
         stability = client.stability(tower, samples=50, seed=1)
         print(f"P(stable) = {stability.p_stable:.2f}  (ESS {stability.ess:.0f})")
-        choice = client.next_best_action(tower, grid=(5, 5), seed=1)
+        choice = client.next_best_action(tower, grid=(3, 3), samples=20, seed=1)
         print(f"place at x={choice.action.x:.4f} y={choice.action.y:.4f}")
 
     with GrpcClient("127.0.0.1:50051", retry=RetryPolicy(max_attempts=5)) as client:

@@ -9,7 +9,7 @@ Example (with a server on the default gRPC port; start one with ``cobra-ppm serv
 
     from cobra_ppm_client import GrpcClient
 
-    with GrpcClient("127.0.0.1:50051", timeout=10.0) as client:
+    with GrpcClient("127.0.0.1:50051", timeout=60.0) as client:
         result = client.stability(
             {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.01, 0, 0.1125]}]},
             samples=50,

@@ -4,7 +4,7 @@ Example (with a server on the default port; start one with ``cobra-ppm serve``):
 
     from cobra_ppm_client import HttpClient
 
-    with HttpClient("http://127.0.0.1:8000", timeout=10.0) as client:
+    with HttpClient("http://127.0.0.1:8000", timeout=60.0) as client:
         result = client.stability(
             {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.01, 0, 0.1125]}]},
             samples=50,
@@ -14,7 +14,8 @@ Example (with a server on the default port; start one with ``cobra-ppm serve``):
 
         choice = client.next_best_action(
             {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.02, 0, 0.1125]}]},
-            grid=(5, 5),
+            grid=(3, 3),
+            samples=20,
             seed=1,
         )
         print(choice.action.x, choice.action.y, choice.action.p_stable, choice.feasible)
