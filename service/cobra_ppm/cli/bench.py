@@ -1,0 +1,281 @@
+"""``cobra-ppm bench``: fast path vs reference mode, measured side by side in one run.
+
+Prints and writes (``--out``/bench.json, ``--out``/scaling.png): p50/p95 latency of
+both queries through the Python API and over REST and gRPC (2 workers), rollouts
+per second, the fast/reference speed-up on the same towers, fidelity against the
+reference on the same samples, peak RSS per worker, start-to-ready time, and how
+cost grows with blocks, samples and grid size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: Any) -> None:
+    parser = subparsers.add_parser("bench", help="measure the fast path against the reference")
+    parser.add_argument("--out", default="results/bench", help="output folder")
+    parser.add_argument("--stability-towers", type=int, default=50)
+    parser.add_argument("--action-towers", type=int, default=10)
+    parser.add_argument("--reference-stability-towers", type=int, default=20)
+    parser.add_argument("--reference-action-towers", type=int, default=3)
+    parser.add_argument("--fidelity-stability-towers", type=int, default=50)
+    parser.add_argument("--fidelity-action-towers", type=int, default=50)
+    parser.add_argument("--samples", type=int, default=50)
+    parser.add_argument("--workers", type=int, default=2, help="server workers")
+    parser.add_argument("--jobs", type=int, default=2, help="processes for the fidelity runs")
+    parser.add_argument("--throughput-requests", type=int, default=1200)
+    parser.add_argument("--throughput-seconds", type=float, default=30.0)
+    parser.add_argument("--concurrency", type=int, default=8)
+    parser.add_argument(
+        "--skip",
+        nargs="*",
+        default=[],
+        choices=["python", "reference", "fidelity", "server", "scaling"],
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
+    )
+    parser.set_defaults(func=run)
+
+
+def _quick(args: argparse.Namespace) -> None:
+    args.stability_towers = args.reference_stability_towers = 2
+    args.action_towers = args.reference_action_towers = 1
+    args.fidelity_stability_towers = 2
+    args.fidelity_action_towers = 1
+    args.samples = 4
+    args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
+    args.workers = 1
+
+
+def _stats(times: list[float]) -> dict[str, float]:
+    from cobra_ppm.bench.workload import percentile
+
+    return {"n": len(times), "p50_ms": percentile(times, 50), "p95_ms": percentile(times, 95)}
+
+
+def _pool_map(fn: Any, items: list[Any], jobs: int) -> list[Any]:
+    import multiprocessing as mp
+
+    from tqdm import tqdm
+
+    if jobs <= 1:
+        return [fn(*item) for item in tqdm(items, desc=fn.__name__, leave=False)]
+    with mp.get_context("spawn").Pool(jobs) as pool:
+        return list(tqdm(pool.starmap(fn, items), total=len(items), desc=fn.__name__, leave=False))
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(1)
+    from cobra_ppm.bench import service_bench as sb
+    from cobra_ppm.bench import workload as wl
+    from cobra_ppm.core.reasoner import Reasoner
+
+    if args.quick:
+        _quick(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    n = args.samples
+    s_towers = wl.stability_towers(max(args.stability_towers, args.fidelity_stability_towers))
+    a_towers = wl.action_towers(max(args.action_towers, args.fidelity_action_towers))
+    report: dict[str, Any] = {"settings": {k: v for k, v in vars(args).items() if k != "func"}}
+
+    if "python" not in args.skip:
+        with Reasoner(mode="fast") as fast:
+            st = [
+                wl.timed(lambda t=t, i=i: fast.stability(t, samples=n, seed=i))[1]
+                for i, t in enumerate(s_towers[: args.stability_towers])
+            ]
+            answers = [
+                wl.timed(lambda t=t, i=i: fast.next_best_action(t, samples=n, seed=i))
+                for i, t in enumerate(a_towers[: args.action_towers])
+            ]
+        at = [ms for _, ms in answers]
+        rollouts = [a.rollouts for a, _ in answers]
+        report["python_fast"] = {
+            "stability": _stats(st),
+            "next_best_action": _stats(at),
+            "rollouts_per_s": sum(rollouts) / (sum(at) / 1e3),
+        }
+    if "reference" not in args.skip:
+        with Reasoner(mode="reference") as ref, Reasoner(mode="fast") as fast:
+            pairs_s = [
+                (
+                    wl.timed(lambda t=t, i=i: ref.stability(t, samples=n, seed=i))[1],
+                    wl.timed(lambda t=t, i=i: fast.stability(t, samples=n, seed=i))[1],
+                )
+                for i, t in enumerate(s_towers[: args.reference_stability_towers])
+            ]
+            pairs_a = []
+            for i, t in enumerate(a_towers[: args.reference_action_towers]):
+                r, r_ms = wl.timed(lambda t=t, i=i: ref.next_best_action(t, samples=n, seed=i))
+                _, f_ms = wl.timed(lambda t=t, i=i: fast.next_best_action(t, samples=n, seed=i))
+                pairs_a.append((r_ms, f_ms, r.rollouts))
+        import numpy as np
+
+        report["python_reference"] = {
+            "stability": _stats([r for r, _ in pairs_s]),
+            "next_best_action": _stats([r for r, _, _ in pairs_a]),
+            "rollouts_per_s": sum(k for _, _, k in pairs_a) / (sum(r for r, _, _ in pairs_a) / 1e3),
+            "speedup_stability_median": float(np.median([r / f for r, f in pairs_s])),
+            "speedup_next_best_action_median": float(np.median([r / f for r, f, _ in pairs_a])),
+        }
+    if "fidelity" not in args.skip:
+        s_items = [
+            (t, n, 1000 + i) for i, t in enumerate(s_towers[: args.fidelity_stability_towers])
+        ]
+        a_items = [
+            (t, n, 2000 + i, (5, 5)) for i, t in enumerate(a_towers[: args.fidelity_action_towers])
+        ]
+        s_rows = _pool_map(wl.stability_fidelity_one, s_items, args.jobs)
+        a_rows = _pool_map(wl.action_fidelity_one, a_items, args.jobs)
+        stab = wl.Fidelity(
+            sum(r["n"] for r in s_rows),
+            sum(r["agree"] for r in s_rows),
+            [r["dp"] for r in s_rows],
+            None,
+            len(s_rows),
+        )
+        act = wl.Fidelity(
+            sum(r["n"] for r in a_rows),
+            sum(r["agree"] for r in a_rows),
+            [d for r in a_rows for d in r["dp"]],
+            [r["action_mm"] for r in a_rows],
+            len(a_rows),
+        )
+        report["fidelity"] = {"stability": stab.as_dict(), "next_best_action": act.as_dict()}
+    if "server" not in args.skip:
+        with sb.running_server(args.workers) as server:
+            rest_s = sb.latency_rest(
+                server,
+                "/v1/stability",
+                [
+                    sb.stability_body(t, 500 + i, n)
+                    for i, t in enumerate(s_towers[: args.stability_towers])
+                ],
+            )
+            rest_a = sb.latency_rest(
+                server,
+                "/v1/next-best-action",
+                [
+                    sb.action_body(t, 600 + i, n)
+                    for i, t in enumerate(a_towers[: args.action_towers])
+                ],
+            )
+            grpc_s = sb.latency_grpc(
+                server,
+                "PredictStability",
+                [
+                    sb.grpc_stability(t, 700 + i, n)
+                    for i, t in enumerate(s_towers[: args.stability_towers])
+                ],
+            )
+            grpc_a = sb.latency_grpc(
+                server,
+                "SelectNextBestAction",
+                [
+                    sb.grpc_action(t, 800 + i, n)
+                    for i, t in enumerate(a_towers[: args.action_towers])
+                ],
+            )
+            load = sb.throughput(
+                server,
+                s_towers,
+                concurrency=args.concurrency,
+                requests=args.throughput_requests,
+                max_seconds=args.throughput_seconds,
+            )
+            rss = sb.worker_rss_mb(server.process.pid)
+            report["server"] = {
+                "workers": args.workers,
+                "start_to_ready_s": server.start_to_ready_s,
+                "rest": {"stability": _stats(rest_s), "next_best_action": _stats(rest_a)},
+                "grpc": {"stability": _stats(grpc_s), "next_best_action": _stats(grpc_a)},
+                "stability_throughput": load,
+                "peak_rss_mb": rss,
+            }
+        ref = report.get("python_reference")
+        if ref:
+            report["server"]["speedup_rest_vs_reference_nba"] = (
+                ref["next_best_action"]["p50_ms"]
+                / report["server"]["rest"]["next_best_action"]["p50_ms"]
+            )
+    if "scaling" not in args.skip and not args.quick:
+        scaling = wl.cost_scaling()
+        wl.plot_scaling(scaling, str(out / "scaling.png"))
+        report["scaling"] = scaling
+    (out / "bench.json").write_text(json.dumps(report, indent=2))
+    print(render(report))
+    return 0
+
+
+def render(report: dict[str, Any]) -> str:
+    lines = ["COBRA-PPM benchmark (p50 / p95 ms)"]
+
+    def row(name: str, d: dict[str, Any] | None) -> None:
+        if d:
+            lines.append(f"  {name:<38} {d['p50_ms']:9.1f} / {d['p95_ms']:9.1f}   (n={d['n']})")
+
+    for key, label in (
+        ("python_fast", "Python API, fast"),
+        ("python_reference", "Python API, reference"),
+    ):
+        part = report.get(key)
+        if part:
+            row(f"{label}: stability", part["stability"])
+            row(f"{label}: next-best action", part["next_best_action"])
+            lines.append(f"  {label}: rollouts/s {part['rollouts_per_s']:.0f}")
+    ref = report.get("python_reference")
+    if ref:
+        lines.append(
+            f"  speed-up fast/reference (same towers, median): stability "
+            f"{ref['speedup_stability_median']:.1f}x, next-best action "
+            f"{ref['speedup_next_best_action_median']:.1f}x"
+        )
+    server = report.get("server")
+    if server:
+        for transport in ("rest", "grpc"):
+            row(
+                f"{transport.upper()} ({server['workers']} workers): stability",
+                server[transport]["stability"],
+            )
+            row(
+                f"{transport.upper()} ({server['workers']} workers): next-best action",
+                server[transport]["next_best_action"],
+            )
+        load = server["stability_throughput"]
+        lines.append(
+            f"  stability throughput: {load['per_s']:.1f}/s at concurrency "
+            f"{load['concurrency']}, {load['completed']} ok, errors {load['errors']}"
+        )
+        lines.append(
+            f"  start to ready: {server['start_to_ready_s']:.2f} s; peak RSS MB: "
+            + ", ".join(f"{k} {v:.0f}" for k, v in server["peak_rss_mb"].items())
+        )
+        if "speedup_rest_vs_reference_nba" in server:
+            lines.append(
+                f"  next-best action, REST fast vs Python reference p50: "
+                f"{server['speedup_rest_vs_reference_nba']:.1f}x"
+            )
+    fid = report.get("fidelity")
+    if fid:
+        for key in ("stability", "next_best_action"):
+            f = fid[key]
+            text = (
+                f"  fidelity {key}: {f['towers']} towers, verdict agreement "
+                f"{100 * f['verdict_agreement']:.2f} % of {f['samples_compared']} samples, "
+                f"mean |dp| {f['mean_abs_dp']:.4f}"
+            )
+            if f.get("action_within_3mm") is not None:
+                text += (
+                    f", action within 3 mm on {100 * f['action_within_3mm']:.0f} % "
+                    f"(max {f['max_action_distance_mm']:.2f} mm)"
+                )
+            lines.append(text)
+    return "\n".join(lines)

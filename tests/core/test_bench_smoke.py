@@ -1,0 +1,24 @@
+"""`cobra-ppm bench --quick` runs end to end and writes its figures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+
+def test_bench_runs_at_tiny_size_and_writes_json(tmp_path):
+    out = tmp_path / "bench"
+    done = subprocess.run(
+        [sys.executable, "-m", "cobra_ppm", "bench", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    report = json.loads((out / "bench.json").read_text())
+    assert report["python_fast"]["stability"]["n"] == 2
+    assert report["fidelity"]["next_best_action"]["verdict_agreement"] >= 0.99
+    assert report["server"]["stability_throughput"]["errors"] == {}
+    assert report["server"]["start_to_ready_s"] > 0
+    assert "speed-up fast/reference" in done.stdout

@@ -1,0 +1,73 @@
+"""The fast path (screen + early stop) against the reference, on the same samples."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from cobra_ppm.bench.workload import action_fidelity_one, stability_fidelity_one, stability_towers
+from cobra_ppm.core.geometry import placement_batch, stability_batch
+from cobra_ppm.core.physics import RolloutBatch
+from cobra_ppm.core.screen import _margins_general, static_margins
+from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
+
+CUBE = 0.075
+
+
+def tower(*xs: float) -> Tower:
+    return Tower(tuple(Block((x, 0.0, CUBE / 2 + CUBE * k)) for k, x in enumerate(xs)))
+
+
+def margin_of(t: Tower) -> float:
+    positions = np.array([[b.position for b in t.blocks]])
+    return float(static_margins(stability_batch(positions, t))[0])
+
+
+def test_static_margin_of_textbook_towers():
+    assert margin_of(tower(0.0, 0.0, 0.0)) == pytest.approx(CUBE / 2)
+    assert margin_of(tower(0.0, 0.0, 0.05)) == pytest.approx(CUBE / 2 - 0.05)  # 1.25 cm out
+    # blocks 1 and 2 have their joint centre of mass at x = 4.5 cm, past the 3.75 cm edge
+    # of their support (the overlap of blocks 0 and 1): 7.5 mm outside
+    assert margin_of(tower(0.0, 0.03, 0.06)) == pytest.approx(-0.0075)
+
+
+def test_vectorised_margins_equal_polygon_clipping():
+    rng = np.random.default_rng(0)
+    t = tower(0.0, 0.0, 0.0)
+    positions = np.array([[b.position for b in t.blocks]]).repeat(200, 0)
+    positions[..., :2] += rng.normal(0, 0.03, (200, 3, 2))
+    batch = stability_batch(positions, t)
+    w = batch.rest_positions[..., :2] * batch.masses[None, :, None]
+    above = np.cumsum(w[:, ::-1], 1)[:, ::-1] / np.cumsum(batch.masses[::-1])[::-1][None, :, None]
+    general = _margins_general(batch.rest_positions, batch.sizes, batch.orientations, above)
+    fast = static_margins(batch)
+    finite = np.isfinite(general)
+    np.testing.assert_allclose(fast[finite], general[finite], atol=1e-12)
+    assert np.array_equal(np.isinf(fast), np.isinf(general))
+
+
+def test_released_block_is_judged_on_its_rest_pose():
+    t = tower(0.0, 0.0)
+    positions = np.array([[b.position for b in t.blocks]])
+    batch = placement_batch(
+        positions, t, PlacedBlock(), np.array([[0.0, 0.0, 0.02]]), PhysicsConfig()
+    )
+    assert batch.positions[0, 2, 2] == pytest.approx(0.1875 + 0.002 + 0.02)
+    assert batch.rest_positions[0, 2, 2] == pytest.approx(0.1875)
+    assert static_margins(batch)[0] == pytest.approx(CUBE / 2)
+    assert isinstance(batch, RolloutBatch)
+
+
+def test_fast_stability_agrees_with_the_reference_sample_by_sample():
+    rows = [stability_fidelity_one(t, 30, 100 + i) for i, t in enumerate(stability_towers(4))]
+    agreement = sum(r["agree"] for r in rows) / sum(r["n"] for r in rows)
+    assert agreement >= 0.995
+    assert np.mean([r["dp"] for r in rows]) <= 0.01
+
+
+def test_fast_next_best_action_agrees_with_the_reference():
+    t = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
+    row = action_fidelity_one(t, 10, 3, (3, 3))
+    assert row["n"] == 10 * 10  # 9 candidates + the baseline, 10 samples each
+    assert row["agree"] / row["n"] >= 0.995
+    assert np.mean(row["dp"]) <= 0.01
+    assert row["action_mm"] <= 3.0
