@@ -35,6 +35,7 @@ from cobra_ppm.server.schemas import (
     NextBestActionResponse,
     StabilityRequest,
     StabilityResponse,
+    document_limits,
 )
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import http_status
@@ -235,6 +236,17 @@ def create_app(service: InferenceService) -> FastAPI:
     async def metrics() -> Response:
         """Prometheus text exposition."""
         return Response(service.metrics.render(), media_type=CONTENT_TYPE)
+
+    plain_openapi = app.openapi
+
+    def openapi_with_limits() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = document_limits(
+                plain_openapi(), service.defaults.limits, min_sigma=settings.min_sigma
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi_with_limits  # type: ignore[method-assign]
 
     @app.get("/v1/info")
     async def info() -> dict[str, Any]:

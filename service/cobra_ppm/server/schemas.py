@@ -7,9 +7,11 @@ once, in :mod:`cobra_ppm.core.queries`, for every transport alike.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
+
+from cobra_ppm.core.types import Limits
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
@@ -114,3 +116,56 @@ class ErrorDetail(BaseModel):
 
 class ErrorBody(BaseModel):
     error: ErrorDetail
+
+
+# -- limits in the OpenAPI document ---------------------------------------------------
+
+
+def _constrain(prop: dict[str, Any], **bounds: Any) -> None:
+    """Add JSON-schema bounds to a property: to its numbers, or its array's items."""
+    branches = prop.get("anyOf", [prop])
+    for branch in branches:
+        kind = branch.get("type")
+        if kind in ("number", "integer"):
+            branch.update(bounds)
+        elif kind == "array" and branch.get("items", {}).get("type") in ("number", "integer"):
+            branch["items"].update(bounds)
+
+
+def document_limits(
+    openapi: dict[str, Any], limits: Limits, *, min_sigma: float = 0.0
+) -> dict[str, Any]:
+    """Write the server's configured limits (``/v1/info``) into its OpenAPI schemas.
+
+    The models stay static (the limits are settings); the document a client or a
+    fuzzer reads then says what the server will accept.
+    """
+    schemas = openapi.get("components", {}).get("schemas", {})
+    unit = {"minimum": 0.0, "maximum": 1.0}
+    for name in ("StabilityRequest", "NextBestActionRequest"):
+        props = schemas.get(name, {}).get("properties", {})
+        _constrain(props.get("samples", {}), minimum=1, maximum=limits.max_samples)
+        _constrain(props.get("seed", {}), minimum=0, maximum=2**63 - 1)
+        for field_name in ("threshold", "tau_stable", "tau_cluster"):
+            _constrain(props.get(field_name, {}), **unit)
+        _constrain(props.get("grid", {}), minimum=1, maximum=limits.max_grid)
+    blocks = schemas.get("TowerModel", {}).get("properties", {}).get("blocks", {})
+    blocks.update(minItems=1, maxItems=limits.max_blocks)
+    for name in ("BlockModel", "PlacedBlockModel"):
+        props = schemas.get(name, {}).get("properties", {})
+        reach = limits.max_abs_position
+        _constrain(props.get("position", {}), minimum=-reach, maximum=reach)
+        _constrain(
+            props.get("size", {}), minimum=limits.min_block_size, maximum=limits.max_block_size
+        )
+        _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
+        _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
+    noise = schemas.get("NoiseModel", {}).get("properties", {})
+    for field_name in ("observation_sigma", "action_sigma"):
+        bounds = {"minimum": min_sigma} if min_sigma > 0 else {"exclusiveMinimum": 0.0}
+        _constrain(noise.get(field_name, {}), **bounds, maximum=limits.max_sigma)
+    for field_name in ("observation_mean", "action_mean"):
+        _constrain(
+            noise.get(field_name, {}), minimum=-limits.max_abs_mean, maximum=limits.max_abs_mean
+        )
+    return openapi

@@ -23,7 +23,14 @@ import numpy as np
 from cobra_ppm import __version__
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
 from cobra_ppm.core.reasoner import action_points, assemble, choose
-from cobra_ppm.errors import CobraError, DeadlineExceeded, NotReady, Overloaded, WorkerCrashed
+from cobra_ppm.errors import (
+    CobraError,
+    DeadlineExceeded,
+    InvalidInput,
+    NotReady,
+    Overloaded,
+    WorkerCrashed,
+)
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
 from cobra_ppm.server.settings import Settings
@@ -66,6 +73,14 @@ def _cache_key(kind: str, query: StabilityQuery | ActionQuery) -> str:
     return kind + json.dumps(asdict(query), sort_keys=True, default=str)
 
 
+def _check_finite(answer: Mapping[str, Any]) -> None:
+    """A NaN would leave as JSON null in a 200: make it the bug (500 / INTERNAL) it is."""
+    numbers = [answer.get("p_stable"), answer.get("ess")]
+    numbers += [c.get("p_stable") for c in answer.get("candidates", ())]
+    if any(isinstance(x, float) and not np.isfinite(x) for x in numbers):
+        raise ArithmeticError("the computation gave a non-finite probability")
+
+
 class InferenceService:
     def __init__(self, settings: Settings, pool: WorkerPool, metrics: Metrics) -> None:
         self.settings = settings
@@ -102,6 +117,7 @@ class InferenceService:
             "defaults": self.defaults.as_dict(),
             "limits": {
                 **self.defaults.limits.as_dict(),
+                "min_sigma": self.settings.min_sigma,
                 "max_body_bytes": self.settings.max_body_bytes,
                 "max_timeout_s": self.settings.max_timeout_s,
             },
@@ -151,6 +167,7 @@ class InferenceService:
                 query = (stability_query if method == "stability" else action_query)(
                     body, self.defaults
                 )
+                self._check_sigma(query, body)
                 deadline = time.monotonic() + self._timeout(ctx)
                 key = _cache_key(method, query) if body.get("seed") is not None else None
                 cached = self._cache.get(key) if key else None
@@ -159,6 +176,7 @@ class InferenceService:
                     answer = dict(cached)
                 else:
                     answer = await compute(query, deadline)
+                    _check_finite(answer)
                     if key:
                         self._cache.put(key, answer)
                 answer["elapsed_ms"] = (time.perf_counter() - started) * 1e3
@@ -192,6 +210,16 @@ class InferenceService:
                     "p_stable": None if answer is None else answer.get("p_stable"),
                 },
             )
+
+    def _check_sigma(self, query: StabilityQuery | ActionQuery, body: Mapping[str, Any]) -> None:
+        """σ below ``min_sigma``: the weights would underflow to NaN (a 200 with nulls)."""
+        given = body.get("noise") if isinstance(body.get("noise"), Mapping) else {}
+        for name in ("observation_sigma", "action_sigma"):
+            for axis, sigma in enumerate(getattr(query.noise, name)):
+                if sigma < self.settings.min_sigma:
+                    isotropic = isinstance(given.get(name), int | float)
+                    where = f"noise.{name}" + ("" if isotropic else f"[{axis}]")
+                    raise InvalidInput(where, f"must be at least {self.settings.min_sigma} m")
 
     def _admit(self) -> None:
         # pool.serving, not pool.ready: while one worker is being replaced the others

@@ -58,6 +58,8 @@ class Settings(BaseSettings):
     max_blocks: int = Field(10, ge=1, le=100)
     max_samples: int = Field(1000, ge=1, le=100_000)
     max_grid: int = Field(15, ge=1, le=100)
+    # below ~1e-150 m the Gaussian's variance underflows and every weight is NaN
+    min_sigma: float = Field(1e-6, gt=0, le=0.01, description="smallest noise σ accepted, m")
     # defaults of omitted request fields (SPEC §2–3)
     default_samples: int = Field(50, ge=1)
     observation_sigma: float = Field(0.00469, gt=0)
