@@ -17,11 +17,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import httpx  # noqa: E402
+import httpx
 
-from tests.conftest import start_server  # noqa: E402
-from tests.reliability.conftest import TINY, metric  # noqa: E402
-from tests.reliability.fuzzing import fuzz_grpc, fuzz_rest  # noqa: E402
+from tests.conftest import start_server
+from tests.reliability.conftest import TINY, metric
+from tests.reliability.fuzzing import fuzz_grpc, fuzz_rest
 
 
 def main(argv: list[str] | None = None) -> int:
