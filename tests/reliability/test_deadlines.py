@@ -1,0 +1,118 @@
+"""Deadlines: x-timeout-ms / gRPC deadline -> 504 / DEADLINE_EXCEEDED, and the work stops.
+
+"Really cancelled" is shown by the worker: it is the same process afterwards (not
+killed and replaced), and it answers the next query at once instead of finishing
+the abandoned one first.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import grpc
+import httpx
+import pytest
+from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+
+from tests.conftest import LiveServer, start_server
+from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info
+
+# about 8 s of one worker's time: far longer than the deadlines below
+SLOW_ACTION: dict[str, Any] = {
+    "tower": {"blocks": THREE_BLOCKS["blocks"][:2]},
+    "samples": 20,
+    "seed": 9,
+    "grid": [5, 5],
+}
+SMALL: dict[str, Any] = {"tower": ONE_BLOCK, "samples": 2, "seed": 1}
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[LiveServer]:
+    live = start_server(
+        workers=1,
+        env={"COBRA_CACHE_SIZE": "0", "COBRA_MAX_TIMEOUT_S": "3", "COBRA_LOG_LEVEL": "warning"},
+    )
+    yield live
+    live.stop()
+
+
+def _small_query_seconds(server: LiveServer) -> float:
+    started = time.perf_counter()
+    response = httpx.post(f"{server.http_url}/v1/stability", json=SMALL, timeout=30)
+    assert response.status_code == 200, response.text
+    return time.perf_counter() - started
+
+
+def test_x_timeout_ms_gives_504_and_the_worker_takes_the_next_job_at_once(
+    server: LiveServer,
+) -> None:
+    before = info(server)["pool"]
+    started = time.perf_counter()
+    response = httpx.post(
+        f"{server.http_url}/v1/next-best-action",
+        json=SLOW_ACTION,
+        headers={"x-timeout-ms": "400"},
+        timeout=30,
+    )
+    answered_s = time.perf_counter() - started
+    assert response.status_code == 504
+    assert response.json()["error"] == {
+        "code": "deadline_exceeded",
+        "message": "deadline exceeded; the computation was cancelled",
+    }
+    assert 0.35 < answered_s < 1.5
+    assert _small_query_seconds(server) < 1.0  # not queued behind 8 s of abandoned work
+    after = info(server)["pool"]
+    assert after["pids"] == before["pids"]  # cancelled in place, not killed
+    assert after["restarts"] == before["restarts"] == 0
+
+
+def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: LiveServer) -> None:
+    before = info(server)["pool"]
+    request = pb.NextBestActionRequest(
+        tower=pb.Tower(
+            blocks=[pb.Block(position=b["position"]) for b in SLOW_ACTION["tower"]["blocks"]]
+        ),
+        samples=20,
+        seed=9,
+        grid=[5, 5],
+    )
+    with grpc.insecure_channel(server.grpc_target) as channel:
+        stub = pb_grpc.CobraPPMStub(channel)
+        started = time.perf_counter()
+        with pytest.raises(grpc.RpcError) as caught:
+            stub.SelectNextBestAction(request, timeout=0.4)
+        answered_s = time.perf_counter() - started
+    assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
+    assert answered_s < 1.0
+    assert _small_query_seconds(server) < 1.0
+    after = info(server)["pool"]
+    assert after["pids"] == before["pids"] and after["restarts"] == 0
+
+
+def test_the_server_maximum_caps_a_longer_client_deadline(server: LiveServer) -> None:
+    started = time.perf_counter()
+    response = httpx.post(
+        f"{server.http_url}/v1/next-best-action",
+        json={**SLOW_ACTION, "seed": 10},
+        headers={"x-timeout-ms": "600000"},
+        timeout=30,
+    )
+    answered_s = time.perf_counter() - started
+    assert response.status_code == 504
+    assert 2.9 < answered_s < 4.5  # COBRA_MAX_TIMEOUT_S=3
+    assert _small_query_seconds(server) < 1.0
+    assert info(server)["pool"]["restarts"] == 0
+
+
+@pytest.mark.parametrize("value", ["0", "-5", "abc", "nan", "inf"])
+def test_a_bad_x_timeout_ms_is_422(server: LiveServer, value: str) -> None:
+    response = httpx.post(
+        f"{server.http_url}/v1/stability", json=SMALL, headers={"x-timeout-ms": value}, timeout=10
+    )
+    assert response.status_code == 422
+    assert response.json()["error"]["field"] == "x-timeout-ms"
