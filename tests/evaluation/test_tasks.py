@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cobra_ppm.evaluation.action_oracle import ActionOracleSettings, run_action_oracle
 from cobra_ppm.evaluation.action_task import ActionSettings, run_action
 from cobra_ppm.evaluation.heatmap import HeatmapSettings, run_heatmap
 from cobra_ppm.evaluation.oracle import OracleSettings, posterior, run_oracle
@@ -92,3 +93,14 @@ def test_oracle_scores_a_saved_run(tmp_path: Path) -> None:
     )
     assert [t["index"] for t in report["towers"]] == [0, 1, 2]
     assert all(t["p_stable"] in {0.0, 0.2, 0.4, 0.6, 0.8, 1.0} for t in report["towers"])
+
+
+def test_action_oracle_finds_near_certain_placements_on_aligned_cubes(tmp_path: Path) -> None:
+    run = {"towers": [{"index": 0, "true_positions": [[0, 0, 0.0375], [0, 0, 0.1125]]}]}
+    source = tmp_path / "action.json"
+    source.write_text(json.dumps(run))
+    settings = ActionOracleSettings(grid=3, trials=20, confirm_trials=10)
+    report = run_action_oracle(source, settings, tmp_path, progress=False)
+    # the best cell of an aligned pair is the centre, and it nearly always stands
+    assert report["towers"][0]["best_xy"] == pytest.approx([0.0, 0.0], abs=1e-9)
+    assert report["rate"] >= 0.75

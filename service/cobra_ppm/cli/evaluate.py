@@ -4,6 +4,7 @@
     cobra-ppm eval action    --towers 50 --trials 10 --out results/action
     cobra-ppm eval heatmap   --out results/heatmap
     cobra-ppm eval oracle    --from results/stability/stability.json --out results/oracle
+    cobra-ppm eval action-oracle --from results/action/action.json --out results/action_oracle
     cobra-ppm eval simgap    --towers 200 --out results/simgap
 
 Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
@@ -159,8 +160,20 @@ def _oracle(args: argparse.Namespace) -> int:
     return _print_summary(summary, args.out)
 
 
+def _action_oracle(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.action_oracle import ActionOracleSettings, run_action_oracle
+
+    settings = ActionOracleSettings(
+        grid=args.grid, trials=args.trials, placement_noise=args.placement_noise, seed=args.seed
+    )
+    report = run_action_oracle(
+        args.source, settings, args.out, workers=args.workers, progress=not args.no_progress
+    )
+    return _print_summary({"rate": report["rate"], "elapsed_s": report["elapsed_s"]}, args.out)
+
+
 def register(subparsers: Any) -> None:
-    """Add ``eval`` and its sub-commands (stability, action, heatmap, oracle, simgap)."""
+    """Add ``eval`` and its sub-commands (stability, action, heatmap, the oracles, simgap)."""
     parser = subparsers.add_parser(
         "eval",
         help="reproduce the paper's evaluation against MuJoCo ground truth",
@@ -204,6 +217,24 @@ def register(subparsers: Any) -> None:
     oracle.add_argument("--samples", type=int, default=50, help="posterior samples per tower")
     _common(oracle, "results/oracle")
     oracle.set_defaults(func=_oracle)
+
+    action_oracle = tasks.add_parser(
+        "action-oracle", help="Task 2's ceiling: best true placement per tower, in MuJoCo"
+    )
+    action_oracle.add_argument(
+        "--from",
+        dest="source",
+        type=Path,
+        default=Path("results/action/action.json"),
+        help="action.json of a Task-2 run",
+    )
+    action_oracle.add_argument("--grid", type=int, default=7, help="placement grid per side")
+    action_oracle.add_argument("--trials", type=int, default=10, help="executions per cell")
+    action_oracle.add_argument(
+        "--placement-noise", choices=("isotropic", "anisotropic"), default="isotropic"
+    )
+    _common(action_oracle, "results/action_oracle")
+    action_oracle.set_defaults(func=_action_oracle)
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")

@@ -70,9 +70,7 @@ def oracle_case(job: tuple[int, dict[str, Any], dict[str, Any], OracleSettings])
             run_settings["offset_sigma"],
             run_settings["world_observation_sigma"][axis],
         )
-        xy[:, :, axis] = rng.multivariate_normal(
-            mean, cov, size=settings.samples, method="eigh"
-        )
+        xy[:, :, axis] = rng.multivariate_normal(mean, cov, size=settings.samples, method="eigh")
     tower = column(np.zeros((b, 2)))
     positions = np.concatenate([xy, np.zeros((settings.samples, b, 1))], axis=-1)
     outcome = ground_truth().rollout(stability_batch(positions, tower)).stable
