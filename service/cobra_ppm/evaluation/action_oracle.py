@@ -55,7 +55,7 @@ def oracle_case(job: tuple[int, list[list[float]], ActionOracleSettings]) -> dic
     index, true_positions, settings = job
     positions = np.array(true_positions)
     tower = column(np.vstack([positions[:1, :2], np.diff(positions[:, :2], axis=0)]))
-    top = Block(tuple(positions[-1]))  # type: ignore[arg-type]
+    top = Block(tuple(positions[-1]))
     cells = candidate_grid(top, (settings.grid, settings.grid))
     sigma = np.asarray(placement_sigma(settings.placement_noise))
     rng = np.random.default_rng([settings.seed, index, 7])
