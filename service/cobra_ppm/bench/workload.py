@@ -57,9 +57,10 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q)) if values else float("nan")
 
 
-def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+def timed(fn: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Any, float]:
+    """``fn(*args, **kwargs)`` and its wall time in ms."""
     started = time.perf_counter()
-    out = fn()
+    out = fn(*args, **kwargs)
     return out, (time.perf_counter() - started) * 1e3
 
 
@@ -93,7 +94,7 @@ def stability_fidelity_one(tower: Tower, samples: int, seed: int) -> dict[str, A
         f, tf = timed(
             lambda: fast.stability(tower, samples=samples, seed=seed, return_samples=True)
         )
-        r, tr = timed(lambda: ref.stability(tower, samples=samples, seed=seed, return_samples=True))
+        r, tr = timed(ref.stability, tower, samples=samples, seed=seed, return_samples=True)
     assert f.samples_detail is not None and r.samples_detail is not None
     agree = sum(
         a.stable == b.stable for a, b in zip(f.samples_detail, r.samples_detail, strict=True)
@@ -128,7 +129,7 @@ def action_fidelity_one(
                 ess = float(1.0 / torch.sum(weights * weights))
                 return posterior_mean(weights, outcome).numpy(), ess, int(outcome.numel())
 
-            answer, ms = timed(lambda r=reasoner, q=query, e=evaluate: r.run_next_best_action(q, e))
+            answer, ms = timed(reasoner.run_next_best_action, query, evaluate)
         out[mode] = {"outcome": captured[0], "answer": answer, "ms": ms}
     fo, ro = out["fast"]["outcome"], out["reference"]["outcome"]
     fa, ra = out["fast"]["answer"], out["reference"]["answer"]
@@ -152,25 +153,16 @@ def cost_scaling(seed: int = 7) -> dict[str, list[dict[str, float]]]:
     with Reasoner(defaults=defaults) as reasoner:
         for blocks in (3, 4, 6, 8, 10):
             towers = stability_towers(5, seed=seed + blocks, blocks=blocks)
-            times = [
-                timed(lambda t=t: reasoner.stability(t, samples=50, seed=seed))[1] for t in towers
-            ]
+            times = [timed(reasoner.stability, t, samples=50, seed=seed)[1] for t in towers]
             result["blocks"].append({"x": blocks, "p50_ms": percentile(times, 50)})
         towers = stability_towers(5, seed=seed)
         for samples in (50, 100, 200, 500):
-            times = [
-                timed(lambda t=t, n=samples: reasoner.stability(t, samples=n, seed=seed))[1]
-                for t in towers
-            ]
+            times = [timed(reasoner.stability, t, samples=samples, seed=seed)[1] for t in towers]
             result["samples"].append({"x": samples, "p50_ms": percentile(times, 50)})
         nba = action_towers(3, seed=seed)
         for size in (5, 7, 9):
             times = [
-                timed(
-                    lambda t=t, g=size: reasoner.next_best_action(
-                        t, samples=50, seed=seed, grid=(g, g)
-                    )
-                )[1]
+                timed(reasoner.next_best_action, t, samples=50, seed=seed, grid=(size, size))[1]
                 for t in nba
             ]
             result["grid"].append({"x": size * size, "p50_ms": percentile(times, 50)})

@@ -89,11 +89,11 @@ def run(args: argparse.Namespace) -> int:
     if "python" not in args.skip:
         with Reasoner(mode="fast") as fast:
             st = [
-                wl.timed(lambda t=t, i=i: fast.stability(t, samples=n, seed=i))[1]
+                wl.timed(fast.stability, t, samples=n, seed=i)[1]
                 for i, t in enumerate(s_towers[: args.stability_towers])
             ]
             answers = [
-                wl.timed(lambda t=t, i=i: fast.next_best_action(t, samples=n, seed=i))
+                wl.timed(fast.next_best_action, t, samples=n, seed=i)
                 for i, t in enumerate(a_towers[: args.action_towers])
             ]
         at = [ms for _, ms in answers]
@@ -107,15 +107,15 @@ def run(args: argparse.Namespace) -> int:
         with Reasoner(mode="reference") as ref, Reasoner(mode="fast") as fast:
             pairs_s = [
                 (
-                    wl.timed(lambda t=t, i=i: ref.stability(t, samples=n, seed=i))[1],
-                    wl.timed(lambda t=t, i=i: fast.stability(t, samples=n, seed=i))[1],
+                    wl.timed(ref.stability, t, samples=n, seed=i)[1],
+                    wl.timed(fast.stability, t, samples=n, seed=i)[1],
                 )
                 for i, t in enumerate(s_towers[: args.reference_stability_towers])
             ]
             pairs_a = []
             for i, t in enumerate(a_towers[: args.reference_action_towers]):
-                r, r_ms = wl.timed(lambda t=t, i=i: ref.next_best_action(t, samples=n, seed=i))
-                _, f_ms = wl.timed(lambda t=t, i=i: fast.next_best_action(t, samples=n, seed=i))
+                r, r_ms = wl.timed(ref.next_best_action, t, samples=n, seed=i)
+                _, f_ms = wl.timed(fast.next_best_action, t, samples=n, seed=i)
                 pairs_a.append((r_ms, f_ms, r.rollouts))
         import numpy as np
 
@@ -200,10 +200,10 @@ def run(args: argparse.Namespace) -> int:
                 "stability_throughput": load,
                 "peak_rss_mb": rss,
             }
-        ref = report.get("python_reference")
-        if ref:
+        reference = report.get("python_reference")
+        if reference:
             report["server"]["speedup_rest_vs_reference_nba"] = (
-                ref["next_best_action"]["p50_ms"]
+                reference["next_best_action"]["p50_ms"]
                 / report["server"]["rest"]["next_best_action"]["p50_ms"]
             )
     if "scaling" not in args.skip and not args.quick:

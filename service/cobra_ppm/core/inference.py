@@ -18,7 +18,7 @@ effective sample size, which stays inside [0, 1] and is honest at p = 0 or 1.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,7 +46,7 @@ class WeightedSamples:
         return float(1.0 / torch.sum(w * w))
 
 
-def _in_sample_plate(site: dict[str, Any]) -> bool:
+def _in_sample_plate(site: Any) -> bool:
     return any(frame.name == SAMPLE_PLATE for frame in site["cond_indep_stack"])
 
 
@@ -55,7 +55,7 @@ def _per_sample_log_prob(trace: poutine.Trace, n_samples: int) -> torch.Tensor:
     for name, site in trace.nodes.items():
         if site["type"] != "sample" or name.endswith("__CF") or not _in_sample_plate(site):
             continue
-        log_prob = site["fn"].log_prob(site["value"])
+        log_prob = site["fn"].log_prob(site["value"])  # type: ignore[attr-defined]
         total = total + log_prob.reshape(-1, n_samples).sum(0).to(torch.float64)
     return total
 
@@ -65,7 +65,7 @@ def importance(
     guide: Callable[..., Any],
     n_samples: int,
     *args: Any,
-    intervention: dict[str, torch.Tensor] | None = None,
+    intervention: Mapping[str, torch.Tensor] | None = None,
 ) -> tuple[WeightedSamples, poutine.Trace]:
     """Draw ``n_samples`` from the guide and replay the model on them.
 
@@ -74,7 +74,7 @@ def importance(
     the outcome of every sample).
     """
     guide_trace = poutine.trace(guide).get_trace(n_samples, *args)
-    target = model if intervention is None else poutine.do(model, data=intervention)
+    target = model if intervention is None else poutine.do(model, data=dict(intervention))
     model_trace = poutine.trace(poutine.replay(target, trace=guide_trace)).get_trace(
         n_samples, *args
     )
@@ -82,6 +82,13 @@ def importance(
         guide_trace, n_samples
     )
     return WeightedSamples(guide_trace, log_w), model_trace
+
+
+def site_value(trace: poutine.Trace, name: str) -> torch.Tensor:
+    """The value a trace recorded at site ``name``."""
+    value = trace.nodes[name]["value"]
+    assert isinstance(value, torch.Tensor), name
+    return value
 
 
 def posterior_mean(weights: torch.Tensor, values: torch.Tensor) -> torch.Tensor:

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import pyro
@@ -98,14 +98,14 @@ class _PartlyGaussian(TorchDistribution):
     support = constraints.real
 
     def __init__(self, loc: torch.Tensor, scale: torch.Tensor, mask: torch.Tensor) -> None:
-        self.loc, self.scale, self.mask = loc, scale, mask
+        self.loc, self.scale, self.known = loc, scale, mask
         super().__init__(torch.Size(), loc.shape, validate_args=False)
 
     def log_prob(self, value: torch.Tensor) -> torch.Tensor:
         lp = dist.Normal(self.loc, self.scale).log_prob(value)
-        return torch.where(self.mask, lp, torch.zeros_like(lp)).sum((-1, -2))
+        return torch.where(self.known, lp, torch.zeros_like(lp)).sum((-1, -2))
 
-    def sample(self, sample_shape: torch.Size | None = None) -> torch.Tensor:
+    def sample(self, sample_shape: Any = None) -> torch.Tensor:
         raise NotImplementedError("a partly flat prior cannot be sampled; use the guide")
 
 

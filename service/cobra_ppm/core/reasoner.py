@@ -27,7 +27,13 @@ import torch
 
 from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.geometry import candidate_grid
-from cobra_ppm.core.inference import importance, posterior_mean, seeded, wilson_interval
+from cobra_ppm.core.inference import (
+    importance,
+    posterior_mean,
+    seeded,
+    site_value,
+    wilson_interval,
+)
 from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
 from cobra_ppm.core.physics import Simulator
 from cobra_ppm.core.queries import (
@@ -163,16 +169,16 @@ class Reasoner:
         model = TowerModel(query.tower, query.noise, self.simulator, self.prior)
         with seeded(query.seed):
             weighted, trace = importance(model.model, model.guide, query.samples)
-        outcome = trace.nodes["is_stable"]["value"]
+        outcome = site_value(trace, "is_stable")
         weights = weighted.weights
         p = float(posterior_mean(weights, outcome))
         ess = weighted.ess
         detail = None
         if query.return_samples:
-            states = weighted.guide_trace.nodes["true_state"]["value"].numpy()
+            states = site_value(weighted.guide_trace, "true_state").numpy()
             detail = tuple(
                 SampleDetail(
-                    tuple(tuple(float(c) for c in block) for block in states[i]),
+                    tuple((float(b[0]), float(b[1]), float(b[2])) for b in states[i]),
                     float(weights[i]),
                     bool(outcome[i] > 0.5),
                 )
@@ -213,7 +219,7 @@ class Reasoner:
                 actions.shape[0],
                 intervention={"action": actions},
             )
-        return trace.nodes["is_stable"]["value"], weighted.weights
+        return site_value(trace, "is_stable"), weighted.weights
 
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray

@@ -306,9 +306,9 @@ class PlacedBlock:
 class Noise:
     """Gaussian observation noise W_Z and actuation noise W_A, per axis (x, y, z)."""
 
-    observation_sigma: Vec3 = (DEFAULT_OBSERVATION_SIGMA,) * 3  # type: ignore[assignment]
+    observation_sigma: Vec3 = (DEFAULT_OBSERVATION_SIGMA,) * 3
     observation_mean: Vec3 = (0.0, 0.0, 0.0)
-    action_sigma: Vec3 = (DEFAULT_ACTION_SIGMA,) * 3  # type: ignore[assignment]
+    action_sigma: Vec3 = (DEFAULT_ACTION_SIGMA,) * 3
     action_mean: Vec3 = (0.0, 0.0, 0.0)
 
     @classmethod
@@ -317,7 +317,7 @@ class Noise:
         observation_sigma: float = DEFAULT_OBSERVATION_SIGMA,
         action_sigma: float = DEFAULT_ACTION_SIGMA,
     ) -> Noise:
-        return cls((observation_sigma,) * 3, (0.0, 0.0, 0.0), (action_sigma,) * 3, (0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        return cls((observation_sigma,) * 3, (0.0, 0.0, 0.0), (action_sigma,) * 3, (0.0, 0.0, 0.0))
 
     def validated(self, name: str = "noise", limits: Limits = DEFAULT_LIMITS) -> Noise:
         return Noise(
