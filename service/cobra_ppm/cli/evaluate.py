@@ -56,6 +56,21 @@ def _model(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _world(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--perception-noise",
+        choices=("table-i", "none"),
+        default="table-i",
+        help="the world's measurement noise: Table I (default) or none (a diagnostic)",
+    )
+
+
+def _perception_sigma(name: str) -> tuple[float, float, float]:
+    from cobra_ppm.evaluation.noise import TABLE_I_OBSERVATION_SIGMA
+
+    return TABLE_I_OBSERVATION_SIGMA if name == "table-i" else (0.0, 0.0, 0.0)
+
+
 def _print_summary(summary: dict[str, Any], out: Path) -> int:
     json.dump(summary, sys.stdout, indent=1)
     print(f"\nwrote {out}", file=sys.stderr)
@@ -66,7 +81,11 @@ def _stability(args: argparse.Namespace) -> int:
     from cobra_ppm.evaluation.stability_task import StabilitySettings, run_stability
 
     settings = StabilitySettings(
-        towers=args.towers, samples=args.samples, seed=args.seed, model_noise=args.model_noise
+        towers=args.towers,
+        samples=args.samples,
+        seed=args.seed,
+        model_noise=args.model_noise,
+        world_observation_sigma=_perception_sigma(args.perception_noise),
     )
     report = run_stability(settings, args.out, workers=args.workers, progress=not args.no_progress)
     m = report["metrics"]
@@ -93,6 +112,7 @@ def _action(args: argparse.Namespace) -> int:
         seed=args.seed,
         grid=args.grid,
         model_noise=args.model_noise,
+        world_observation_sigma=_perception_sigma(args.perception_noise),
     )
     report = run_action(settings, args.out, workers=args.workers, progress=not args.no_progress)
     summary = {
@@ -185,6 +205,7 @@ def register(subparsers: Any) -> None:
     stability = tasks.add_parser("stability", help="Task 1: stability prediction")
     stability.add_argument("--towers", type=int, default=1000)
     _model(stability)
+    _world(stability)
     _common(stability, "results/stability")
     stability.set_defaults(func=_stability)
 
@@ -193,6 +214,7 @@ def register(subparsers: Any) -> None:
     action.add_argument("--trials", type=int, default=10, help="noisy executions per choice")
     action.add_argument("--grid", type=_grid, default=(5, 5), help="candidate grid, e.g. 5x5")
     _model(action)
+    _world(action)
     _common(action, "results/action")
     action.set_defaults(func=_action)
 
