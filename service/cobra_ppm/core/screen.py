@@ -15,12 +15,16 @@ each sub-stack to the edge of its support polygon, minimised over the contacts.
 The thresholds are measured, not guessed. On 1,500 reference rollouts of noisy
 3-block towers and 1,500 of placements (paper noise), no start state with its
 centre of mass outside a support polygon stood, so the unstable side is exact
-(``unstable_margin = 0``); statically stable towers at rest fell up to 1.9 mm
-inside the edge (contact margins), so ``stable_margin`` is 3 mm; a released block
-(dropped clearance + |w_z|, up to ~4 cm at the paper's sigma) toppled sub-stacks
-up to 8.5 mm inside, so ``stable_margin_drop`` is 12 mm. ``cobra-ppm bench``
-re-measures the verdict agreement against the full-horizon reference on the same
-samples every run.
+(``unstable_margin = 0``). Statically stable towers at rest fell up to 1.9 mm
+inside the edge (contact margins): ``stable_margin`` = 2.5 mm decided all of them
+right. A released block (dropped clearance + |w_z|, up to ~4 cm at the paper's
+sigma) toppled sub-stacks up to 8.5 mm inside; no margin short of 12 mm is
+exact there, and 12 mm sends 36 % of placements to PyBullet. ``stable_margin_drop``
+= 6 mm sends 17 % and decided 99.8 % of those 1,500 placements as the reference
+did: the one deliberate approximation of the fast path, inside the fidelity
+budget (>= 99.5 % per-sample agreement) and re-measured against the full-horizon
+reference on the same samples by every ``cobra-ppm bench`` run. ``mode=reference``
+turns the screen off.
 """
 
 from __future__ import annotations
@@ -35,8 +39,8 @@ from cobra_ppm.core.physics import RolloutBatch, RolloutResult, Simulator
 
 @dataclass(frozen=True)
 class ScreenThresholds:
-    stable_margin: float = 0.003  # m inside the support polygon, a tower at rest
-    stable_margin_drop: float = 0.012  # m inside, when a block is released onto it
+    stable_margin: float = 0.0025  # m inside the support polygon, a tower at rest
+    stable_margin_drop: float = 0.006  # m inside, when a block is released onto it
     unstable_margin: float = 0.0  # m outside the support polygon
     max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
     min_friction: float = 0.3  # below this a block may slide instead of resting

@@ -271,14 +271,18 @@ class InferenceService:
     async def _evaluate(
         self, query: ActionQuery, points: np.ndarray, deadline: float
     ) -> tuple[np.ndarray, float, int]:
-        """Φ of every point, the points spread over the pool (same draws in every part)."""
+        """Φ of every point, the points spread over the pool (same draws in every part).
+
+        Part k takes points k, k + parts, ...: strided, so every worker gets a mix of
+        cheap centre cells and costly edge cells (contiguous rows would not balance).
+        """
         parts = min(self.pool.size, len(points))
-        chunks = np.array_split(points, parts)
+        strides = [np.arange(k, len(points), parts) for k in range(parts)]
         tasks = [
             asyncio.ensure_future(
-                self._run("next_best_action", "candidates", (query, chunk), deadline)
+                self._run("next_best_action", "candidates", (query, points[index]), deadline)
             )
-            for chunk in chunks
+            for index in strides
         ]
         try:
             # the first failure fails the request: cancel the other parts at once, so
@@ -289,7 +293,9 @@ class InferenceService:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
         outcomes = [task.result() for task in tasks]
-        p = np.concatenate([o.result[0] for o in outcomes])
+        p = np.empty(len(points))
+        for index, outcome in zip(strides, outcomes, strict=True):
+            p[index] = outcome.result[0]
         rollouts = sum(o.result[2] for o in outcomes)
         return p, float(outcomes[0].result[1]), rollouts
 
