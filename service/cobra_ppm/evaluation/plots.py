@@ -96,6 +96,7 @@ def _heatmap_panel(ax: Any, panel: dict[str, Any]) -> Any:
     truth = np.array(panel["truth"]["success"])
     gx, gy = np.array(panel["truth"]["x"]) * cm, np.array(panel["truth"]["y"]) * cm
     ax.contour(gx, gy, truth.T, levels=[panel["tau_stable"]], colors="lime", linewidths=2)
+    ax.plot([], [], c="lime", lw=2, label=f"true success ≥ {panel['tau_stable']:.1f} (MuJoCo)")
     cand = np.array(panel["candidates"]) * cm
     chosen = panel["stable_set"]
     if chosen:
@@ -135,6 +136,7 @@ def _heatmap_panel(ax: Any, panel: dict[str, Any]) -> Any:
             ls=":",
             ec="white",
             lw=1.5,
+            label="block below (outline)",
         )
     )
     ax.set(xlabel="x (cm)", ylabel="y (cm)", title=panel["title"])
@@ -145,9 +147,15 @@ def _heatmap_panel(ax: Any, panel: dict[str, Any]) -> Any:
 
 def heatmap_png(panels: list[dict[str, Any]], path: Path) -> None:
     """Paper Fig. 7: predicted Φ_a per grid cell, stable set, centroid, true stable region."""
-    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels), 4.8), squeeze=False)
+    fig, axes = plt.subplots(
+        1,
+        len(panels),
+        figsize=(4.4 * len(panels) + 1.0, 4.4),
+        squeeze=False,
+        layout="constrained",
+    )
     images = [_heatmap_panel(ax, panel) for ax, panel in zip(axes[0], panels, strict=True)]
     axes[0][-1].legend(loc="lower right", fontsize=7, framealpha=0.8)
-    fig.colorbar(images[-1], ax=axes[0].tolist(), label="predicted Φ_a", shrink=0.85)
-    fig.savefig(path, dpi=_DPI)
+    fig.colorbar(images[-1], ax=axes[0].tolist(), label="predicted Φ_a", shrink=0.9)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight")
     plt.close(fig)
