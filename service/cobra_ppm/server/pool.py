@@ -57,6 +57,12 @@ def rebuild_error(error: PortableError) -> CobraError:
     return rebuilt
 
 
+def _retrieved(future: asyncio.Future[Any]) -> None:
+    """Mark a given-up job's failure as seen (asyncio warns about unread exceptions)."""
+    if future.done() and not future.cancelled():
+        future.exception()
+
+
 @dataclass
 class JobOutcome:
     result: Any
@@ -98,7 +104,7 @@ class WorkerPool:
         self._idle: asyncio.Queue[_Worker] | None = None
         self._ids = itertools.count(1)
         self._stopping = False
-        self._restarting: set[asyncio.Task[None]] = set()
+        self._background: set[asyncio.Task[None]] = set()
         self.restarts = 0
         self.started_at: float | None = None
 
@@ -170,7 +176,7 @@ class WorkerPool:
     async def stop(self, timeout: float = 5.0) -> None:
         """Stop every worker: a polite "stop" first, a kill after ``timeout``."""
         self._stopping = True
-        for task in list(self._restarting):
+        for task in list(self._background):
             task.cancel()
         loop = asyncio.get_running_loop()
         for worker in self._workers.values():
@@ -240,8 +246,8 @@ class WorkerPool:
         log.warning("worker lost", extra={"worker": worker.index, "pid": worker.pid, "reason": why})
         if not self._stopping:
             task = asyncio.ensure_future(self._replace(worker))
-            self._restarting.add(task)
-            task.add_done_callback(self._restarting.discard)
+            self._background.add(task)
+            task.add_done_callback(self._background.discard)
 
     async def _replace(self, worker: _Worker) -> None:
         loop = asyncio.get_running_loop()
@@ -303,12 +309,14 @@ class WorkerPool:
             reply = await asyncio.wait_for(asyncio.shield(future), min(remaining, hang_limit))
         except TimeoutError:
             if remaining <= hang_limit:
-                await self._cancel(worker, future)
+                # answer at the deadline; stopping (or killing) the worker goes on behind
+                self._cancel_soon(worker, job_id, future)
                 raise DeadlineExceeded("deadline exceeded; the computation was cancelled") from None
             self._kill(worker, f"job ran past job_timeout_s={hang_limit}")
+            _retrieved(future)
             raise Unavailable("a worker hung and was replaced; try again") from None
         except asyncio.CancelledError:
-            await self._cancel(worker, future)  # the caller went away: free the worker
+            self._cancel_soon(worker, job_id, future)  # the caller went away: free the worker
             raise
         status, result, compute_s, rollouts = reply
         if status == "error":
@@ -317,12 +325,18 @@ class WorkerPool:
             raise WorkerBug(str(result))
         return JobOutcome(result, compute_s, int(rollouts), waited, worker.pid)
 
-    async def _cancel(self, worker: _Worker, future: asyncio.Future[Any]) -> None:
-        """Ask the worker to drop the job; kill it if it does not within the grace."""
+    def _cancel_soon(self, worker: _Worker, job_id: int, future: asyncio.Future[Any]) -> None:
+        """Ask the worker to drop the job now; kill it if it has not within the grace."""
         if future.done():
             return
         worker.cancel.set()
+        task = asyncio.ensure_future(self._reap(worker, job_id, future))
+        self._background.add(task)
+        task.add_done_callback(self._background.discard)
+
+    async def _reap(self, worker: _Worker, job_id: int, future: asyncio.Future[Any]) -> None:
         with contextlib.suppress(TimeoutError, CobraError, WorkerBug):
             await asyncio.wait_for(asyncio.shield(future), self.settings.cancel_grace_s)
-        if not future.done() and worker.job_id is not None:
+        if not future.done() and worker.job_id == job_id:
             self._kill(worker, "it did not stop within cancel_grace_s")
+        _retrieved(future)
