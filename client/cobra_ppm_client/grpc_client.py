@@ -60,12 +60,12 @@ def _metadata_dict(pairs: Iterable[Any] | None) -> dict[str, str]:
 
 def _mapped(error: grpc.RpcError, request_id: str) -> ApiError:
     """A gRPC error (sync or aio) as the client's exception."""
-    code = error.code()  # type: ignore[attr-defined]
+    code = error.code()
     name = code.name if code is not None else "UNKNOWN"
     return error_from_grpc(
         name,
-        error.details(),  # type: ignore[attr-defined]
-        _metadata_dict(error.trailing_metadata()),  # type: ignore[attr-defined]
+        error.details(),
+        _metadata_dict(error.trailing_metadata()),
         request_id=request_id,
     )
 
@@ -213,7 +213,7 @@ class GrpcClient(_GrpcBase):
                 raise _mapped(error, rid) from error
             return result(response)
 
-        return call_with_retries(  # type: ignore[no-any-return]
+        return call_with_retries(
             attempt, timeout=self._deadline(timeout), retry=self.retry, request_id=request_id
         )
 
@@ -332,7 +332,7 @@ class AsyncGrpcClient(_GrpcBase):
                 raise _mapped(error, rid) from error
             return result(response)
 
-        return await async_call_with_retries(  # type: ignore[no-any-return]
+        return await async_call_with_retries(
             attempt, timeout=self._deadline(timeout), retry=self.retry, request_id=request_id
         )
 

@@ -141,7 +141,7 @@ class _HttpBase:
     @staticmethod
     def _parse(cls: type[T], body: Any, request_id: str) -> T:
         try:
-            return cls.from_dict(body)  # type: ignore[return-value]
+            return cls.from_dict(body)
         except (KeyError, TypeError, ValueError) as exc:
             raise ServerError(
                 f"the server's answer does not match the contract: {exc!r}", request_id=request_id
@@ -242,10 +242,14 @@ class HttpClient(_HttpBase):
     def ready(self, *, timeout: float = 5.0) -> bool:
         """True when ``GET /readyz`` answers 200 (workers up, not draining)."""
         try:
-            self._once("GET", "/readyz", None, timeout, new_request_id())
-        except CobraClientError:
+            response = self._http.get(
+                "/readyz",
+                headers=self._request_headers(timeout, new_request_id()),
+                timeout=timeout,
+            )
+        except httpx.HTTPError:
             return False
-        return True
+        return response.status_code == 200
 
     def _post(
         self,
@@ -391,10 +395,14 @@ class AsyncHttpClient(_HttpBase):
     async def ready(self, *, timeout: float = 5.0) -> bool:
         """True when ``GET /readyz`` answers 200 (workers up, not draining)."""
         try:
-            await self._once("GET", "/readyz", None, timeout, new_request_id())
-        except CobraClientError:
+            response = await self._http.get(
+                "/readyz",
+                headers=self._request_headers(timeout, new_request_id()),
+                timeout=timeout,
+            )
+        except httpx.HTTPError:
             return False
-        return True
+        return response.status_code == 200
 
     async def _post(
         self,

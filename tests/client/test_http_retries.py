@@ -303,3 +303,11 @@ def test_close_is_safe_twice() -> None:
     client = sync_client(Script([]))
     client.close()
     client.close()
+
+
+def test_ready_reflects_the_readyz_status_whatever_the_body() -> None:
+    script = Script([httpx.Response(200, text="ready"), httpx.Response(503, json={})])
+    with sync_client(script) as client:
+        assert client.ready() is True
+        assert client.ready() is False
+    assert [r.url.path for r in script.requests] == ["/readyz", "/readyz"]

@@ -149,8 +149,16 @@ def test_async_validation_errors_name_the_field(server: Any) -> None:
 @pytest.mark.parametrize("transport", ["http", "grpc"])
 def test_a_deadline_too_short_for_the_work_is_exceeded(server: Any, transport: str) -> None:
     client = HttpClient(server.http_url) if transport == "http" else GrpcClient(server.grpc_target)
-    with client, pytest.raises(DeadlineExceeded):
-        client.next_best_action(OFFSET, grid=(5, 5), samples=50, seed=1, timeout=0.05)
+    with client:
+        try:
+            client.next_best_action(OFFSET, grid=(5, 5), samples=50, seed=1, timeout=0.05)
+        except DeadlineExceeded as error:
+            assert "deadline" in error.message.lower()
+        except Exception as error:  # keep the server's side of the story in the report
+            log = server.log()[-6000:] if hasattr(server, "log") else ""
+            raise AssertionError(f"{error!r} instead of DeadlineExceeded\n{log}") from error
+        else:
+            raise AssertionError("a 50 ms deadline was met by a 5 x 5 x 50 query")
 
 
 def test_info_is_the_same_document_on_both_transports(server: Any) -> None:
