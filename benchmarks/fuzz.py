@@ -18,7 +18,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import httpx
-
 from tests.conftest import start_server
 from tests.reliability.conftest import TINY, metric
 from tests.reliability.fuzzing import fuzz_grpc, fuzz_rest

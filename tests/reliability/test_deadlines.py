@@ -14,16 +14,16 @@ from typing import Any
 import grpc
 import httpx
 import pytest
+
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
-
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info
 
-# about 8 s of one worker's time: far longer than the deadlines below
+# tens of seconds of one worker's time: far longer than the deadlines below
 SLOW_ACTION: dict[str, Any] = {
     "tower": {"blocks": THREE_BLOCKS["blocks"][:2]},
-    "samples": 20,
+    "samples": 80,
     "seed": 9,
     "grid": [5, 5],
 }
@@ -77,7 +77,7 @@ def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: Li
         tower=pb.Tower(
             blocks=[pb.Block(position=b["position"]) for b in SLOW_ACTION["tower"]["blocks"]]
         ),
-        samples=20,
+        samples=80,
         seed=9,
         grid=[5, 5],
     )
@@ -116,3 +116,23 @@ def test_a_bad_x_timeout_ms_is_422(server: LiveServer, value: str) -> None:
     )
     assert response.status_code == 422
     assert response.json()["error"]["field"] == "x-timeout-ms"
+
+
+def test_a_deadline_on_a_query_split_over_two_workers_is_always_504_never_500() -> None:
+    """Regression: the part cancelled after its sibling's 504 used to surface as a 500."""
+    live = start_server(workers=2, env={"COBRA_CACHE_SIZE": "0", "COBRA_LOG_LEVEL": "warning"})
+    try:
+        body = {**SLOW_ACTION, "samples": 6, "grid": [3, 3]}
+        statuses = []
+        for i in range(12):
+            response = httpx.post(
+                f"{live.http_url}/v1/next-best-action",
+                json={**body, "seed": i},
+                headers={"x-timeout-ms": str(20 + 15 * i)},
+                timeout=30,
+            )
+            statuses.append(response.status_code)
+        assert set(statuses) <= {200, 504} and 504 in statuses
+        assert info(live)["pool"]["restarts"] == 0
+    finally:
+        live.stop()

@@ -13,10 +13,10 @@ from typing import Any
 
 import httpx
 import pytest
+
 from cobra_ppm.errors import DeadlineExceeded, Unavailable
 from cobra_ppm.server.pool import WorkerPool
 from cobra_ppm.server.settings import Settings
-
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info, metric
 

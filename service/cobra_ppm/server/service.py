@@ -292,6 +292,9 @@ class InferenceService:
             for task in tasks:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
+        failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
+        if failed:  # the first real failure, not the CancelledError of a sibling we stopped
+            raise failed[0].exception()  # type: ignore[misc]
         outcomes = [task.result() for task in tasks]
         p = np.empty(len(points))
         for index, outcome in zip(strides, outcomes, strict=True):
