@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+
 from cobra_ppm.cli import build_parser, main
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from cobra_ppm.evaluation.mujoco_engine import MuJoCoSimulator
 from cobra_ppm.evaluation.noise import (
     TABLE_I_ACTION_SIGMA,

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+
 from cobra_ppm.evaluation import metrics
 
 LABELS = np.array([1, 1, 1, 0, 0, 0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from cobra_ppm.core.physics import RolloutBatch
 from cobra_ppm.evaluation.mujoco_engine import MuJoCoSimulator
 

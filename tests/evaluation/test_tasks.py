@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from cobra_ppm.evaluation.action_oracle import ActionOracleSettings, run_action_oracle
 from cobra_ppm.evaluation.action_task import ActionSettings, run_action
 from cobra_ppm.evaluation.heatmap import HeatmapSettings, run_heatmap
