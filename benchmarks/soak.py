@@ -164,9 +164,14 @@ def main(argv: list[str] | None = None) -> int:
         ]
         for t in threads:
             t.start()
-        for t in threads:
-            t.join(duration + 120)
+        trend: list[tuple[float, dict[str, float]]] = [(0.0, start_rss)]
+        step = max(10.0, duration / 10)
+        while any(t.is_alive() for t in threads):
+            threads[0].join(step)
+            if threads[0].is_alive() or any(t.is_alive() for t in threads):
+                trend.append((time.monotonic() - soak.t0, rss_mb(server)))
         end_rss = rss_mb(server)
+        trend.append((time.monotonic() - soak.t0, end_rss))
         restarts = httpx.get(f"{server.http_url}/v1/info", timeout=10).json()["pool"]["restarts"]
     finally:
         exit_code = server.stop()
@@ -186,6 +191,10 @@ def main(argv: list[str] | None = None) -> int:
             f"RSS {name}: {start_rss[name]:.1f} MB -> {end_rss.get(name, float('nan')):.1f} MB "
             f"({growth[name]:+.1f} MB)"
         )
+    names = list(start_rss)
+    print("RSS trend (MB): t_s " + " ".join(names))
+    for t_s, sizes in trend:
+        print(f"  {t_s:6.0f} " + " ".join(f"{sizes.get(n, float('nan')):.1f}" for n in names))
     print(f"server exit code {exit_code}")
     too_much = any(g > args.max_growth_mb for g in growth.values())
     return 1 if errors or too_much or restarts or exit_code else 0

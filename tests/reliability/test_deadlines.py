@@ -65,7 +65,11 @@ def test_x_timeout_ms_gives_504_and_the_worker_takes_the_next_job_at_once(
         "message": "deadline exceeded; the computation was cancelled",
     }
     assert 0.35 < answered_s < 1.5
-    assert _small_query_seconds(server) < 1.0  # not queued behind 8 s of abandoned work
+    next_s = _small_query_seconds(server)
+    print(
+        f"\nREST 400 ms deadline: 504 after {answered_s * 1e3:.0f} ms, next {next_s * 1e3:.0f} ms"
+    )
+    assert next_s < 1.0  # not queued behind the abandoned work
     after = info(server)["pool"]
     assert after["pids"] == before["pids"]  # cancelled in place, not killed
     assert after["restarts"] == before["restarts"] == 0
@@ -89,7 +93,9 @@ def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: Li
         answered_s = time.perf_counter() - started
     assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
     assert answered_s < 1.0
-    assert _small_query_seconds(server) < 1.0
+    next_s = _small_query_seconds(server)
+    print(f"\ngRPC 400 ms deadline: after {answered_s * 1e3:.0f} ms, next {next_s * 1e3:.0f} ms")
+    assert next_s < 1.0
     after = info(server)["pool"]
     assert after["pids"] == before["pids"] and after["restarts"] == 0
 
@@ -104,6 +110,7 @@ def test_the_server_maximum_caps_a_longer_client_deadline(server: LiveServer) ->
     )
     answered_s = time.perf_counter() - started
     assert response.status_code == 504
+    print(f"\nmax_timeout_s=3 with a 600 s client deadline: 504 after {answered_s:.2f} s")
     assert 2.9 < answered_s < 4.5  # COBRA_MAX_TIMEOUT_S=3
     assert _small_query_seconds(server) < 1.0
     assert info(server)["pool"]["restarts"] == 0

@@ -20,10 +20,10 @@ from cobra_ppm.server.settings import Settings
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info, metric
 
-# ~4 s over two workers: each worker holds half the candidates for seconds
+# seconds over two workers: each worker holds half the candidates for a while
 ACTION: dict[str, Any] = {
     "tower": {"blocks": THREE_BLOCKS["blocks"][:2]},
-    "samples": 20,
+    "samples": 150,
     "seed": 21,
     "grid": [5, 5],
 }
@@ -52,6 +52,16 @@ def _wait_ready(server: LiveServer, within_s: float = 60.0) -> float:
     raise AssertionError("not ready again")
 
 
+def _kill_when_busy(server: LiveServer, pid: int, busy: int) -> None:
+    """SIGKILL ``pid`` once ``busy`` workers are computing (so the kill is mid-job)."""
+    deadline = time.monotonic() + 30
+    while info(server)["pool"]["busy"] < busy:
+        assert time.monotonic() < deadline, "the query never reached the workers"
+        time.sleep(0.02)
+    time.sleep(0.2)
+    os.kill(pid, signal.SIGKILL)
+
+
 def _post_in_thread(
     server: LiveServer, path: str, body: dict[str, Any], out: dict[str, Any]
 ) -> threading.Thread:
@@ -76,9 +86,8 @@ def test_kill_9_mid_query_is_retried_replaced_counted_and_shown_by_readyz(
 
     out: dict[str, Any] = {}
     thread = _post_in_thread(server, "/v1/next-best-action", ACTION, out)
-    time.sleep(1.0)  # both workers are computing their half of the grid
     victim = pids[0]
-    os.kill(victim, signal.SIGKILL)
+    _kill_when_busy(server, victim, busy=2)  # both workers compute their half of the grid
     time.sleep(0.2)
     gap = httpx.get(f"{server.http_url}/readyz", timeout=5)
     assert gap.status_code == 503
@@ -89,7 +98,12 @@ def test_kill_9_mid_query_is_retried_replaced_counted_and_shown_by_readyz(
     assert out["response"].status_code == 200, out["response"].text
     assert numbers(out["response"].json()) == numbers(reference.json())  # the retry is exact
 
-    _wait_ready(server)
+    back_s = _wait_ready(server)
+    print(
+        f"\nkill -9 mid-query: answered 200 after {out['seconds']:.2f} s "
+        f"(reference {reference.elapsed.total_seconds():.2f} s); ready again {back_s:.2f} s "
+        "after the query"
+    )
     pool = info(server)["pool"]
     assert pool["restarts"] == 1 and pool["alive"] == 2
     assert victim not in pool["pids"] and pids[1] in pool["pids"]
@@ -123,7 +137,8 @@ def test_a_stopped_worker_is_detected_by_job_timeout_and_replaced(two_workers: L
         "message": "a worker hung and was replaced; try again",
     }
     assert 2.9 < answered_s < 5.0  # COBRA_JOB_TIMEOUT_S=3, long before the 20 s deadline
-    _wait_ready(server)
+    back_s = _wait_ready(server)
+    print(f"\nSIGSTOP hang: 503 after {answered_s:.2f} s, ready again {back_s:.2f} s later")
     pool = info(server)["pool"]
     assert pool["restarts"] == 1
     assert len(set(pids) & set(pool["pids"])) == 1  # one replaced, the other resumed
@@ -134,13 +149,12 @@ def test_a_stopped_worker_is_detected_by_job_timeout_and_replaced(two_workers: L
 def test_with_one_worker_a_crash_is_retried_on_the_replacement_never_hangs() -> None:
     server = start_server(workers=1, env={"COBRA_CACHE_SIZE": "0", "COBRA_LOG_LEVEL": "warning"})
     try:
-        body = {**ACTION, "samples": 10, "grid": [4, 4]}
+        body = {**ACTION, "samples": 60, "grid": [4, 4]}
         pid = info(server)["pool"]["pids"][0]
         out: dict[str, Any] = {}
         thread = _post_in_thread(server, "/v1/next-best-action", body, out)
-        time.sleep(0.8)
-        os.kill(pid, signal.SIGKILL)
-        time.sleep(0.2)
+        _kill_when_busy(server, pid, busy=1)
+        time.sleep(0.1)
         # no worker at all: new queries are refused at once, not queued
         refused = httpx.post(f"{server.http_url}/v1/stability", json=SMALL, timeout=10)
         assert refused.status_code == 503 and refused.json()["error"]["code"] == "not_ready"
@@ -149,7 +163,9 @@ def test_with_one_worker_a_crash_is_retried_on_the_replacement_never_hangs() -> 
         assert out["response"].status_code == 200, out["response"].text
         assert len(out["response"].json()["candidates"]) == 16
         assert out["seconds"] < 60
+        print(f"\none worker, kill -9: answered 200 after {out['seconds']:.2f} s")
         assert info(server)["pool"]["restarts"] == 1
+        assert metric(server, "cobra_job_retries_total") == 1
     finally:
         server.stop()
 
