@@ -101,7 +101,8 @@ def fuzz_rest(base_url: str, cases: int, *, headers: dict[str, str] | None = Non
 
     report = FuzzReport("rest")
     schema = schemathesis.openapi.from_url(f"{base_url}/openapi.json", headers=headers or {})
-    operations = [result.ok() for result in schema.get_all_operations()]
+    # an operation schemathesis cannot read would be an Err: .ok() raises, as it should
+    operations = [result.ok() for result in schema.get_all_operations()]  # type: ignore[union-attr]
     posts = [op for op in operations if op.method.upper() == "POST"]
     gets = [op for op in operations if op.method.upper() != "POST"]
     plan: list[tuple[Any, GenerationMode, int]] = []

@@ -100,15 +100,13 @@ async def create_servers(settings: Settings) -> Running:
     """Start the pool, then REST and gRPC; return once everything answers."""
     started = time.monotonic()
     metrics = Metrics()
+
+    def on_busy_change(busy: int, total: int) -> None:
+        metrics.workers_busy.set(busy)
+        metrics.workers_total.set(total)
+
     pool = WorkerPool(
-        settings,
-        PoolHooks(
-            on_restart=metrics.restarts.inc,
-            on_busy_change=lambda busy, total: (
-                metrics.workers_busy.set(busy),
-                metrics.workers_total.set(total),
-            ),
-        ),
+        settings, PoolHooks(on_restart=metrics.restarts.inc, on_busy_change=on_busy_change)
     )
     service = InferenceService(settings, pool, metrics)
 

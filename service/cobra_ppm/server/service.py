@@ -213,7 +213,8 @@ class InferenceService:
 
     def _check_sigma(self, query: StabilityQuery | ActionQuery, body: Mapping[str, Any]) -> None:
         """σ below ``min_sigma``: the weights would underflow to NaN (a 200 with nulls)."""
-        given = body.get("noise") if isinstance(body.get("noise"), Mapping) else {}
+        noise = body.get("noise")
+        given: Mapping[str, Any] = noise if isinstance(noise, Mapping) else {}
         for name in ("observation_sigma", "action_sigma"):
             for axis, sigma in enumerate(getattr(query.noise, name)):
                 if sigma < self.settings.min_sigma:

@@ -37,7 +37,7 @@ def _row(error: CobraError | type[CobraError]) -> tuple[int, grpc.StatusCode]:
     cls = error if isinstance(error, type) else type(error)
     for klass in cls.__mro__:
         if klass in STATUS:
-            return STATUS[klass]  # type: ignore[index]
+            return STATUS[klass]
     raise KeyError(cls)
 
 
