@@ -23,9 +23,9 @@ from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info
 # tens of seconds of one worker's time: far longer than the deadlines below
 SLOW_ACTION: dict[str, Any] = {
     "tower": {"blocks": THREE_BLOCKS["blocks"][:2]},
-    "samples": 80,
+    "samples": 1000,
     "seed": 9,
-    "grid": [5, 5],
+    "grid": [9, 9],
 }
 SMALL: dict[str, Any] = {"tower": ONE_BLOCK, "samples": 2, "seed": 1}
 
@@ -34,7 +34,7 @@ SMALL: dict[str, Any] = {"tower": ONE_BLOCK, "samples": 2, "seed": 1}
 def server() -> Iterator[LiveServer]:
     live = start_server(
         workers=1,
-        env={"COBRA_CACHE_SIZE": "0", "COBRA_MAX_TIMEOUT_S": "3", "COBRA_LOG_LEVEL": "warning"},
+        env={"COBRA_CACHE_SIZE": "0", "COBRA_MAX_TIMEOUT_S": "3", "COBRA_LOG_LEVEL": "info"},
     )
     yield live
     live.stop()
@@ -81,9 +81,9 @@ def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: Li
         tower=pb.Tower(
             blocks=[pb.Block(position=b["position"]) for b in SLOW_ACTION["tower"]["blocks"]]
         ),
-        samples=80,
+        samples=1000,
         seed=9,
-        grid=[5, 5],
+        grid=[9, 9],
     )
     with grpc.insecure_channel(server.grpc_target) as channel:
         stub = pb_grpc.CobraPPMStub(channel)
@@ -143,3 +143,19 @@ def test_a_deadline_on_a_query_split_over_two_workers_is_always_504_never_500() 
         assert info(live)["pool"]["restarts"] == 0
     finally:
         live.stop()
+
+
+def test_a_client_that_hangs_up_cancels_its_work(server: LiveServer) -> None:
+    """No x-timeout-ms: the client's own timeout closes the connection; the worker stops."""
+    before = info(server)["pool"]
+    with pytest.raises(httpx.TimeoutException):
+        httpx.post(
+            f"{server.http_url}/v1/next-best-action", json={**SLOW_ACTION, "seed": 11}, timeout=0.3
+        )
+    time.sleep(0.1)
+    next_s = _small_query_seconds(server)
+    print(f"\nclient hung up after 300 ms: next query {next_s * 1e3:.0f} ms")
+    assert next_s < 1.0
+    after = info(server)["pool"]
+    assert after["pids"] == before["pids"] and after["restarts"] == before["restarts"]
+    assert '"status": "cancelled"' in server.log()

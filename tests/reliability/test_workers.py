@@ -58,7 +58,7 @@ def _kill_when_busy(server: LiveServer, pid: int, busy: int) -> None:
     while info(server)["pool"]["busy"] < busy:
         assert time.monotonic() < deadline, "the query never reached the workers"
         time.sleep(0.02)
-    time.sleep(0.2)
+    time.sleep(0.05)
     os.kill(pid, signal.SIGKILL)
 
 

@@ -7,6 +7,8 @@ the body-size limit, and errors: every :class:`CobraError` through one handler
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import math
 import uuid
 from collections.abc import Awaitable, Callable
@@ -21,6 +23,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from cobra_ppm import __version__
 from cobra_ppm.errors import (
     CobraError,
+    DeadlineExceeded,
     InvalidInput,
     NotReady,
     Overloaded,
@@ -119,6 +122,33 @@ class BodyLimit:
         await self.app(scope, replay, send)
 
 
+async def _disconnected(request: Request) -> None:
+    """Return when the client closes the connection (the body has been read already)."""
+    while (await request.receive())["type"] != "http.disconnect":
+        pass
+
+
+async def unless_abandoned(request: Request, work: Awaitable[dict[str, Any]]) -> dict[str, Any]:
+    """Await ``work``, cancelling it if the client goes away first.
+
+    Without this a client that gives up (its own timeout, no ``x-timeout-ms``) leaves
+    its query computing, and the next request on that worker waits for it.
+    """
+    task = asyncio.ensure_future(work)
+    watcher = asyncio.ensure_future(_disconnected(request))
+    try:
+        await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        watcher.cancel()
+    if not task.done():
+        task.cancel()  # the pool sets the worker's cancel event
+        with contextlib.suppress(asyncio.CancelledError, CobraError):
+            await task
+        # nobody reads this answer; the request's log line says "cancelled"
+        raise DeadlineExceeded("the client closed the connection; the computation was cancelled")
+    return task.result()
+
+
 def create_app(service: InferenceService) -> FastAPI:
     settings = service.settings
     app = FastAPI(
@@ -208,12 +238,14 @@ def create_app(service: InferenceService) -> FastAPI:
     )
     async def stability(body: StabilityRequest, request: Request) -> dict[str, Any]:
         """P(IsStable | z): is the perceived tower really standing?"""
-        return await service.stability(body.model_dump(exclude_none=True), context(request))
+        work = service.stability(body.model_dump(exclude_none=True), context(request))
+        return await unless_abandoned(request, work)
 
     @app.post("/v1/next-best-action", response_model=NextBestActionResponse, responses=ERRORS)
     async def next_best_action(body: NextBestActionRequest, request: Request) -> dict[str, Any]:
         """Φ_a under do(A = a) for each grid candidate, and the chosen placement."""
-        return await service.next_best_action(body.model_dump(exclude_none=True), context(request))
+        work = service.next_best_action(body.model_dump(exclude_none=True), context(request))
+        return await unless_abandoned(request, work)
 
     @app.get("/healthz")
     async def healthz() -> dict[str, str]:
