@@ -31,6 +31,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from towers import LoadShape, next_best_action_body, stability_body
+
 from cobra_ppm_client import (
     AsyncGrpcClient,
     AsyncHttpClient,
@@ -39,7 +41,6 @@ from cobra_ppm_client import (
     RetryPolicy,
     StabilityRequest,
 )
-from towers import LoadShape, next_best_action_body, stability_body
 
 QUERIES = ("stability", "next-best-action")
 

@@ -29,6 +29,9 @@ import grpc.experimental.gevent as grpc_gevent
 
 grpc_gevent.init_gevent()
 
+from locust import HttpUser, User, between, task  # noqa: E402
+from towers import LoadShape, next_best_action_body, stability_body  # noqa: E402
+
 from cobra_ppm_client import (  # noqa: E402
     CobraClientError,
     GrpcClient,
@@ -36,8 +39,6 @@ from cobra_ppm_client import (  # noqa: E402
     RetryPolicy,
     StabilityRequest,
 )
-from locust import HttpUser, User, between, task  # noqa: E402
-from towers import LoadShape, next_best_action_body, stability_body  # noqa: E402
 
 SHAPE = LoadShape.from_env()
 TIMEOUT = float(os.environ.get("COBRA_LOAD_TIMEOUT", "30"))

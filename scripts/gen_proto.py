@@ -12,8 +12,14 @@ def generate(out_dir: Path) -> None:
     from grpc_tools import protoc
 
     protos = sorted(str(p.relative_to(ROOT / "proto")) for p in (ROOT / "proto").rglob("*.proto"))
-    args = ["protoc", f"-I{ROOT / 'proto'}", f"--python_out={out_dir}",
-            f"--grpc_python_out={out_dir}", f"--pyi_out={out_dir}", *protos]
+    args = [
+        "protoc",
+        f"-I{ROOT / 'proto'}",
+        f"--python_out={out_dir}",
+        f"--grpc_python_out={out_dir}",
+        f"--pyi_out={out_dir}",
+        *protos,
+    ]
     if protoc.main(args) != 0:
         raise SystemExit("protoc failed")
 

@@ -14,7 +14,6 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-
 from cobra_ppm_client.errors import InvalidArgument
 from cobra_ppm_client.models import (
     Action,

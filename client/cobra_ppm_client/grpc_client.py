@@ -31,9 +31,9 @@ from typing import Any
 
 import grpc
 import grpc.aio
+
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
-
 from cobra_ppm_client import _proto
 from cobra_ppm_client._call import async_call_with_retries, auth_value, call_with_retries
 from cobra_ppm_client.errors import ApiError, error_from_grpc

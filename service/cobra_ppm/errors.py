@@ -50,6 +50,11 @@ class InvalidInput(CobraError, ValueError):
 
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}", field=field)
+        self.reason = message
+
+    def __reduce__(self) -> tuple[type[InvalidInput], tuple[str, str]]:
+        # survives pickling (worker -> server) with its field and message intact
+        return (type(self), (self.field or "", self.reason))
 
 
 class Unauthenticated(CobraError):

@@ -7,8 +7,9 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-import cobra_ppm_client
 import pytest
+
+import cobra_ppm_client
 from cobra_ppm_client import grpc_client, http_client
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "client.md"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import grpc
 import pytest
+
 from cobra_ppm_client import errors
 from cobra_ppm_client.errors import (
     ApiError,

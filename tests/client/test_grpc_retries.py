@@ -13,6 +13,7 @@ from typing import Any
 
 import grpc
 import pytest
+
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
 from cobra_ppm_client import (

@@ -10,6 +10,7 @@ from collections.abc import Callable, Iterator
 
 import httpx
 import pytest
+
 from cobra_ppm_client import (
     AsyncHttpClient,
     DeadlineExceeded,

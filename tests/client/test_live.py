@@ -11,6 +11,7 @@ import sys
 from typing import Any
 
 import pytest
+
 from cobra_ppm_client import (
     AsyncGrpcClient,
     AsyncHttpClient,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from cobra_ppm_client import (
     Block,
     InvalidArgument,

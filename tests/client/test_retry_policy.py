@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 
 import pytest
+
 from cobra_ppm_client import InvalidArgument, Overloaded, RetryPolicy, Unavailable
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from cobra_ppm.bench.workload import action_fidelity_one, stability_fidelity_one, stability_towers
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutBatch

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from cobra_ppm.core.model import GaussianPositionPrior
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner

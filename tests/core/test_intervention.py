@@ -6,6 +6,7 @@ import numpy as np
 import pyro.poutine as poutine
 import pytest
 import torch
+
 from cobra_ppm.core.inference import seeded
 from cobra_ppm.core.model import FlatPrior, TowerModel
 from cobra_ppm.core.types import Block, Noise, PlacedBlock, Tower

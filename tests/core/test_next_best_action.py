@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from cobra_ppm.core.decision import select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.reasoner import Reasoner

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from cobra_ppm.core.geometry import stability_batch
 from cobra_ppm.core.pybullet_engine import PyBulletSimulator
 from cobra_ppm.core.reasoner import Reasoner

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from cobra_ppm.core.queries import Defaults, action_query, stability_query
 from cobra_ppm.core.types import Block, Limits, Tower
 from cobra_ppm.errors import CobraError, InvalidInput
@@ -126,3 +127,18 @@ def test_the_python_api_validates_the_same_way():
     with Reasoner() as reasoner, pytest.raises(InvalidInput) as caught:
         reasoner.next_best_action(Tower((Block((0.0, 0.0, 0.0375)),)), grid=(5, 99), seed=1)
     assert caught.value.field == "grid[1]"
+
+
+def test_a_vanishing_sigma_is_rejected_before_the_weights_underflow():
+    with pytest.raises(InvalidInput) as caught:
+        stability_query(body(noise={"observation_sigma": 5e-324}))
+    assert caught.value.field == "noise.observation_sigma"
+    assert "at least" in caught.value.message
+
+
+def test_invalid_input_survives_pickling_between_processes():
+    import pickle
+
+    error = InvalidInput("tower.blocks[0].mass", "must be positive")
+    copy = pickle.loads(pickle.dumps(error))
+    assert (copy.field, copy.message) == (error.field, error.message)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult
 from cobra_ppm.core.types import PhysicsConfig
 

@@ -14,6 +14,7 @@ import httpx
 import kubernetes_validate
 import pytest
 import yaml
+
 from cobra_ppm.server.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]

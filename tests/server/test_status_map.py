@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import grpc
 import pytest
+
 from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, all_error_classes
 from cobra_ppm.server.status import STATUS, grpc_status, http_status
 

@@ -5,12 +5,13 @@ from __future__ import annotations
 import grpc
 import httpx
 import pytest
+from grpc_health.v1 import health_pb2, health_pb2_grpc
+from prometheus_client.parser import text_string_to_metric_families
+
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.server.grpc_service import action_body, stability_body
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
-from grpc_health.v1 import health_pb2, health_pb2_grpc
-from prometheus_client.parser import text_string_to_metric_families
 
 TOWER = {
     "blocks": [

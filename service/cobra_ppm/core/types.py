@@ -43,6 +43,7 @@ class Limits:
     max_mass: float = 100.0
     max_friction: float = 5.0
     max_abs_position: float = 10.0
+    min_sigma: float = 1e-6  # below ~1e-150 m the importance weights underflow to NaN
     max_sigma: float = 0.5
     max_abs_mean: float = 0.5
 
@@ -91,6 +92,8 @@ def _sigma3(value: Any, name: str, limits: Limits) -> Vec3:
         where = name if isinstance(value, int | float) else f"{name}[{i}]"
         if s <= 0.0:
             raise InvalidInput(where, "must be positive")
+        if s < limits.min_sigma:
+            raise InvalidInput(where, f"must be at least {limits.min_sigma} m")
         if s > limits.max_sigma:
             raise InvalidInput(where, f"must be at most {limits.max_sigma} m")
     return vec

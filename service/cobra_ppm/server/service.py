@@ -26,7 +26,6 @@ from cobra_ppm.core.reasoner import action_points, assemble, choose
 from cobra_ppm.errors import (
     CobraError,
     DeadlineExceeded,
-    InvalidInput,
     NotReady,
     Overloaded,
     WorkerCrashed,
@@ -167,7 +166,6 @@ class InferenceService:
                 query = (stability_query if method == "stability" else action_query)(
                     body, self.defaults
                 )
-                self._check_sigma(query, body)
                 deadline = time.monotonic() + self._timeout(ctx)
                 key = _cache_key(method, query) if body.get("seed") is not None else None
                 cached = self._cache.get(key) if key else None
@@ -210,17 +208,6 @@ class InferenceService:
                     "p_stable": None if answer is None else answer.get("p_stable"),
                 },
             )
-
-    def _check_sigma(self, query: StabilityQuery | ActionQuery, body: Mapping[str, Any]) -> None:
-        """σ below ``min_sigma``: the weights would underflow to NaN (a 200 with nulls)."""
-        noise = body.get("noise")
-        given: Mapping[str, Any] = noise if isinstance(noise, Mapping) else {}
-        for name in ("observation_sigma", "action_sigma"):
-            for axis, sigma in enumerate(getattr(query.noise, name)):
-                if sigma < self.settings.min_sigma:
-                    isotropic = isinstance(given.get(name), int | float)
-                    where = f"noise.{name}" + ("" if isotropic else f"[{axis}]")
-                    raise InvalidInput(where, f"must be at least {self.settings.min_sigma} m")
 
     def _admit(self) -> None:
         # pool.serving, not pool.ready: while one worker is being replaced the others

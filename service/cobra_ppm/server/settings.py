@@ -92,7 +92,10 @@ class Settings(BaseSettings):
 
     def limits(self) -> Limits:
         return Limits(
-            max_blocks=self.max_blocks, max_samples=self.max_samples, max_grid=self.max_grid
+            max_blocks=self.max_blocks,
+            max_samples=self.max_samples,
+            max_grid=self.max_grid,
+            min_sigma=self.min_sigma,
         )
 
     def defaults(self) -> Defaults:
