@@ -33,3 +33,16 @@ def test_error_body_has_the_contract_shape():
         }
     }
     assert "field" not in CobraError("boom").to_body()["error"]
+
+
+def test_rest_listener_is_tcp_with_nodelay_so_keep_alive_answers_are_not_held_back():
+    import socket
+
+    from cobra_ppm.server.app import _bind
+
+    sock = _bind("127.0.0.1", 0)
+    try:
+        assert sock.proto == socket.IPPROTO_TCP  # asyncio then sets TCP_NODELAY per connection
+        assert sock.getsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY) == 1
+    finally:
+        sock.close()
