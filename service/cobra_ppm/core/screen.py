@@ -12,7 +12,8 @@ each sub-stack to the edge of its support polygon, minimised over the contacts.
 * otherwise, or when the screen does not apply (a block tilted off flat, very low
   friction), the start state goes to the wrapped simulator.
 
-The thresholds are measured, not guessed. On 1,500 reference rollouts of noisy
+The thresholds are measured, not guessed (``benchmarks/calibrate_screen.py``
+re-measures them). On 1,500 reference rollouts of noisy
 3-block towers and 1,500 of placements (paper noise), no start state with its
 centre of mass outside a support polygon stood, so the unstable side is exact
 (``unstable_margin = 0``). Statically stable towers at rest fell up to 1.9 mm
