@@ -176,7 +176,9 @@ def test_the_call_timeout_is_the_grpc_deadline(servicer: ScriptedServicer, targe
     with GrpcClient(target, timeout=30.0) as client:
         client.stability(TOWER, timeout=2.0)
     remaining = servicer.calls[0][3]
-    assert remaining is not None and 1.5 < remaining <= 2.0
+    # the per-call 2 s, not the client's 30 s default; gRPC rounds the grpc-timeout
+    # header up to a few digits, so the server may see a few milliseconds more
+    assert remaining is not None and 1.5 < remaining <= 2.05
 
 
 def test_a_slow_answer_past_the_deadline_raises_deadline_exceeded(
