@@ -22,7 +22,7 @@ from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.types import Block
 from cobra_ppm.evaluation.action_task import execute
 from cobra_ppm.evaluation.noise import PlacementNoiseName, placement_sigma
-from cobra_ppm.evaluation.pool import run_cases
+from cobra_ppm.evaluation.pool import run_records
 from cobra_ppm.evaluation.results import provenance, write_json
 from cobra_ppm.evaluation.towers import column
 
@@ -85,16 +85,8 @@ def run_action_oracle(
     started = time.perf_counter()
     run = json.loads(source.read_text())
     jobs = [(r["index"], r["true_positions"], settings) for r in run["towers"]]
-    records = sorted(
-        run_cases(
-            oracle_case,
-            jobs,
-            workers=workers,
-            total=len(jobs),
-            description="action oracle",
-            progress=progress,
-        ),
-        key=lambda r: r["index"],
+    records = run_records(
+        oracle_case, jobs, workers=workers, description="action oracle", progress=progress
     )
     report: dict[str, Any] = {
         "task": "action-oracle",

@@ -27,7 +27,7 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
     placement_sigma,
 )
-from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_cases
+from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_records
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
@@ -142,16 +142,8 @@ def run_action(
     """Run Task 2 and write ``action.json`` (the table, every tower's choices and outcomes)."""
     started = time.perf_counter()
     jobs = [(i, settings) for i in range(settings.towers)]
-    records = sorted(
-        run_cases(
-            action_case,
-            jobs,
-            workers=workers,
-            total=len(jobs),
-            description="action",
-            progress=progress,
-        ),
-        key=lambda r: r["index"],
+    records = run_records(
+        action_case, jobs, workers=workers, description="action", progress=progress
     )
     report: dict[str, Any] = {
         "task": "action",

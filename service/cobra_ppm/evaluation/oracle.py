@@ -26,7 +26,7 @@ import numpy as np
 
 from cobra_ppm.core.geometry import stability_batch
 from cobra_ppm.evaluation import metrics, plots
-from cobra_ppm.evaluation.pool import ground_truth, run_cases
+from cobra_ppm.evaluation.pool import ground_truth, run_records
 from cobra_ppm.evaluation.results import provenance, write_json
 from cobra_ppm.evaluation.towers import column
 
@@ -89,16 +89,8 @@ def run_oracle(
     started = time.perf_counter()
     run = json.loads(source.read_text())
     jobs = [(r["index"], r, run["settings"], settings) for r in run["towers"]]
-    records = sorted(
-        run_cases(
-            oracle_case,
-            jobs,
-            workers=workers,
-            total=len(jobs),
-            description="oracle",
-            progress=progress,
-        ),
-        key=lambda r: r["index"],
+    records = run_records(
+        oracle_case, jobs, workers=workers, description="oracle", progress=progress
     )
     labels = np.array([r["label"] for r in records], dtype=bool)
     scores = np.array([r["p_stable"] for r in records])

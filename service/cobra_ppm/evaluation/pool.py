@@ -85,3 +85,18 @@ def run_cases(
                 bar.update()
     finally:
         bar.close()
+
+
+def run_records(
+    case: Callable[[T], dict[str, Any]],
+    jobs: list[T],
+    *,
+    workers: int,
+    description: str,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Every job's record, in the order of their ``index`` whatever order they finished."""
+    records = run_cases(
+        case, jobs, workers=workers, total=len(jobs), description=description, progress=progress
+    )
+    return sorted(records, key=lambda r: r["index"])

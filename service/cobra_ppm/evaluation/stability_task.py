@@ -24,7 +24,7 @@ from cobra_ppm.evaluation.noise import (
     WorldNoise,
     model_noise,
 )
-from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_cases
+from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_records
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
 from cobra_ppm.evaluation.towers import STABILITY_OFFSET_SIGMA, random_tower, stands
 
@@ -78,16 +78,8 @@ def run_stability(
     """Run Task 1, write ``stability.json`` and the ROC, PR and reliability PNGs."""
     started = time.perf_counter()
     jobs = [(i, settings) for i in range(settings.towers)]
-    records = sorted(
-        run_cases(
-            stability_case,
-            jobs,
-            workers=workers,
-            total=len(jobs),
-            description="stability",
-            progress=progress,
-        ),
-        key=lambda r: r["index"],
+    records = run_records(
+        stability_case, jobs, workers=workers, description="stability", progress=progress
     )
     labels = np.array([r["label"] for r in records], dtype=bool)
     scores = np.array([r["p_stable"] for r in records])
