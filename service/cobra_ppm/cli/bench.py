@@ -152,37 +152,20 @@ def run(args: argparse.Namespace) -> int:
         report["fidelity"] = {"stability": stab.as_dict(), "next_best_action": act.as_dict()}
     if "server" not in args.skip:
         with sb.running_server(args.workers) as server:
-            rest_s = sb.latency_rest(
-                server,
-                "/v1/stability",
-                [
-                    sb.stability_body(t, 500 + i, n)
-                    for i, t in enumerate(s_towers[: args.stability_towers])
-                ],
-            )
+            s_run, a_run = s_towers[: args.stability_towers], a_towers[: args.action_towers]
+
+            def each(build: Any, towers: list[Any], first_seed: int) -> list[Any]:
+                return [build(t, first_seed + i, n) for i, t in enumerate(towers)]
+
+            rest_s = sb.latency_rest(server, "/v1/stability", each(sb.stability_body, s_run, 500))
             rest_a = sb.latency_rest(
-                server,
-                "/v1/next-best-action",
-                [
-                    sb.action_body(t, 600 + i, n)
-                    for i, t in enumerate(a_towers[: args.action_towers])
-                ],
+                server, "/v1/next-best-action", each(sb.action_body, a_run, 600)
             )
             grpc_s = sb.latency_grpc(
-                server,
-                "PredictStability",
-                [
-                    sb.grpc_stability(t, 700 + i, n)
-                    for i, t in enumerate(s_towers[: args.stability_towers])
-                ],
+                server, "PredictStability", each(sb.grpc_stability, s_run, 700)
             )
             grpc_a = sb.latency_grpc(
-                server,
-                "SelectNextBestAction",
-                [
-                    sb.grpc_action(t, 800 + i, n)
-                    for i, t in enumerate(a_towers[: args.action_towers])
-                ],
+                server, "SelectNextBestAction", each(sb.grpc_action, a_run, 800)
             )
             load = sb.throughput(
                 server,
