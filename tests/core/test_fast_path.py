@@ -68,7 +68,46 @@ def test_fast_stability_agrees_with_the_reference_sample_by_sample():
 def test_fast_next_best_action_agrees_with_the_reference():
     t = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
     row = action_fidelity_one(t, 10, 3, (3, 3))
-    assert row["n"] == 10 * 10  # 9 candidates + the baseline, 10 samples each
+    assert row["n"] == 9 * 10  # 9 candidates (the middle one is the baseline), 10 samples
     assert row["agree"] / row["n"] >= 0.995
     assert np.mean(row["dp"]) <= 0.01
     assert row["action_mm"] <= 3.0
+
+
+@pytest.mark.parametrize("mode", ["fast", "reference"])
+def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
+    from cobra_ppm.core.reasoner import Reasoner, merge_parts
+
+    t = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
+    samples = 12 if mode == "fast" else 4
+    with Reasoner(mode=mode) as reasoner:
+        query = reasoner.action_query(t, samples=samples, seed=5, grid=(3, 3))
+        points = np.array([[0.0, 0.0], [0.03, 0.02], [-0.035, 0.0], [0.01, -0.03]])
+        whole = reasoner.candidate_part(query, points)
+        parts = [reasoner.candidate_part(query, points, k, 3) for k in range(3)]
+        p_whole = merge_parts([whole])
+    assert whole.decided.all()
+    # each share left to the others some samples it would otherwise have simulated ...
+    assert all(p.decided.any() and not p.decided.all() for p in parts)
+    # ... and together they decided each sample once, with the same verdicts
+    assert np.array_equal(np.logical_or.reduce([p.decided for p in parts]), whole.decided)
+    assert np.array_equal(np.logical_or.reduce([p.stable for p in parts]), whole.stable)
+    p_split = merge_parts(parts)
+    assert np.array_equal(p_split[0], p_whole[0]) and p_split[1] == p_whole[1]
+    assert p_split[2] == p_whole[2] == points.shape[0] * samples  # no sample counted twice
+    with pytest.raises(RuntimeError, match="undecided"):
+        merge_parts(parts[:2])
+
+
+def test_an_odd_grid_scores_the_centre_baseline_once():
+    from cobra_ppm.core.geometry import candidate_grid
+    from cobra_ppm.core.reasoner import distinct
+
+    top = Block((0.0123, -0.0071, 0.1125), orientation=(0.0, 0.0, 0.38268343, 0.92387953))
+    grid = candidate_grid(top, (5, 5))
+    points = np.vstack([grid, np.array(top.position[:2])[None]])
+    unique, inverse = distinct(points)
+    assert len(unique) == 25 and inverse[-1] == 12  # the middle cell is the block's centre
+    assert np.array_equal(unique[inverse], points)
+    even = np.vstack([candidate_grid(top, (4, 4)), np.array(top.position[:2])[None]])
+    assert len(distinct(even)[0]) == 17

@@ -122,8 +122,10 @@ def candidate_grid(top: Block, grid: tuple[int, int]) -> np.ndarray:
     """
     length, width = grid
     sx, sy = top.size[0], top.size[1]
-    u = -sx / 2 + (np.arange(length) + 0.5) * sx / length
-    v = -sy / 2 + (np.arange(width) + 0.5) * sy / width
+    # written so that the middle cell of an odd grid is exactly the block's centre
+    # (the centre baseline), which then needs no second evaluation
+    u = sx * ((np.arange(length) + 0.5) / length - 0.5)
+    v = sy * ((np.arange(width) + 0.5) / width - 0.5)
     uu, vv = np.meshgrid(u, v, indexing="ij")
     yaw = yaw_of(np.array(top.orientation))
     c, s = np.cos(yaw), np.sin(yaw)

@@ -74,6 +74,9 @@ class RolloutResult:
     displacement: np.ndarray  # (M,) largest block displacement from its reference, m
     tilt_deg: np.ndarray  # (M,) largest tilt of a block's up axis, degrees
     steps: np.ndarray  # (M,) physics steps simulated (0 = decided without simulating)
+    # (M,) bool: which verdicts this simulator decided; None = all. A simulator asked for
+    # one share of the work (see :func:`set_share`) leaves the other shares undecided.
+    decided: np.ndarray | None = None
 
     @staticmethod
     def empty() -> RolloutResult:
@@ -89,11 +92,42 @@ class RolloutResult:
         disp = np.concatenate([p.displacement for p in parts])
         tilt = np.concatenate([p.tilt_deg for p in parts])
         steps = np.concatenate([p.steps for p in parts])
+        decided = np.concatenate([p.decided_mask for p in parts])
         if order is not None:
             out = np.empty_like(order)
             out[order] = np.arange(len(order))
             stable, disp, tilt, steps = stable[out], disp[out], tilt[out], steps[out]
-        return RolloutResult(stable, disp, tilt, steps)
+            decided = decided[out]
+        return RolloutResult(stable, disp, tilt, steps, None if decided.all() else decided)
+
+    @property
+    def decided_mask(self) -> np.ndarray:
+        return np.ones(len(self.stable), dtype=bool) if self.decided is None else self.decided
+
+
+def simulator_chain(simulator: object) -> list[object]:
+    """``simulator`` and every simulator it wraps (through ``.inner``), outermost first."""
+    chain = []
+    while simulator is not None:
+        chain.append(simulator)
+        simulator = getattr(simulator, "inner", None)
+    return chain
+
+
+def set_share(simulator: object, part: int, parts: int) -> None:
+    """Ask the physics engine behind ``simulator`` for share ``part`` of ``parts`` only.
+
+    The engine then simulates only the start states it is given at positions
+    ``part, part + parts, ...`` and marks the others undecided; a screen in front
+    decides its clear-cut states in every share. Workers that run the same query
+    (same seed, so the same draws) with shares 0..parts-1 together decide every
+    sample exactly once, so the merged answer equals the unsplit one.
+    """
+    if not 0 <= part < parts:
+        raise ValueError(f"share {part} of {parts}")
+    for engine in simulator_chain(simulator):
+        if hasattr(engine, "share"):
+            engine.share = (part, parts)
 
 
 class Simulator(Protocol):

@@ -14,11 +14,19 @@ Two ways to run a rollout, behind the same ``rollout(batch)``:
 
 * ``early_stop=False`` (the reference): every start state is simulated for the
   full horizon and judged on its end state.
-* ``early_stop=True``: a rollout stops as soon as its verdict is known. A block
-  past the movement or tilt threshold decides "unstable" (a toppled block in a
-  single column does not come back within the horizon); every block at rest for
-  ``rest_window`` seconds, after the placed block has landed, decides "stable"
-  and the current pose is taken as the end pose.
+* ``early_stop=True``: a rollout stops as soon as its verdict is known. Once the
+  placed block has landed, a block tilted past ``fall_tilt`` or moved past
+  ``fall_move`` (or past the verdict's own thresholds) decides "unstable"; every
+  block at rest for ``rest_window`` seconds decides "stable" and the current pose
+  is taken as the end pose.
+
+The stop thresholds are measured, not guessed: ``benchmarks/calibrate_stop.py``
+records full-horizon traces of the start states the screen leaves to PyBullet
+(3,148 of them, from queries on towers the benchmark does not use) and replays
+candidate rules on them. The rule below needs 55.6 physics steps per rollout on
+average, against 73.2 for the first, more cautious rule (rest window 0.08 s at
+2 mm/s and 0.02 rad/s, no early fall), and decided all 3,148 as the full horizon
+did; looser rest thresholds (5 mm/s, 0.05 rad/s) or a 5° fall tilt began to differ.
 """
 
 from __future__ import annotations
@@ -46,10 +54,12 @@ class EarlyStop:
     """When a rollout may stop before the horizon (thresholds in SI units)."""
 
     check_every: int = 4  # physics steps between checks
-    rest_linear: float = 2e-3  # m/s: below this every block counts as at rest ...
-    rest_angular: float = 2e-2  # rad/s
-    rest_window: float = 0.08  # s ... for this long
-    min_time: float = 0.05  # s, never decide "stable" before this (plus a drop's fall)
+    rest_linear: float = 3e-3  # m/s: below this every block counts as at rest ...
+    rest_angular: float = 3e-2  # rad/s
+    rest_window: float = 0.03  # s ... for this long
+    min_time: float = 0.05  # s, never decide before this (plus a drop's fall)
+    fall_tilt: float = 8.0  # degrees: a landed block tilted this far does not come back
+    fall_move: float = 0.01  # m: nor one moved this far from its rest pose
 
 
 class PyBulletSimulator:
@@ -74,6 +84,8 @@ class PyBulletSimulator:
         self.steps = 0
         # checked between rollouts; a worker sets it to its cancel event's is_set
         self.interrupt: Callable[[], bool] | None = None
+        # (part, parts): simulate only every parts-th start state (see physics.set_share)
+        self.share: tuple[int, int] = (0, 1)
 
     # -- lifecycle ---------------------------------------------------------------
 
@@ -109,17 +121,23 @@ class PyBulletSimulator:
 
     def rollout(self, batch: RolloutBatch) -> RolloutResult:
         n = batch.count
+        part, parts = self.share
         stable = np.zeros(n, dtype=bool)
-        displacement = np.zeros(n)
-        tilt = np.zeros(n)
+        displacement = np.full(n, np.nan)
+        tilt = np.full(n, np.nan)
         steps = np.zeros(n, dtype=np.int64)
-        for i in range(n):
+        mine = range(part, n, parts)
+        for i in mine:
             if self.interrupt is not None and self.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             stable[i], displacement[i], tilt[i], steps[i] = self._simulate(batch, i)
-        self.rollouts += n
+        self.rollouts += len(mine)
         self.steps += int(steps.sum())
-        return RolloutResult(stable, displacement, tilt, steps)
+        decided = None
+        if parts > 1:
+            decided = np.zeros(n, dtype=bool)
+            decided[part::parts] = True
+        return RolloutResult(stable, displacement, tilt, steps, decided)
 
     def _world(self) -> tuple[Any, int]:
         """The table world, built once per client and rebuilt every ``REBUILD_EVERY`` rollouts."""
@@ -221,7 +239,9 @@ class PyBulletSimulator:
                 p.stepSimulation(physicsClientId=cid)
             step = min(step + rule.check_every, total)
             stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
-            if not stable and step >= min_steps:  # a falling released block is not toppling
+            # before min_steps a released block is still falling, which is not toppling
+            falling = not stable or tilt >= rule.fall_tilt or disp >= rule.fall_move
+            if falling and step >= min_steps:
                 return False, disp, tilt, step
             resting = True
             for body in bodies:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -35,7 +36,7 @@ from cobra_ppm.core.inference import (
     wilson_interval,
 )
 from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
-from cobra_ppm.core.physics import Simulator
+from cobra_ppm.core.physics import Simulator, set_share
 from cobra_ppm.core.queries import (
     ActionQuery,
     Defaults,
@@ -209,25 +210,49 @@ class Reasoner:
         only on the seed, never on which or how many candidates are asked: any split
         of the candidates gives the same numbers.
         """
+        part = self.candidate_part(query, candidates)
+        return torch.as_tensor(part.stable, dtype=torch.float64), torch.as_tensor(part.weights)
+
+    def candidate_part(
+        self, query: ActionQuery, candidates: np.ndarray, part: int = 0, parts: int = 1
+    ) -> CandidatePart:
+        """Share ``part`` of ``parts`` of the work of scoring ``candidates`` (C, 2).
+
+        Every share draws the same samples and runs the same screen; the start states
+        left to the physics engine are dealt out in turn, so the shares cost about the
+        same however the ambiguous states fall among the candidates.
+        :func:`merge_parts` of shares 0..parts-1 is the unsplit answer, bit for bit.
+        """
         model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
-        with seeded(query.seed):
-            weighted, trace = importance(
-                model.model,
-                model.guide,
-                query.samples,
-                actions.shape[0],
-                intervention={"action": actions},
-            )
-        return site_value(trace, "is_stable"), weighted.weights
+        set_share(self.simulator, part, parts)
+        try:
+            with seeded(query.seed):
+                weighted, trace = importance(
+                    model.model,
+                    model.guide,
+                    query.samples,
+                    actions.shape[0],
+                    intervention={"action": actions},
+                )
+        finally:
+            set_share(self.simulator, 0, 1)
+        stable = site_value(trace, "is_stable").numpy() > 0.5  # (C, N)
+        rollout = model.last_rollout
+        assert rollout is not None
+        decided = rollout.decided_mask.reshape(stable.shape)
+        screened = rollout.steps.reshape(stable.shape) == 0
+        # a screened verdict is decided by every share: count it once, in share 0
+        counted = decided & ~screened if part else decided
+        return CandidatePart(
+            stable & decided, decided, weighted.weights.numpy(), int(counted.sum())
+        )
 
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray
     ) -> tuple[np.ndarray, float, int]:
         """Φ_a for each candidate (C, 2), the ESS, and the rollouts it took."""
-        outcome, weights = self.candidate_outcomes(query, candidates)
-        ess = float(1.0 / torch.sum(weights * weights))
-        return posterior_mean(weights, outcome).numpy(), ess, int(outcome.numel())
+        return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
         self, tower: Tower | dict[str, Any], **options: Any
@@ -245,11 +270,45 @@ class Reasoner:
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
 
+@dataclass(frozen=True)
+class CandidatePart:
+    """One share of a candidate evaluation: verdicts it decided, and the shared weights."""
+
+    stable: np.ndarray  # (C, N) bool, False where not decided here
+    decided: np.ndarray  # (C, N) bool
+    weights: np.ndarray  # (N,) normalised importance weights (the same in every share)
+    rollouts: int  # samples decided here (screened ones counted in share 0 only)
+
+
+def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, int]:
+    """Φ (C,), ESS and rollouts of the shares of one evaluation, merged."""
+    decided = np.logical_or.reduce([p.decided for p in parts])
+    if not decided.all():
+        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
+    stable = np.logical_or.reduce([p.stable for p in parts])
+    weights = torch.as_tensor(parts[0].weights)
+    ess = float(1.0 / torch.sum(weights * weights))
+    p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
+    return p, ess, sum(part.rollouts for part in parts)
+
+
 def action_points(query: ActionQuery) -> tuple[np.ndarray, np.ndarray]:
     """The grid (C, 2) and the points of the first pass: the grid plus the baseline."""
     grid = candidate_grid(query.tower.top, query.grid)
     baseline = np.array(query.tower.top.position[:2], dtype=float)
     return grid, np.vstack([grid, baseline[None]])
+
+
+def distinct(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of ``points`` in first-seen order, and each row's index among them.
+
+    The baseline is the middle cell of an odd grid: scored once, not twice (a point's
+    Φ depends only on the point and the seed, so the copy would be identical).
+    """
+    first: dict[bytes, int] = {}
+    inverse = np.array([first.setdefault(row.tobytes(), len(first)) for row in points])
+    keep = np.unique(inverse, return_index=True)[1]
+    return points[keep], inverse
 
 
 def choose(
@@ -300,7 +359,9 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
     """
     started = time.perf_counter()
     grid, points = action_points(query)
-    p_points, ess, rollouts = evaluate(query, points)
+    unique, inverse = distinct(points)
+    p_unique, ess, rollouts = evaluate(query, unique)
+    p_points = p_unique[inverse]
     selection, p_action = choose(query, grid, points, p_points)
     if p_action is None:
         p_extra, _, extra = evaluate(query, np.array([selection.action_xy]))

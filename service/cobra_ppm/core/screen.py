@@ -26,6 +26,14 @@ did: the one deliberate approximation of the fast path, inside the fidelity
 budget (>= 99.5 % per-sample agreement) and re-measured against the full-horizon
 reference on the same samples by every ``cobra-ppm bench`` run. ``mode=reference``
 turns the screen off.
+
+A block released from high up needs more margin to stay: of the states the margins
+above leave ambiguous, those dropped by 1 cm or more (clearance + |w_z|) with less
+than 1 mm of margin never stood in the full-horizon reference (0 of 561, over two
+independent recordings of ``benchmarks/calibrate_stop.py``, where 1.5 mm / 1.5 cm
+already erred on 6 of 494), so they are decided unstable (``fall_margin_drop``).
+A matching "small drop, 4 mm margin: stable" rule was tried and rejected: it held
+on one recording and erred on 6 of 139 states of the other.
 """
 
 from __future__ import annotations
@@ -43,6 +51,8 @@ class ScreenThresholds:
     stable_margin: float = 0.0025  # m inside the support polygon, a tower at rest
     stable_margin_drop: float = 0.006  # m inside, when a block is released onto it
     unstable_margin: float = 0.0  # m outside the support polygon
+    fall_margin_drop: float = 0.001  # m inside: still falls when released from ...
+    fall_drop: float = 0.01  # m above its rest pose, or higher
     max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
     min_friction: float = 0.3  # below this a block may slide instead of resting
 
@@ -202,21 +212,24 @@ class ScreenedSimulator:
         t = self.thresholds
         margins = static_margins(batch)
         applies = screen_applies(batch, t)
-        dropped = np.any(batch.positions[..., 2] > batch.rest_positions[..., 2] + 1e-9, axis=1)
-        needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
+        drop = np.max(batch.positions[..., 2] - batch.rest_positions[..., 2], axis=1)
+        needed = np.where(drop > 1e-9, t.stable_margin_drop, t.stable_margin)
         sure_stable = applies & (margins >= needed)
-        sure_unstable = applies & (margins < -t.unstable_margin)
+        high_fall = (drop >= t.fall_drop) & (margins < t.fall_margin_drop)
+        sure_unstable = applies & ((margins < -t.unstable_margin) | high_fall)
         ambiguous = np.flatnonzero(~(sure_stable | sure_unstable))
         stable = sure_stable.copy()
         displacement = np.where(sure_stable, 0.0, np.inf)
         tilt = np.zeros(batch.count)
         steps = np.zeros(batch.count, dtype=np.int64)
+        decided = np.ones(batch.count, dtype=bool)
         if ambiguous.size:
             simulated = self.inner.rollout(batch.subset(ambiguous))
             stable[ambiguous] = simulated.stable
             displacement[ambiguous] = simulated.displacement
             tilt[ambiguous] = simulated.tilt_deg
             steps[ambiguous] = simulated.steps
+            decided[ambiguous] = simulated.decided_mask
         self.screened += batch.count - ambiguous.size
-        self.simulated += ambiguous.size
-        return RolloutResult(stable, displacement, tilt, steps)
+        self.simulated += int(decided[ambiguous].sum())
+        return RolloutResult(stable, displacement, tilt, steps, None if decided.all() else decided)

@@ -22,7 +22,7 @@ import numpy as np
 
 from cobra_ppm import __version__
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
-from cobra_ppm.core.reasoner import action_points, assemble, choose
+from cobra_ppm.core.reasoner import action_points, assemble, choose, distinct, merge_parts
 from cobra_ppm.errors import (
     CobraError,
     DeadlineExceeded,
@@ -259,18 +259,19 @@ class InferenceService:
     async def _evaluate(
         self, query: ActionQuery, points: np.ndarray, deadline: float
     ) -> tuple[np.ndarray, float, int]:
-        """Φ of every point, the points spread over the pool (same draws in every part).
+        """Φ of every point, the work spread over the pool (same draws in every share).
 
-        Part k takes points k, k + parts, ...: strided, so every worker gets a mix of
-        cheap centre cells and costly edge cells (contiguous rows would not balance).
+        Every worker draws the same samples and screens all of them (cheap); the start
+        states left to PyBullet are dealt out in turn, so each worker simulates its
+        share of the costly ones, wherever they fall among the points. A split by
+        points instead left one worker idle while the other simulated the edge cells.
         """
-        parts = min(self.pool.size, len(points))
-        strides = [np.arange(k, len(points), parts) for k in range(parts)]
+        parts = self.pool.size
         tasks = [
             asyncio.ensure_future(
-                self._run("next_best_action", "candidates", (query, points[index]), deadline)
+                self._run("next_best_action", "candidates", (query, points, k, parts), deadline)
             )
-            for index in strides
+            for k in range(parts)
         ]
         try:
             # the first failure fails the request: cancel the other parts at once, so
@@ -283,26 +284,20 @@ class InferenceService:
         failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
         if failed:  # the first real failure, not the CancelledError of a sibling we stopped
             raise failed[0].exception()  # type: ignore[misc]
-        outcomes = [task.result() for task in tasks]
-        p = np.empty(len(points))
-        for index, outcome in zip(strides, outcomes, strict=True):
-            p[index] = outcome.result[0]
-        rollouts = sum(o.result[2] for o in outcomes)
-        return p, float(outcomes[0].result[1]), rollouts
+        return merge_parts([task.result().result for task in tasks])
 
     async def _next_best_action(self, query: ActionQuery, deadline: float) -> dict[str, Any]:
         started = time.perf_counter()
         grid, points = action_points(query)
-        p_points, ess, rollouts = await self._evaluate(query, points, deadline)
+        unique, inverse = distinct(points)
+        p_unique, ess, rollouts = await self._evaluate(query, unique, deadline)
+        p_points = p_unique[inverse]
         selection, p_action = choose(query, grid, points, p_points)
         if p_action is None:
-            extra = await self._run(
-                "next_best_action",
-                "candidates",
-                (query, np.array([selection.action_xy])),
-                deadline,
+            p_extra, _, extra = await self._evaluate(
+                query, np.array([selection.action_xy]), deadline
             )
-            p_action, rollouts = float(extra.result[0][0]), rollouts + extra.result[2]
+            p_action, rollouts = float(p_extra[0]), rollouts + extra
         result = assemble(
             query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
         )

@@ -5,6 +5,7 @@ limited to one thread. It talks to the server over a pipe:
 
     server -> worker   (job_id, kind, payload)
                        kind: "stability" | "candidates" | "ping" | "sleep" (test) | "stop"
+                       ("candidates" payload: query, points, part, parts: one share)
     worker -> server   ("ready", pid)                once, after a warm-up query
                        (job_id, "ok", result, compute_s, rollouts)
                        (job_id, "error", PortableError | str, compute_s, 0)
@@ -41,10 +42,11 @@ def portable(error: Any) -> PortableError:
 
 def _apply_interrupt(simulator: Any, check: Any) -> None:
     """Hand the cancel check to the PyBullet simulator, wherever it sits in the wrapping."""
-    while simulator is not None:
-        if hasattr(simulator, "interrupt"):
-            simulator.interrupt = check
-        simulator = getattr(simulator, "inner", None)
+    from cobra_ppm.core.physics import simulator_chain
+
+    for engine in simulator_chain(simulator):
+        if hasattr(engine, "interrupt"):
+            engine.interrupt = check
 
 
 def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
@@ -84,9 +86,9 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
                 result: Any = reasoner.run_stability(payload)
                 rollouts = result.rollouts
             elif kind == "candidates":
-                query, points = payload
-                result = reasoner.candidate_probabilities(query, points)
-                rollouts = result[2]
+                query, points, part, parts = payload
+                result = reasoner.candidate_part(query, points, part, parts)
+                rollouts = result.rollouts
             elif kind == "ping":
                 result, rollouts = os.getpid(), 0
             elif kind == "sleep":  # test hook: a job that hangs
