@@ -9,10 +9,12 @@ and then replays candidate stop rules offline on those recordings: for each rule
 the mean number of physics steps it needs and how many verdicts differ from the
 full-horizon verdict on the same start state.
 
-    python benchmarks/calibrate_stop.py record --towers 12 --out /tmp/stop.npz   # ~3 min
-    python benchmarks/calibrate_stop.py analyse /tmp/stop.npz
+    python benchmarks/calibrate_stop.py record --towers 14 --seed 777 --out /tmp/a.npz  # ~7 min
+    python benchmarks/calibrate_stop.py record --towers 12 --seed 999 --out /tmp/b.npz
+    python benchmarks/calibrate_stop.py analyse /tmp/a.npz /tmp/b.npz
 
-The defaults of ``cobra_ppm.core.pybullet_engine.EarlyStop`` come from this table.
+The defaults of ``cobra_ppm.core.pybullet_engine.EarlyStop`` come from these tables
+(both recordings, seeds 777 and 999).
 """
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ import numpy as np
 
 from cobra_ppm.bench.workload import action_towers, stability_towers
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult, up_axes
-from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+from cobra_ppm.core.pybullet_engine import EarlyStop, PyBulletSimulator
 from cobra_ppm.core.reasoner import Reasoner
-from cobra_ppm.core.screen import static_margins
+from cobra_ppm.core.screen import ScreenedSimulator, ScreenThresholds, contact_margins
 
 
 class Recorder(PyBulletSimulator):
@@ -40,12 +42,17 @@ class Recorder(PyBulletSimulator):
         self.kind = ""
         self.drops: list[float] = []
         self.margins: list[float] = []
+        self.top_limited: list[bool] = []
 
     def rollout(self, batch: RolloutBatch) -> RolloutResult:
-        margins = static_margins(batch)
-        drops = np.max(batch.positions[..., 2] - batch.rest_positions[..., 2], axis=1)
-        self.margins.extend(margins.tolist())
+        per_contact = contact_margins(batch)
+        lift = batch.positions[..., 2] - batch.rest_positions[..., 2]
+        drops = lift.max(axis=1)
+        top = (drops > 1e-9) & (lift[:, -1] == drops)
+        top &= np.argmin(per_contact, axis=1) == batch.n_blocks - 1
+        self.margins.extend(per_contact.min(axis=1).tolist())
         self.drops.extend(drops.tolist())
+        self.top_limited.extend(top.tolist())
         self.kinds.extend([self.kind] * batch.count)
         return super().rollout(batch)
 
@@ -68,8 +75,15 @@ class Recorder(PyBulletSimulator):
         return stable, disp, tilt, total
 
 
+# the screen without the rules this script calibrates: everything they could decide
+# is recorded, so their effect can be replayed
+BASE_SCREEN = ScreenThresholds(
+    fall_margin_drop=-math.inf, top_stable_margin=math.inf, top_fall_margin=-math.inf
+)
+
+
 def record(args: argparse.Namespace) -> None:
-    fast = Reasoner(mode="fast")
+    fast = Reasoner(simulator=ScreenedSimulator(PyBulletSimulator(), BASE_SCREEN))
     recorder = Recorder()
     # the screen's ambiguous states go to the recorder instead of the early-stop engine
     fast.simulator.inner = recorder  # type: ignore[attr-defined]
@@ -87,6 +101,7 @@ def record(args: argparse.Namespace) -> None:
         kinds=np.array(recorder.kinds),
         drops=np.array(recorder.drops),
         margins=np.array(recorder.margins),
+        top_limited=np.array(recorder.top_limited),
     )
 
 
@@ -135,46 +150,109 @@ def replay(
     return verdict, steps
 
 
+# the first rule (before this calibration) and the rule the engine runs now
+FIRST = dict(
+    check_every=4,
+    rest_linear=2e-3,
+    rest_angular=2e-2,
+    rest_window=0.08,
+    min_time=0.05,
+    settle=0.05,
+    fall_tilt=math.inf,
+    fall_move=math.inf,
+)
+_rule = EarlyStop()
 CURRENT = dict(
-    check_every=4, rest_linear=2e-3, rest_angular=2e-2, rest_window=0.08, min_time=0.05, settle=0.05
+    check_every=_rule.check_every,
+    rest_linear=_rule.rest_linear,
+    rest_angular=_rule.rest_angular,
+    rest_window=_rule.rest_window,
+    min_time=_rule.min_time,
+    settle=0.05,
+    fall_tilt=_rule.fall_tilt,
+    fall_move=_rule.fall_move,
 )
 
 
 def analyse(args: argparse.Namespace) -> None:
-    data = np.load(args.path)
-    traces, drops, kinds = data["traces"].astype(float), data["drops"], data["kinds"]
-    final = (traces[:, -1, 0] < 0.02) & (traces[:, -1, 1] < 15.0)
-    n = len(traces)
-    print(
-        f"{n} ambiguous states ({np.sum(kinds == 'action')} from placements), "
-        f"{100 * final.mean():.1f} % stand at the horizon"
-    )
-
-    def row(label: str, **rule: Any) -> tuple[float, int]:
-        verdict, steps = replay(traces, drops, **{**CURRENT, **rule})
-        wrong = int(np.sum(verdict != final))
+    recordings = []
+    for path in args.paths:
+        data = np.load(path)
+        traces = data["traces"].astype(float)
+        final = (traces[:, -1, 0] < 0.02) & (traces[:, -1, 1] < 15.0)
+        recordings.append((traces, data["drops"], final))
         print(
-            f"  {label:58s} steps {steps.mean():6.1f}  differ {wrong:3d} ({100 * wrong / n:.2f} %)"
+            f"{path}: {len(traces)} ambiguous states "
+            f"({np.sum(data['kinds'] == 'action')} from placements), "
+            f"{100 * final.mean():.1f} % stand at the horizon"
         )
-        return float(steps.mean()), wrong
+    print("per recording: mean physics steps / verdicts that differ from the full horizon")
 
-    row("current rule")
-    print("stable side (rest window / thresholds / settle):")
-    for window in (0.08, 0.06, 0.04, 0.03, 0.02):
-        for lin, ang in ((2e-3, 2e-2), (5e-3, 5e-2), (1e-2, 1e-1)):
-            for settle in (0.05, 0.02, 0.0):
+    def row(label: str, **rule: Any) -> None:
+        cells = []
+        for traces, drops, final in recordings:
+            verdict, steps = replay(traces, drops, **{**CURRENT, **rule})
+            cells.append(f"{steps.mean():5.1f} / {int(np.sum(verdict != final)):3d}")
+        print(f"  {label:58s}", "   ".join(cells))
+
+    screen_rules(args.paths)
+    row("first rule (0.08 s at 2 mm/s, 0.02 rad/s; no early fall)", **FIRST)
+    row("current rule (EarlyStop defaults)")
+    print("at rest (linear / angular speed, window), current fall rule:")
+    for window in (0.03, 0.015):
+        for lin in (3e-3, 1e-2):
+            for ang in (2e-2, 3e-2, 4e-2):
                 row(
-                    f"window {window} lin {lin} ang {ang} settle {settle}",
+                    f"window {window} s, {lin} m/s, {ang} rad/s",
                     rest_window=window,
                     rest_linear=lin,
                     rest_angular=ang,
-                    settle=settle,
-                    min_time=min(0.05, settle + 0.02),
                 )
-    print("falling side (tilt / displacement that decide 'unstable'):")
-    for fall_tilt in (math.inf, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0):
-        for fall_move in (math.inf, 0.015, 0.01, 0.008, 0.006):
-            row(f"fall tilt {fall_tilt} move {fall_move}", fall_tilt=fall_tilt, fall_move=fall_move)
+    print("falling (tilt / displacement that decide 'unstable' once landed), current rest rule:")
+    for fall_tilt in (math.inf, 8.0, 7.0, 6.0, 5.0):
+        for fall_move in (math.inf, 0.01, 0.008, 0.006):
+            row(
+                f"fall tilt {fall_tilt} deg, move {fall_move} m",
+                fall_tilt=fall_tilt,
+                fall_move=fall_move,
+            )
+
+
+def screen_rules(paths: list[str]) -> None:
+    """What the drop rules of the screen decide, and how many of those differ."""
+    t = ScreenThresholds()
+    rules: dict[str, Any] = {
+        f"dropped >= {t.fall_drop} m, margin < {t.fall_margin_drop} m: unstable": (
+            lambda m, d, top: (d >= t.fall_drop) & (m < t.fall_margin_drop),
+            False,
+        ),
+        f"own contact narrowest, margin < {t.top_fall_margin} m: unstable": (
+            lambda m, d, top: top & (m < t.top_fall_margin),
+            False,
+        ),
+        f"own contact narrowest, margin >= {t.top_stable_margin} m, "
+        f"drop < {t.top_stable_drop} m: stable": (
+            lambda m, d, top: top & (m >= t.top_stable_margin) & (d < t.top_stable_drop),
+            True,
+        ),
+    }
+    print("screen rules for a released block: states decided / decided differently")
+    decided_by_any = []
+    for path in paths:
+        data = np.load(path)
+        decided_by_any.append(np.zeros(len(data["drops"]), dtype=bool))
+    for label, (rule, verdict) in rules.items():
+        cells = []
+        for k, path in enumerate(paths):
+            data = np.load(path)
+            traces = data["traces"]
+            final = (traces[:, -1, 0] < 0.02) & (traces[:, -1, 1] < 15.0)
+            chosen = rule(data["margins"], data["drops"], data["top_limited"])
+            decided_by_any[k] |= chosen
+            cells.append(f"{int(chosen.sum()):4d} / {int(np.sum(final[chosen] != verdict)):3d}")
+        print(f"  {label:78s}", "   ".join(cells))
+    shares = [f"{100 * d.mean():.1f} %" for d in decided_by_any]
+    print("  share of the recorded states these rules decide:", ", ".join(shares))
 
 
 def main() -> None:
@@ -185,7 +263,7 @@ def main() -> None:
     rec.add_argument("--seed", type=int, default=777)
     rec.add_argument("--out", default="stop-traces.npz")
     ana = sub.add_parser("analyse")
-    ana.add_argument("path")
+    ana.add_argument("paths", nargs="+")
     args = parser.parse_args()
     record(args) if args.command == "record" else analyse(args)
 

@@ -8,7 +8,7 @@ import pytest
 from cobra_ppm.bench.workload import action_fidelity_one, stability_fidelity_one, stability_towers
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutBatch
-from cobra_ppm.core.screen import _margins_general, static_margins
+from cobra_ppm.core.screen import _margins_general, contact_margins, static_margins
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 
 CUBE = 0.075
@@ -40,7 +40,9 @@ def test_vectorised_margins_equal_polygon_clipping():
     w = batch.rest_positions[..., :2] * batch.masses[None, :, None]
     above = np.cumsum(w[:, ::-1], 1)[:, ::-1] / np.cumsum(batch.masses[::-1])[::-1][None, :, None]
     general = _margins_general(batch.rest_positions, batch.sizes, batch.orientations, above)
-    fast = static_margins(batch)
+    fast = contact_margins(batch)  # every contact, not only the narrowest
+    assert fast.shape == general.shape == (200, 3)
+    np.testing.assert_array_equal(static_margins(batch), fast.min(axis=1))
     finite = np.isfinite(general)
     np.testing.assert_allclose(fast[finite], general[finite], atol=1e-12)
     assert np.array_equal(np.isinf(fast), np.isinf(general))
@@ -76,6 +78,7 @@ def test_fast_next_best_action_agrees_with_the_reference():
 
 @pytest.mark.parametrize("mode", ["fast", "reference"])
 def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
+    from cobra_ppm.core.physics import StaticShare
     from cobra_ppm.core.reasoner import Reasoner, merge_parts
 
     t = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
@@ -84,7 +87,7 @@ def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
         query = reasoner.action_query(t, samples=samples, seed=5, grid=(3, 3))
         points = np.array([[0.0, 0.0], [0.03, 0.02], [-0.035, 0.0], [0.01, -0.03]])
         whole = reasoner.candidate_part(query, points)
-        parts = [reasoner.candidate_part(query, points, k, 3) for k in range(3)]
+        parts = [reasoner.candidate_part(query, points, StaticShare(k, 3)) for k in range(3)]
         p_whole = merge_parts([whole])
     assert whole.decided.all()
     # each share left to the others some samples it would otherwise have simulated ...
@@ -111,3 +114,45 @@ def test_an_odd_grid_scores_the_centre_baseline_once():
     assert np.array_equal(unique[inverse], points)
     even = np.vstack([candidate_grid(top, (4, 4)), np.array(top.position[:2])[None]])
     assert len(distinct(even)[0]) == 17
+
+
+class _NoPhysics:
+    config = PhysicsConfig()
+
+    def rollout(self, batch):
+        raise AssertionError(f"{batch.count} states were sent to the physics engine")
+
+
+@pytest.mark.parametrize(
+    ("offset", "lift", "stands"),
+    [
+        (CUBE / 2 - 0.005, 0.01, True),  # own contact narrowest, 5 mm in, 1.2 cm drop
+        (CUBE / 2 - 0.0005, 0.003, False),  # own contact narrowest, 0.5 mm in, low drop
+        (CUBE / 2 - 0.0005, 0.03, False),  # 0.5 mm in, dropped from 3.2 cm
+    ],
+)
+def test_the_screen_decides_clear_released_blocks_without_physics(offset, lift, stands):
+    from cobra_ppm.core.screen import ScreenedSimulator
+
+    t = tower(0.0, 0.0)
+    positions = np.array([[b.position for b in t.blocks]])
+    batch = placement_batch(
+        positions, t, PlacedBlock(), np.array([[offset, 0.0, lift]]), PhysicsConfig()
+    )
+    result = ScreenedSimulator(_NoPhysics()).rollout(batch)
+    assert bool(result.stable[0]) is stands and result.steps[0] == 0
+
+
+def test_the_screen_leaves_a_released_block_with_a_narrow_base_to_physics():
+    from cobra_ppm.core.screen import ScreenedSimulator
+
+    # block 1 at 3.6 cm, the placed block 3 mm back: their joint centre of mass is 3 mm
+    # inside block 0's edge, the narrowest contact, and that is left to PyBullet
+    t = tower(0.0, 0.036)
+    positions = np.array([[b.position for b in t.blocks]])
+    batch = placement_batch(
+        positions, t, PlacedBlock(), np.array([[0.033, 0.0, 0.01]]), PhysicsConfig()
+    )
+    assert contact_margins(batch)[0] == pytest.approx([0.0145, 0.003, CUBE / 2 - 0.003])
+    with pytest.raises(AssertionError, match="1 states were sent"):
+        ScreenedSimulator(_NoPhysics()).rollout(batch)

@@ -97,6 +97,8 @@ def test_kill_9_mid_query_is_retried_replaced_counted_and_shown_by_readyz(
     thread.join(120)
     assert out["response"].status_code == 200, out["response"].text
     assert numbers(out["response"].json()) == numbers(reference.json())  # the retry is exact
+    # the states the victim had taken from the first-come deal died with it: re-scored
+    assert "scoring again with a fixed deal" in server.log()
 
     back_s = _wait_ready(server)
     print(

@@ -15,6 +15,7 @@ it would rest, so the release drop itself is not counted as movement.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -75,7 +76,7 @@ class RolloutResult:
     tilt_deg: np.ndarray  # (M,) largest tilt of a block's up axis, degrees
     steps: np.ndarray  # (M,) physics steps simulated (0 = decided without simulating)
     # (M,) bool: which verdicts this simulator decided; None = all. A simulator asked for
-    # one share of the work (see :func:`set_share`) leaves the other shares undecided.
+    # one share of the work (see :class:`Share`) leaves the other shares undecided.
     decided: np.ndarray | None = None
 
     @staticmethod
@@ -114,20 +115,56 @@ def simulator_chain(simulator: object) -> list[object]:
     return chain
 
 
-def set_share(simulator: object, part: int, parts: int) -> None:
-    """Ask the physics engine behind ``simulator`` for share ``part`` of ``parts`` only.
+class Share(Protocol):
+    """Which of the start states handed to a physics engine it simulates itself.
 
-    The engine then simulates only the start states it is given at positions
-    ``part, part + parts, ...`` and marks the others undecided; a screen in front
-    decides its clear-cut states in every share. Workers that run the same query
-    (same seed, so the same draws) with shares 0..parts-1 together decide every
-    sample exactly once, so the merged answer equals the unsplit one.
+    Workers that run the same query (same seed, so the same draws and the same
+    start states in the same order) each with one share of a deal together decide
+    every sample exactly once, so the merged answer equals the unsplit one.
     """
-    if not 0 <= part < parts:
-        raise ValueError(f"share {part} of {parts}")
+
+    @property
+    def lead(self) -> bool:
+        """The share that also counts the verdicts a screen decided (once per deal)."""
+        ...
+
+    def indices(self, count: int) -> Iterator[int]:
+        """The positions, among ``count`` start states, this share simulates."""
+        ...
+
+
+@dataclass(frozen=True)
+class StaticShare:
+    """Every ``parts``-th start state from ``part``: a fixed deal."""
+
+    part: int = 0
+    parts: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.part < self.parts:
+            raise ValueError(f"share {self.part} of {self.parts}")
+
+    @property
+    def lead(self) -> bool:
+        return self.part == 0
+
+    def indices(self, count: int) -> Iterator[int]:
+        return iter(range(self.part, count, self.parts))
+
+
+WHOLE = StaticShare()
+
+
+def set_share(simulator: object, share: Share) -> None:
+    """Give the physics engine behind ``simulator`` its share of the work.
+
+    The engine then simulates only the start states the share deals it and marks
+    the others undecided; a screen in front decides its clear-cut states in every
+    share. :data:`WHOLE` restores the undivided engine.
+    """
     for engine in simulator_chain(simulator):
         if hasattr(engine, "share"):
-            engine.share = (part, parts)
+            engine.share = share
 
 
 class Simulator(Protocol):

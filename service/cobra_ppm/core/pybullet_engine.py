@@ -22,11 +22,14 @@ Two ways to run a rollout, behind the same ``rollout(batch)``:
 
 The stop thresholds are measured, not guessed: ``benchmarks/calibrate_stop.py``
 records full-horizon traces of the start states the screen leaves to PyBullet
-(3,148 of them, from queries on towers the benchmark does not use) and replays
-candidate rules on them. The rule below needs 55.6 physics steps per rollout on
-average, against 73.2 for the first, more cautious rule (rest window 0.08 s at
-2 mm/s and 0.02 rad/s, no early fall), and decided all 3,148 as the full horizon
-did; looser rest thresholds (5 mm/s, 0.05 rad/s) or a 5° fall tilt began to differ.
+(two independent recordings, 3,063 and 2,485 states, from queries on towers the
+benchmark does not use) and replays candidate rules on them. The rule below needs
+46.5 physics steps per rollout on average, against 73.2 for the first, more
+cautious rule (at rest for 0.08 s at 2 mm/s and 0.02 rad/s, no early fall), and
+decided 3,063 / 3,063 and 2,482 / 2,485 as the full horizon did (the first rule:
+all and 2,484). The angular speed is what matters: a block that has stopped
+turning 0.05 s after landing stays, while sliding dies out within a millimetre;
+a 0.04 rad/s threshold or a 6° fall tilt began to differ more.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult, up_axes
+from cobra_ppm.core.physics import WHOLE, RolloutBatch, RolloutResult, Share, up_axes
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
 
@@ -54,12 +57,12 @@ class EarlyStop:
     """When a rollout may stop before the horizon (thresholds in SI units)."""
 
     check_every: int = 4  # physics steps between checks
-    rest_linear: float = 3e-3  # m/s: below this every block counts as at rest ...
+    rest_linear: float = 1e-2  # m/s: below this every block counts as at rest ...
     rest_angular: float = 3e-2  # rad/s
-    rest_window: float = 0.03  # s ... for this long
+    rest_window: float = 0.015  # s ... for this long (0.015 s: one check)
     min_time: float = 0.05  # s, never decide before this (plus a drop's fall)
-    fall_tilt: float = 8.0  # degrees: a landed block tilted this far does not come back
-    fall_move: float = 0.01  # m: nor one moved this far from its rest pose
+    fall_tilt: float = 7.0  # degrees: a landed block tilted this far does not come back
+    fall_move: float = 0.008  # m: nor one moved this far from its rest pose
 
 
 class PyBulletSimulator:
@@ -84,8 +87,8 @@ class PyBulletSimulator:
         self.steps = 0
         # checked between rollouts; a worker sets it to its cancel event's is_set
         self.interrupt: Callable[[], bool] | None = None
-        # (part, parts): simulate only every parts-th start state (see physics.set_share)
-        self.share: tuple[int, int] = (0, 1)
+        # which start states this engine simulates itself (see physics.Share)
+        self.share: Share = WHOLE
 
     # -- lifecycle ---------------------------------------------------------------
 
@@ -121,23 +124,19 @@ class PyBulletSimulator:
 
     def rollout(self, batch: RolloutBatch) -> RolloutResult:
         n = batch.count
-        part, parts = self.share
         stable = np.zeros(n, dtype=bool)
         displacement = np.full(n, np.nan)
         tilt = np.full(n, np.nan)
         steps = np.zeros(n, dtype=np.int64)
-        mine = range(part, n, parts)
-        for i in mine:
+        decided = np.zeros(n, dtype=bool)
+        for i in self.share.indices(n):
             if self.interrupt is not None and self.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             stable[i], displacement[i], tilt[i], steps[i] = self._simulate(batch, i)
-        self.rollouts += len(mine)
+            decided[i] = True
+        self.rollouts += int(decided.sum())
         self.steps += int(steps.sum())
-        decided = None
-        if parts > 1:
-            decided = np.zeros(n, dtype=bool)
-            decided[part::parts] = True
-        return RolloutResult(stable, displacement, tilt, steps, decided)
+        return RolloutResult(stable, displacement, tilt, steps, None if decided.all() else decided)
 
     def _world(self) -> tuple[Any, int]:
         """The table world, built once per client and rebuilt every ``REBUILD_EVERY`` rollouts."""
@@ -232,8 +231,13 @@ class PyBulletSimulator:
         # the drop of a released block must be over before "at rest" means anything
         drop = float(np.max(batch.positions[index, :, 2] - batch.rest_positions[index, :, 2]))
         min_steps = int(max(rule.min_time, math.sqrt(max(drop, 0.0) * 2 / 9.81) + 0.05) / dt)
+        # no check can decide before min_steps: step straight to the first one that can
+        # (the same check steps as checking all along, so the same verdicts)
+        every = rule.check_every
+        step = min(total, max(0, math.ceil(min_steps / every) - 1) * every)
+        for _ in range(step):
+            p.stepSimulation(physicsClientId=cid)
         quiet = 0
-        step = 0
         while step < total:
             for _ in range(min(rule.check_every, total - step)):
                 p.stepSimulation(physicsClientId=cid)

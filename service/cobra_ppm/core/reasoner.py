@@ -36,7 +36,7 @@ from cobra_ppm.core.inference import (
     wilson_interval,
 )
 from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
-from cobra_ppm.core.physics import Simulator, set_share
+from cobra_ppm.core.physics import WHOLE, Share, Simulator, set_share
 from cobra_ppm.core.queries import (
     ActionQuery,
     Defaults,
@@ -214,18 +214,20 @@ class Reasoner:
         return torch.as_tensor(part.stable, dtype=torch.float64), torch.as_tensor(part.weights)
 
     def candidate_part(
-        self, query: ActionQuery, candidates: np.ndarray, part: int = 0, parts: int = 1
+        self, query: ActionQuery, candidates: np.ndarray, share: Share = WHOLE
     ) -> CandidatePart:
-        """Share ``part`` of ``parts`` of the work of scoring ``candidates`` (C, 2).
+        """One share of the work of scoring ``candidates`` (C, 2).
 
         Every share draws the same samples and runs the same screen; the start states
-        left to the physics engine are dealt out in turn, so the shares cost about the
-        same however the ambiguous states fall among the candidates.
-        :func:`merge_parts` of shares 0..parts-1 is the unsplit answer, bit for bit.
+        left to the physics engine are dealt out by ``share`` (a fixed deal, or one
+        that hands the next state to whichever worker asks first), so the shares cost
+        about the same however the ambiguous states fall among the candidates.
+        :func:`merge_parts` of all the shares of a deal is the unsplit answer, bit
+        for bit.
         """
         model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
-        set_share(self.simulator, part, parts)
+        set_share(self.simulator, share)
         try:
             with seeded(query.seed):
                 weighted, trace = importance(
@@ -236,14 +238,14 @@ class Reasoner:
                     intervention={"action": actions},
                 )
         finally:
-            set_share(self.simulator, 0, 1)
+            set_share(self.simulator, WHOLE)
         stable = site_value(trace, "is_stable").numpy() > 0.5  # (C, N)
         rollout = model.last_rollout
         assert rollout is not None
         decided = rollout.decided_mask.reshape(stable.shape)
         screened = rollout.steps.reshape(stable.shape) == 0
-        # a screened verdict is decided by every share: count it once, in share 0
-        counted = decided & ~screened if part else decided
+        # a screened verdict is decided by every share: count it once, in the lead share
+        counted = decided if share.lead else decided & ~screened
         return CandidatePart(
             stable & decided, decided, weighted.weights.numpy(), int(counted.sum())
         )
@@ -280,10 +282,16 @@ class CandidatePart:
     rollouts: int  # samples decided here (screened ones counted in share 0 only)
 
 
+def covers(parts: Sequence[CandidatePart]) -> bool:
+    """Whether the shares together decided every sample (a share lost to a crashed
+    worker and retried after the others took the rest of a first-come deal leaves
+    samples undecided)."""
+    return bool(np.logical_or.reduce([p.decided for p in parts]).all())
+
+
 def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, int]:
     """Φ (C,), ESS and rollouts of the shares of one evaluation, merged."""
-    decided = np.logical_or.reduce([p.decided for p in parts])
-    if not decided.all():
+    if not covers(parts):
         raise RuntimeError("the shares of a candidate evaluation left samples undecided")
     stable = np.logical_or.reduce([p.stable for p in parts])
     weights = torch.as_tensor(parts[0].weights)

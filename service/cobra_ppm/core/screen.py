@@ -22,18 +22,28 @@ right. A released block (dropped clearance + |w_z|, up to ~4 cm at the paper's
 sigma) toppled sub-stacks up to 8.5 mm inside; no margin short of 12 mm is
 exact there, and 12 mm sends 36 % of placements to PyBullet. ``stable_margin_drop``
 = 6 mm sends 17 % and decided 99.8 % of those 1,500 placements as the reference
-did: the one deliberate approximation of the fast path, inside the fidelity
-budget (>= 99.5 % per-sample agreement) and re-measured against the full-horizon
-reference on the same samples by every ``cobra-ppm bench`` run. ``mode=reference``
+did: a deliberate approximation, like the rules below and the early stop, inside
+the fidelity budget (>= 99.5 % per-sample agreement) and re-measured against the
+full-horizon reference on the same samples by every ``cobra-ppm bench`` run. ``mode=reference``
 turns the screen off.
 
-A block released from high up needs more margin to stay: of the states the margins
-above leave ambiguous, those dropped by 1 cm or more (clearance + |w_z|) with less
-than 1 mm of margin never stood in the full-horizon reference (0 of 561, over two
-independent recordings of ``benchmarks/calibrate_stop.py``, where 1.5 mm / 1.5 cm
-already erred on 6 of 494), so they are decided unstable (``fall_margin_drop``).
-A matching "small drop, 4 mm margin: stable" rule was tried and rejected: it held
-on one recording and erred on 6 of 139 states of the other.
+A released block needs more than a static argument, and which contact is the
+narrowest matters. ``benchmarks/calibrate_stop.py`` records the states the margins
+above leave ambiguous (two independent recordings: 3,063 and 2,485 states) with
+their full-horizon verdicts; three rules for a released block held on both:
+
+(states decided / of them decided differently, on each recording)
+
+* dropped by >= 1 cm, margin < 1 mm: unstable: 317 / 0 and 233 / 0;
+* its own contact the narrowest, margin < 1 mm: unstable: 392 / 3 and 310 / 0;
+* its own contact the narrowest, margin >= 4.5 mm, dropped < 1.5 cm: stable:
+  271 / 0 and 294 / 8.
+
+Together they decide a quarter of those states (23.7 %, 25.9 %); the 11 that
+differ are 0.2 % of the states they decide and about 0.02 % of all the samples of
+a query. When the sub-stack below is the narrowest contact, the same margins were
+much less predictable and stay with PyBullet; a "small drop, 4 mm margin: stable"
+rule for any contact was rejected (6 of 139 differed on the second recording).
 """
 
 from __future__ import annotations
@@ -53,6 +63,10 @@ class ScreenThresholds:
     unstable_margin: float = 0.0  # m outside the support polygon
     fall_margin_drop: float = 0.001  # m inside: still falls when released from ...
     fall_drop: float = 0.01  # m above its rest pose, or higher
+    # when the released block's own contact is the narrowest one:
+    top_stable_margin: float = 0.0045  # m inside: stays if released from ...
+    top_stable_drop: float = 0.015  # m above its rest pose, or lower
+    top_fall_margin: float = 0.001  # m inside: falls from any height
     max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
     min_friction: float = 0.3  # below this a block may slide instead of resting
 
@@ -131,6 +145,12 @@ def _ccw(corners: np.ndarray) -> np.ndarray:
 
 def static_margins(batch: RolloutBatch) -> np.ndarray:
     """Smallest support margin (M,) of every start state, m; from the rest poses."""
+    return np.asarray(contact_margins(batch).min(axis=1))
+
+
+def contact_margins(batch: RolloutBatch) -> np.ndarray:
+    """Support margin (M, B) of every contact, m: column k is block k on block k - 1
+    (k = 0: on the table), measured for the sub-stack k..top; from the rest poses."""
     pos, orn, masses = batch.rest_positions, batch.orientations, batch.masses
     # centre of mass of each sub-stack k..top, per sample: (M, B, 2)
     weighted = pos[..., :2] * masses[None, :, None]
@@ -167,7 +187,7 @@ def _margins_common_frame(
     dv = np.maximum.reduce([lo_v - cv, np.zeros_like(cv), cv - hi_v])
     margin = np.where(inside >= 0, inside, -np.hypot(du, dv))
     margin = np.where((lo_u > hi_u) | (lo_v > hi_v), -np.inf, margin)  # no contact at all
-    return np.asarray(margin.min(axis=1))
+    return np.asarray(margin)
 
 
 def _margins_general(
@@ -176,12 +196,12 @@ def _margins_general(
     """Margins with polygon clipping, for blocks of different headings."""
     corners = _footprints(pos, sizes, orn)
     m, b = pos.shape[:2]
-    margins = np.full(m, np.inf)
+    margins = np.empty((m, b))
     for i in range(m):
         for k in range(b):
             foot = _ccw(corners[i, k])
             support = list(foot) if k == 0 else _clip(list(foot), _ccw(corners[i, k - 1]))
-            margins[i] = min(margins[i], _signed_distance(above[i, k], support))
+            margins[i, k] = _signed_distance(above[i, k], support)
     return margins
 
 
@@ -210,13 +230,26 @@ class ScreenedSimulator:
 
     def rollout(self, batch: RolloutBatch) -> RolloutResult:
         t = self.thresholds
-        margins = static_margins(batch)
+        per_contact = contact_margins(batch)
+        margins = per_contact.min(axis=1)
         applies = screen_applies(batch, t)
-        drop = np.max(batch.positions[..., 2] - batch.rest_positions[..., 2], axis=1)
-        needed = np.where(drop > 1e-9, t.stable_margin_drop, t.stable_margin)
-        sure_stable = applies & (margins >= needed)
-        high_fall = (drop >= t.fall_drop) & (margins < t.fall_margin_drop)
-        sure_unstable = applies & ((margins < -t.unstable_margin) | high_fall)
+        lift = batch.positions[..., 2] - batch.rest_positions[..., 2]  # (M, B)
+        drop = lift.max(axis=1)
+        dropped = drop > 1e-9
+        needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
+        # the top block is the released one, and its own contact is the narrowest
+        top = (
+            dropped & (lift[:, -1] == drop) & (np.argmin(per_contact, axis=1) == batch.n_blocks - 1)
+        )
+        sure_stable = applies & (
+            (margins >= needed)
+            | (top & (margins >= t.top_stable_margin) & (drop < t.top_stable_drop))
+        )
+        sure_unstable = applies & (
+            (margins < -t.unstable_margin)
+            | ((drop >= t.fall_drop) & (margins < t.fall_margin_drop))
+            | (top & (margins < t.top_fall_margin))
+        )
         ambiguous = np.flatnonzero(~(sure_stable | sure_unstable))
         stable = sure_stable.copy()
         displacement = np.where(sure_stable, 0.0, np.inf)

@@ -34,6 +34,7 @@ from cobra_ppm.errors import (
     WorkerCrashed,
     all_error_classes,
 )
+from cobra_ppm.server.deal import Counters
 from cobra_ppm.server.settings import Settings
 from cobra_ppm.server.worker import PortableError, worker_main
 
@@ -99,6 +100,8 @@ class WorkerPool:
 
     def __post_init__(self) -> None:
         self._ctx = mp.get_context("spawn")
+        # shared with every worker at spawn: the first-come deals of split evaluations
+        self.counters = Counters(self._ctx)
         self._settings_json = self.settings.model_dump_json()
         self._workers: dict[int, _Worker] = {}
         self._idle: asyncio.Queue[_Worker] | None = None
@@ -147,7 +150,7 @@ class WorkerPool:
         cancel = self._ctx.Event()
         process = self._ctx.Process(
             target=worker_main,
-            args=(child, cancel, self._settings_json),
+            args=(child, cancel, self._settings_json, self.counters.array),
             name=f"cobra-worker-{index}",
             daemon=True,
         )

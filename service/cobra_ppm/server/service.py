@@ -22,7 +22,15 @@ import numpy as np
 
 from cobra_ppm import __version__
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
-from cobra_ppm.core.reasoner import action_points, assemble, choose, distinct, merge_parts
+from cobra_ppm.core.reasoner import (
+    CandidatePart,
+    action_points,
+    assemble,
+    choose,
+    covers,
+    distinct,
+    merge_parts,
+)
 from cobra_ppm.errors import (
     CobraError,
     DeadlineExceeded,
@@ -262,16 +270,28 @@ class InferenceService:
         """Φ of every point, the work spread over the pool (same draws in every share).
 
         Every worker draws the same samples and screens all of them (cheap); the start
-        states left to PyBullet are dealt out in turn, so each worker simulates its
-        share of the costly ones, wherever they fall among the points. A split by
-        points instead left one worker idle while the other simulated the edge cells.
+        states left to PyBullet go to whichever worker asks next (``deal.py``), so the
+        workers finish together wherever the costly states fall among the points.
         """
         parts = self.pool.size
+        with self.pool.counters.deal(parts) as shares:
+            results = await self._run_shares(query, points, shares, deadline)
+        if not covers(results):
+            # a worker crashed under its share and the retry found the deal taken: the
+            # states that worker had taken are lost, so score again with a fixed deal
+            log.warning("a share was lost with its worker; scoring again with a fixed deal")
+            fixed = [("static", k, parts) for k in range(parts)]
+            results = await self._run_shares(query, points, fixed, deadline)
+        return merge_parts(results)
+
+    async def _run_shares(
+        self, query: ActionQuery, points: np.ndarray, shares: list[Any], deadline: float
+    ) -> list[CandidatePart]:
         tasks = [
             asyncio.ensure_future(
-                self._run("next_best_action", "candidates", (query, points, k, parts), deadline)
+                self._run("next_best_action", "candidates", (query, points, share), deadline)
             )
-            for k in range(parts)
+            for share in shares
         ]
         try:
             # the first failure fails the request: cancel the other parts at once, so
@@ -284,7 +304,7 @@ class InferenceService:
         failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
         if failed:  # the first real failure, not the CancelledError of a sibling we stopped
             raise failed[0].exception()  # type: ignore[misc]
-        return merge_parts([task.result().result for task in tasks])
+        return [task.result().result for task in tasks]
 
     async def _next_best_action(self, query: ActionQuery, deadline: float) -> dict[str, Any]:
         started = time.perf_counter()

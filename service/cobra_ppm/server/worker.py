@@ -5,7 +5,7 @@ limited to one thread. It talks to the server over a pipe:
 
     server -> worker   (job_id, kind, payload)
                        kind: "stability" | "candidates" | "ping" | "sleep" (test) | "stop"
-                       ("candidates" payload: query, points, part, parts: one share)
+                       ("candidates" payload: query, points, share spec; see deal.py)
     worker -> server   ("ready", pid)                once, after a warm-up query
                        (job_id, "ok", result, compute_s, rollouts)
                        (job_id, "error", PortableError | str, compute_s, 0)
@@ -49,7 +49,7 @@ def _apply_interrupt(simulator: Any, check: Any) -> None:
             engine.interrupt = check
 
 
-def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
+def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: Any) -> None:
     """Entry point of a worker process."""
     # Own process group: a signal sent to the server's group (Ctrl-C, `timeout`, an init
     # system) reaches the server only, which drains and then stops us. If the server
@@ -62,6 +62,7 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
     from cobra_ppm.core.reasoner import Reasoner
     from cobra_ppm.core.types import Block, Tower
     from cobra_ppm.errors import CobraError
+    from cobra_ppm.server.deal import share_from_spec
     from cobra_ppm.server.settings import Settings
 
     settings = Settings.model_validate_json(settings_json)
@@ -86,8 +87,9 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str) -> None:
                 result: Any = reasoner.run_stability(payload)
                 rollouts = result.rollouts
             elif kind == "candidates":
-                query, points, part, parts = payload
-                result = reasoner.candidate_part(query, points, part, parts)
+                query, points, spec = payload
+                share = share_from_spec(spec, counters)
+                result = reasoner.candidate_part(query, points, share)
                 rollouts = result.rollouts
             elif kind == "ping":
                 result, rollouts = os.getpid(), 0

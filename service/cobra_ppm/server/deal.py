@@ -1,0 +1,86 @@
+"""First-come dealing of a split evaluation's PyBullet rollouts across the workers.
+
+A next-best-action evaluation runs on every worker at once with the same draws,
+so every worker builds the same start states in the same order and screens them
+the same way. The states the screen leaves to PyBullet are then handed out one at
+a time, to whichever worker asks next, from a counter in shared memory. A fixed
+deal (every other state) measured a 4 % spread between two workers run one after
+the other, but 35-60 % on some queries with both running at once: the two vCPUs
+here are not equally fast from moment to moment. With first-come dealing a slowed
+worker simply takes fewer states.
+
+Each deal owns one slot of (generation, next index). The slot's generation is
+bumped when the deal starts and cleared when it ends, so a worker still running a
+cancelled job stops taking states instead of taking them from a later deal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from cobra_ppm.core.physics import Share, StaticShare
+
+SLOTS = 64  # concurrent split evaluations with a first-come deal; more fall back to fixed
+
+# what crosses the pipe to a worker: ("static", part, parts) | ("counter", slot, gen, lead)
+ShareSpec = tuple[Any, ...]
+
+
+class Counters:
+    """The slots in shared memory; created by the pool before any worker is spawned."""
+
+    def __init__(self, ctx: Any, slots: int = SLOTS) -> None:
+        self.array = ctx.Array("q", 2 * slots)
+        self._free = list(range(slots))
+        self._generation = 0
+
+    @contextlib.contextmanager
+    def deal(self, parts: int) -> Iterator[list[ShareSpec]]:
+        """The share of each of ``parts`` jobs for one evaluation."""
+        if parts == 1 or not self._free:
+            yield [("static", k, parts) for k in range(parts)]
+            return
+        slot = self._free.pop()
+        self._generation += 1
+        with self.array.get_lock():
+            self.array[2 * slot], self.array[2 * slot + 1] = self._generation, 0
+        try:
+            yield [("counter", slot, self._generation, k == 0) for k in range(parts)]
+        finally:
+            with self.array.get_lock():
+                self.array[2 * slot] = 0  # stragglers of this deal stop taking states
+            self._free.append(slot)
+
+
+@dataclass(frozen=True)
+class CounterShare:
+    """A worker's side of a first-come deal (one rollout call per deal)."""
+
+    array: Any
+    slot: int
+    generation: int
+    lead: bool
+
+    def indices(self, count: int) -> Iterator[int]:
+        base = 2 * self.slot
+        lock = self.array.get_lock()
+        while True:
+            with lock:
+                if self.array[base] != self.generation:
+                    return  # the deal is over (its request failed or was cancelled)
+                index = self.array[base + 1]
+                if index >= count:
+                    return
+                self.array[base + 1] = index + 1
+            yield index
+
+
+def share_from_spec(spec: ShareSpec, array: Any) -> Share:
+    if spec[0] == "static":
+        return StaticShare(int(spec[1]), int(spec[2]))
+    if spec[0] == "counter":
+        return CounterShare(array, int(spec[1]), int(spec[2]), bool(spec[3]))
+    raise ValueError(f"unknown share {spec!r}")

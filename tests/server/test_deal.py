@@ -1,0 +1,64 @@
+"""First-come dealing of PyBullet rollouts between the workers of a split query."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+
+import numpy as np
+
+from cobra_ppm.core.physics import StaticShare
+from cobra_ppm.core.reasoner import Reasoner, covers, merge_parts
+from cobra_ppm.core.types import Block, Tower
+from cobra_ppm.server.deal import Counters, share_from_spec
+
+
+def test_a_deal_hands_every_state_out_once_whoever_asks():
+    counters = Counters(mp.get_context("spawn"), slots=2)
+    with counters.deal(3) as specs:
+        shares = [share_from_spec(spec, counters.array) for spec in specs]
+        assert [s.lead for s in shares] == [True, False, False]
+        pulls = [s.indices(10) for s in shares]
+        taken: list[list[int]] = [[], [], []]
+        order = [0, 0, 2, 1, 0, 2, 2, 2, 1, 0, 1, 2]  # uneven: worker 2 is the fast one
+        for k in order:
+            taken[k].extend(_one(pulls[k]))
+        assert sorted(i for t in taken for i in t) == list(range(10))
+        assert len(taken[2]) > len(taken[1])
+
+
+def _one(pull):
+    for index in pull:
+        return [index]
+    return []
+
+
+def test_a_finished_deal_gives_a_straggler_nothing_and_slots_are_reused():
+    counters = Counters(mp.get_context("spawn"), slots=1)
+    with counters.deal(2) as specs:
+        straggler = share_from_spec(specs[1], counters.array)
+    assert list(straggler.indices(5)) == []  # its request is over
+    with counters.deal(2) as specs:  # the only slot, taken again
+        assert list(share_from_spec(specs[0], counters.array).indices(3)) == [0, 1, 2]
+        with counters.deal(2) as busy:  # no slot free: a fixed deal
+            assert busy == [("static", 0, 2), ("static", 1, 2)]
+    assert counters.deal(1).__enter__() == [("static", 0, 1)]
+
+
+def test_first_come_shares_merge_into_the_unsplit_answer():
+    counters = Counters(mp.get_context("spawn"), slots=1)
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
+    points = np.array([[0.0, 0.0], [0.03, 0.02], [-0.035, 0.0], [0.01, -0.03]])
+    with Reasoner() as reasoner:
+        query = reasoner.action_query(tower, samples=12, seed=5)
+        whole = merge_parts([reasoner.candidate_part(query, points)])
+        with counters.deal(2) as specs:
+            # one after the other: the first share takes every state, the second none
+            parts = [
+                reasoner.candidate_part(query, points, share_from_spec(s, counters.array))
+                for s in specs
+            ]
+        fixed = [reasoner.candidate_part(query, points, StaticShare(k, 2)) for k in range(2)]
+    assert covers(parts) and parts[1].decided.sum() < parts[0].decided.sum()
+    for split in (parts, fixed):
+        p, ess, rollouts = merge_parts(split)
+        assert np.array_equal(p, whole[0]) and ess == whole[1] and rollouts == whole[2]
