@@ -87,7 +87,7 @@ def test_kill_9_mid_query_is_retried_replaced_counted_and_shown_by_readyz(
     out: dict[str, Any] = {}
     thread = _post_in_thread(server, "/v1/next-best-action", ACTION, out)
     victim = pids[0]
-    _kill_when_busy(server, victim, busy=2)  # both workers compute their half of the grid
+    _kill_when_busy(server, victim, busy=2)  # both workers compute their share of the query
     time.sleep(0.2)
     gap = httpx.get(f"{server.http_url}/readyz", timeout=5)
     assert gap.status_code == 503
