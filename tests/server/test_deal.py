@@ -15,7 +15,7 @@ from cobra_ppm.server.deal import Counters, share_from_spec
 def test_a_deal_hands_every_state_out_once_whoever_asks():
     counters = Counters(mp.get_context("spawn"), slots=2)
     with counters.deal(3) as specs:
-        shares = [share_from_spec(spec, counters.array) for spec in specs]
+        shares = [share_from_spec(spec, counters.shared) for spec in specs]
         assert [s.lead for s in shares] == [True, False, False]
         pulls = [s.indices(10) for s in shares]
         taken: list[list[int]] = [[], [], []]
@@ -35,10 +35,10 @@ def _one(pull):
 def test_a_finished_deal_gives_a_straggler_nothing_and_slots_are_reused():
     counters = Counters(mp.get_context("spawn"), slots=1)
     with counters.deal(2) as specs:
-        straggler = share_from_spec(specs[1], counters.array)
+        straggler = share_from_spec(specs[1], counters.shared)
     assert list(straggler.indices(5)) == []  # its request is over
     with counters.deal(2) as specs:  # the only slot, taken again
-        assert list(share_from_spec(specs[0], counters.array).indices(3)) == [0, 1, 2]
+        assert list(share_from_spec(specs[0], counters.shared).indices(3)) == [0, 1, 2]
         with counters.deal(2) as busy:  # no slot free: a fixed deal
             assert busy == [("static", 0, 2), ("static", 1, 2)]
     assert counters.deal(1).__enter__() == [("static", 0, 1)]
@@ -54,7 +54,7 @@ def test_first_come_shares_merge_into_the_unsplit_answer():
         with counters.deal(2) as specs:
             # one after the other: the first share takes every state, the second none
             parts = [
-                reasoner.candidate_part(query, points, share_from_spec(s, counters.array))
+                reasoner.candidate_part(query, points, share_from_spec(s, counters.shared))
                 for s in specs
             ]
         fixed = [reasoner.candidate_part(query, points, StaticShare(k, 2)) for k in range(2)]
@@ -62,3 +62,22 @@ def test_first_come_shares_merge_into_the_unsplit_answer():
     for split in (parts, fixed):
         p, ess, rollouts = merge_parts(split)
         assert np.array_equal(p, whole[0]) and ess == whole[1] and rollouts == whole[2]
+
+
+def test_a_lock_left_taken_by_a_dead_worker_stops_the_deal_and_its_slot_is_retired(monkeypatch):
+    import cobra_ppm.server.deal as deal
+
+    monkeypatch.setattr(deal, "LOCK_TIMEOUT_S", 0.05)
+    counters = Counters(mp.get_context("spawn"), slots=2)
+    with counters.deal(2) as specs:
+        share = share_from_spec(specs[0], counters.shared)
+        counters.locks[specs[0][1]].acquire()  # as if a worker had died inside
+        assert list(share.indices(5)) == []  # gives up instead of hanging
+    counters.retire(specs)
+    assert counters.retired == 1
+    with counters.deal(2) as again:
+        assert again[0][1] != specs[0][1]  # the other slot
+    with counters.deal(2) as again:
+        assert again[0][1] != specs[0][1]
+    counters.retire([("static", 0, 2), ("static", 1, 2)])  # a fixed deal has no slot
+    assert counters.retired == 1

@@ -9,9 +9,14 @@ the other, but 35-60 % on some queries with both running at once: the two vCPUs
 here are not equally fast from moment to moment. With first-come dealing a slowed
 worker simply takes fewer states.
 
-Each deal owns one slot of (generation, next index). The slot's generation is
-bumped when the deal starts and cleared when it ends, so a worker still running a
-cancelled job stops taking states instead of taking them from a later deal.
+Each deal owns one slot of (generation, next index) and one lock. The server only
+writes a slot (never locks it, so the event loop never waits on a worker): it sets
+the generation when the deal starts and clears it when it ends, so a worker still
+running a cancelled job stops taking states instead of taking them from a later
+deal. A worker killed while it holds a slot's lock (a window of microseconds)
+leaves that lock taken: the others give up on it after ``LOCK_TIMEOUT_S``, the
+evaluation is scored again with a fixed deal, and the slot is retired. The same
+retirement follows any deal that left states undecided, whatever the cause.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from typing import Any
 from cobra_ppm.core.physics import Share, StaticShare
 
 SLOTS = 64  # concurrent split evaluations with a first-come deal; more fall back to fixed
+LOCK_TIMEOUT_S = 0.5  # a worker waits this long for a slot's lock, then stops taking
 
 # what crosses the pipe to a worker: ("static", part, parts) | ("counter", slot, gen, lead)
 ShareSpec = tuple[Any, ...]
@@ -33,9 +39,16 @@ class Counters:
     """The slots in shared memory; created by the pool before any worker is spawned."""
 
     def __init__(self, ctx: Any, slots: int = SLOTS) -> None:
-        self.array = ctx.Array("q", 2 * slots)
+        self.array = ctx.RawArray("q", 2 * slots)
+        self.locks = [ctx.Lock() for _ in range(slots)]
         self._free = list(range(slots))
         self._generation = 0
+        self.retired = 0
+
+    @property
+    def shared(self) -> tuple[Any, list[Any]]:
+        """What every worker gets at spawn."""
+        return self.array, self.locks
 
     @contextlib.contextmanager
     def deal(self, parts: int) -> Iterator[list[ShareSpec]]:
@@ -45,14 +58,19 @@ class Counters:
             return
         slot = self._free.pop()
         self._generation += 1
-        with self.array.get_lock():
-            self.array[2 * slot], self.array[2 * slot + 1] = self._generation, 0
+        self.array[2 * slot + 1] = 0
+        self.array[2 * slot] = self._generation  # after the reset: the deal is open
         try:
             yield [("counter", slot, self._generation, k == 0) for k in range(parts)]
         finally:
-            with self.array.get_lock():
-                self.array[2 * slot] = 0  # stragglers of this deal stop taking states
-            self._free.append(slot)
+            self.array[2 * slot] = 0  # stragglers of this deal stop taking states
+            self._free.insert(0, slot)
+
+    def retire(self, shares: list[ShareSpec]) -> None:
+        """Stop using the slot of a finished deal that left states undecided."""
+        if shares and shares[0][0] == "counter" and shares[0][1] in self._free:
+            self._free.remove(shares[0][1])
+            self.retired += 1
 
 
 @dataclass(frozen=True)
@@ -60,27 +78,33 @@ class CounterShare:
     """A worker's side of a first-come deal (one rollout call per deal)."""
 
     array: Any
+    lock: Any
     slot: int
     generation: int
     lead: bool
 
     def indices(self, count: int) -> Iterator[int]:
         base = 2 * self.slot
-        lock = self.array.get_lock()
         while True:
-            with lock:
+            if not self.lock.acquire(timeout=LOCK_TIMEOUT_S):
+                return  # a worker died holding it: the server scores this again
+            try:
                 if self.array[base] != self.generation:
                     return  # the deal is over (its request failed or was cancelled)
                 index = self.array[base + 1]
                 if index >= count:
                     return
                 self.array[base + 1] = index + 1
+            finally:
+                self.lock.release()
             yield index
 
 
-def share_from_spec(spec: ShareSpec, array: Any) -> Share:
+def share_from_spec(spec: ShareSpec, shared: tuple[Any, list[Any]]) -> Share:
     if spec[0] == "static":
         return StaticShare(int(spec[1]), int(spec[2]))
     if spec[0] == "counter":
-        return CounterShare(array, int(spec[1]), int(spec[2]), bool(spec[3]))
+        array, locks = shared
+        slot = int(spec[1])
+        return CounterShare(array, locks[slot], slot, int(spec[2]), bool(spec[3]))
     raise ValueError(f"unknown share {spec!r}")

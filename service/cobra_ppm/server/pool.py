@@ -150,7 +150,7 @@ class WorkerPool:
         cancel = self._ctx.Event()
         process = self._ctx.Process(
             target=worker_main,
-            args=(child, cancel, self._settings_json, self.counters.array),
+            args=(child, cancel, self._settings_json, self.counters.shared),
             name=f"cobra-worker-{index}",
             daemon=True,
         )

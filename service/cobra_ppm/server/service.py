@@ -277,8 +277,10 @@ class InferenceService:
         with self.pool.counters.deal(parts) as shares:
             results = await self._run_shares(query, points, shares, deadline)
         if not covers(results):
-            # a worker crashed under its share and the retry found the deal taken: the
-            # states that worker had taken are lost, so score again with a fixed deal
+            # a worker crashed under its share and the retry found the deal taken (the
+            # states that worker had taken are lost), or a dead worker left the slot's
+            # lock taken: retire the slot and score again with a fixed deal
+            self.pool.counters.retire(shares)
             log.warning("a share was lost with its worker; scoring again with a fixed deal")
             fixed = [("static", k, parts) for k in range(parts)]
             results = await self._run_shares(query, points, fixed, deadline)
