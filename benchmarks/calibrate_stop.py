@@ -29,7 +29,13 @@ from cobra_ppm.bench.workload import action_towers, stability_towers
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult, up_axes
 from cobra_ppm.core.pybullet_engine import EarlyStop, PyBulletSimulator
 from cobra_ppm.core.reasoner import Reasoner
-from cobra_ppm.core.screen import ScreenedSimulator, ScreenThresholds, contact_margins
+from cobra_ppm.core.screen import (
+    ScreenedSimulator,
+    ScreenThresholds,
+    contact_margins,
+    screen_applies,
+)
+from cobra_ppm.core.types import PhysicsConfig
 
 
 class Recorder(PyBulletSimulator):
@@ -43,6 +49,8 @@ class Recorder(PyBulletSimulator):
         self.drops: list[float] = []
         self.margins: list[float] = []
         self.top_limited: list[bool] = []
+        self.applies: list[bool] = []
+        self.verdicts: list[bool] = []
 
     def rollout(self, batch: RolloutBatch) -> RolloutResult:
         per_contact = contact_margins(batch)
@@ -53,6 +61,7 @@ class Recorder(PyBulletSimulator):
         self.margins.extend(per_contact.min(axis=1).tolist())
         self.drops.extend(drops.tolist())
         self.top_limited.extend(top.tolist())
+        self.applies.extend(screen_applies(batch, ScreenThresholds()).tolist())
         self.kinds.extend([self.kind] * batch.count)
         return super().rollout(batch)
 
@@ -72,6 +81,7 @@ class Recorder(PyBulletSimulator):
             trace[step] = disp, tilt, lin, ang
         self.traces.append(trace)
         stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
+        self.verdicts.append(stable)  # the engine's own horizon verdict, in float64
         return stable, disp, tilt, total
 
 
@@ -97,7 +107,9 @@ def record(args: argparse.Namespace) -> None:
     print(f"{len(recorder.traces)} states recorded", flush=True)
     np.savez_compressed(
         args.out,
-        traces=np.stack(recorder.traces).astype(np.float32),
+        traces=np.stack(recorder.traces),
+        verdicts=np.array(recorder.verdicts),
+        applies=np.array(recorder.applies),
         kinds=np.array(recorder.kinds),
         drops=np.array(recorder.drops),
         margins=np.array(recorder.margins),
@@ -117,22 +129,28 @@ def replay(
     settle: float,
     fall_tilt: float = math.inf,
     fall_move: float = math.inf,
-    rate_hz: float = 240.0,
-    move_threshold: float = 0.02,
-    tilt_threshold: float = 15.0,
+    final: np.ndarray,
+    config: PhysicsConfig | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Verdicts and steps of one stop rule on recorded traces (n, T, 4); mirrors ``_run``."""
+    """Verdicts and steps of one stop rule on recorded traces (n, T, 4); mirrors ``_run``.
+
+    ``final`` is each state's full-horizon verdict, returned where the rule never stops.
+    """
+    config = config or PhysicsConfig()
     n, total, _ = traces.shape
-    dt = 1.0 / rate_hz
+    dt = 1.0 / config.rate_hz
+    move_threshold, tilt_threshold = config.move_threshold, config.tilt_threshold_deg
     window = max(1, math.ceil(rest_window / dt / check_every))
     min_steps = np.maximum(min_time, np.sqrt(np.maximum(drops, 0) * 2 / 9.81) + settle) / dt
     min_steps = min_steps.astype(int)
-    final = (traces[:, -1, 0] < move_threshold) & (traces[:, -1, 1] < tilt_threshold)
     verdict = final.copy()
     steps = np.full(n, total)
     open_ = np.ones(n, dtype=bool)
     quiet = np.zeros(n, dtype=int)
-    for step in range(check_every, total + 1, check_every):
+    checks = list(range(check_every, total + 1, check_every))
+    if total % check_every:
+        checks.append(total)  # the engine checks at the horizon too
+    for step in checks:
         disp, tilt, lin, ang = (traces[:, step - 1, k] for k in range(4))
         late = step >= min_steps
         falling = (disp >= move_threshold) | (tilt >= tilt_threshold)
@@ -179,7 +197,7 @@ def analyse(args: argparse.Namespace) -> None:
     for path in args.paths:
         data = np.load(path)
         traces = data["traces"].astype(float)
-        final = (traces[:, -1, 0] < 0.02) & (traces[:, -1, 1] < 15.0)
+        final = horizon_verdicts(data)
         recordings.append((traces, data["drops"], final))
         print(
             f"{path}: {len(traces)} ambiguous states "
@@ -191,7 +209,7 @@ def analyse(args: argparse.Namespace) -> None:
     def row(label: str, **rule: Any) -> None:
         cells = []
         for traces, drops, final in recordings:
-            verdict, steps = replay(traces, drops, **{**CURRENT, **rule})
+            verdict, steps = replay(traces, drops, final=final, **{**CURRENT, **rule})
             cells.append(f"{steps.mean():5.1f} / {int(np.sum(verdict != final)):3d}")
         print(f"  {label:58s}", "   ".join(cells))
 
@@ -216,6 +234,16 @@ def analyse(args: argparse.Namespace) -> None:
                 fall_tilt=fall_tilt,
                 fall_move=fall_move,
             )
+
+
+def horizon_verdicts(data: Any) -> np.ndarray:
+    """The full-horizon verdicts of a recording (older ones: from the last trace row)."""
+    if "verdicts" in data:
+        return np.asarray(data["verdicts"], dtype=bool)
+    traces, config = data["traces"], PhysicsConfig()
+    return np.asarray(
+        (traces[:, -1, 0] < config.move_threshold) & (traces[:, -1, 1] < config.tilt_threshold_deg)
+    )
 
 
 def screen_rules(paths: list[str]) -> None:
@@ -245,9 +273,10 @@ def screen_rules(paths: list[str]) -> None:
         cells = []
         for k, path in enumerate(paths):
             data = np.load(path)
-            traces = data["traces"]
-            final = (traces[:, -1, 0] < 0.02) & (traces[:, -1, 1] < 15.0)
+            final = horizon_verdicts(data)
             chosen = rule(data["margins"], data["drops"], data["top_limited"])
+            if "applies" in data:
+                chosen &= data["applies"]  # the screen decides only where it applies
             decided_by_any[k] |= chosen
             cells.append(f"{int(chosen.sum()):4d} / {int(np.sum(final[chosen] != verdict)):3d}")
         print(f"  {label:78s}", "   ".join(cells))

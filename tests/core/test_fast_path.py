@@ -102,15 +102,21 @@ def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
         merge_parts(parts[:2])
 
 
-def test_an_odd_grid_scores_the_centre_baseline_once():
+@pytest.mark.parametrize(("edge", "cells"), [(0.075, 5), (0.05, 3), (0.1, 3), (0.03, 9), (0.12, 9)])
+def test_an_odd_grid_scores_the_centre_baseline_once(edge, cells):
     from cobra_ppm.core.geometry import candidate_grid
     from cobra_ppm.core.reasoner import distinct
 
-    top = Block((0.0123, -0.0071, 0.1125), orientation=(0.0, 0.0, 0.38268343, 0.92387953))
-    grid = candidate_grid(top, (5, 5))
+    top = Block(
+        (0.0123, -0.0071, 0.1125),
+        size=(edge, edge, 0.075),
+        orientation=(0.0, 0.0, 0.38268343, 0.92387953),
+    )
+    grid = candidate_grid(top, (cells, cells))
     points = np.vstack([grid, np.array(top.position[:2])[None]])
     unique, inverse = distinct(points)
-    assert len(unique) == 25 and inverse[-1] == 12  # the middle cell is the block's centre
+    middle = cells * cells // 2
+    assert len(unique) == cells * cells and inverse[-1] == middle  # the block's centre
     assert np.array_equal(unique[inverse], points)
     even = np.vstack([candidate_grid(top, (4, 4)), np.array(top.position[:2])[None]])
     assert len(distinct(even)[0]) == 17
@@ -141,6 +147,28 @@ def test_the_screen_decides_clear_released_blocks_without_physics(offset, lift, 
     )
     result = ScreenedSimulator(_NoPhysics()).rollout(batch)
     assert bool(result.stable[0]) is stands and result.steps[0] == 0
+
+
+@pytest.mark.parametrize(("lift", "decided"), [(0.01, True), (0.003, False)])
+def test_a_high_drop_onto_a_nearly_toppling_sub_stack_falls(lift, decided):
+    from cobra_ppm.core.screen import ScreenedSimulator
+
+    # block 1 at 3.9 cm, the placed block 4 mm back: their joint centre of mass is
+    # 0.5 mm inside block 0's edge (the narrowest contact); only a drop of >= 1 cm
+    # (clearance 2 mm + lift) is decided, as a fall
+    t = tower(0.0, 0.039)
+    positions = np.array([[b.position for b in t.blocks]])
+    batch = placement_batch(
+        positions, t, PlacedBlock(), np.array([[0.035, 0.0, lift]]), PhysicsConfig()
+    )
+    assert np.argmin(contact_margins(batch)[0]) == 1
+    assert contact_margins(batch)[0, 1] == pytest.approx(0.0005)
+    if decided:
+        result = ScreenedSimulator(_NoPhysics()).rollout(batch)
+        assert not result.stable[0] and result.steps[0] == 0
+    else:
+        with pytest.raises(AssertionError, match="1 states were sent"):
+            ScreenedSimulator(_NoPhysics()).rollout(batch)
 
 
 def test_the_screen_leaves_a_released_block_with_a_narrow_base_to_physics():

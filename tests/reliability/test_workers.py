@@ -52,13 +52,13 @@ def _wait_ready(server: LiveServer, within_s: float = 60.0) -> float:
     raise AssertionError("not ready again")
 
 
-def _kill_when_busy(server: LiveServer, pid: int, busy: int) -> None:
-    """SIGKILL ``pid`` once ``busy`` workers are computing (so the kill is mid-job)."""
+def _kill_when_busy(server: LiveServer, pid: int, busy: int, after: float = 0.05) -> None:
+    """SIGKILL ``pid`` ``after`` s once ``busy`` workers are computing (mid-job)."""
     deadline = time.monotonic() + 30
     while info(server)["pool"]["busy"] < busy:
         assert time.monotonic() < deadline, "the query never reached the workers"
         time.sleep(0.02)
-    time.sleep(0.05)
+    time.sleep(after)
     os.kill(pid, signal.SIGKILL)
 
 
@@ -87,7 +87,9 @@ def test_kill_9_mid_query_is_retried_replaced_counted_and_shown_by_readyz(
     out: dict[str, Any] = {}
     thread = _post_in_thread(server, "/v1/next-best-action", ACTION, out)
     victim = pids[0]
-    _kill_when_busy(server, victim, busy=2)  # both workers compute their share of the query
+    # both workers compute their share of the query; 0.25 s in (the query takes ~0.9 s)
+    # the victim is past the trace and the screen and has taken states from the deal
+    _kill_when_busy(server, victim, busy=2, after=0.25)
     time.sleep(0.2)
     gap = httpx.get(f"{server.http_url}/readyz", timeout=5)
     assert gap.status_code == 503

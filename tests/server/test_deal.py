@@ -73,11 +73,49 @@ def test_a_lock_left_taken_by_a_dead_worker_stops_the_deal_and_its_slot_is_retir
         share = share_from_spec(specs[0], counters.shared)
         counters.locks[specs[0][1]].acquire()  # as if a worker had died inside
         assert list(share.indices(5)) == []  # gives up instead of hanging
-    counters.retire(specs)
     assert counters.retired == 1
-    with counters.deal(2) as again:
-        assert again[0][1] != specs[0][1]  # the other slot
-    with counters.deal(2) as again:
-        assert again[0][1] != specs[0][1]
-    counters.retire([("static", 0, 2), ("static", 1, 2)])  # a fixed deal has no slot
+    for _ in range(3):  # only the healthy slot is dealt from now on, and it stays
+        with counters.deal(2) as again:
+            assert again[0][0] == "counter" and again[0][1] != specs[0][1]
     assert counters.retired == 1
+    with counters.deal(2), counters.deal(2) as none_free:
+        assert none_free[0][0] == "static"
+
+
+def test_shares_dealt_in_any_interleaving_merge_into_the_unsplit_answer():
+    """Whatever order the workers ask in, each state is decided once: a random deal."""
+
+    class RandomDeal:
+        def __init__(self, part: int, parts: int) -> None:
+            self.part, self.parts = part, parts
+
+        @property
+        def lead(self) -> bool:
+            return self.part == 0
+
+        def indices(self, count: int):
+            owner = np.random.default_rng(count).integers(0, self.parts, count)
+            return iter(np.flatnonzero(owner == self.part).tolist())
+
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
+    points = np.array([[0.0, 0.0], [0.03, 0.02], [-0.035, 0.0], [0.01, -0.03]])
+    with Reasoner() as reasoner:
+        query = reasoner.action_query(tower, samples=12, seed=5)
+        whole = merge_parts([reasoner.candidate_part(query, points)])
+        parts = [reasoner.candidate_part(query, points, RandomDeal(k, 3)) for k in range(3)]
+    assert all(p.decided.any() and not p.decided.all() for p in parts)
+    p, ess, rollouts = merge_parts(parts)
+    assert np.array_equal(p, whole[0]) and ess == whole[1] and rollouts == whole[2]
+
+
+def test_a_share_needs_an_engine_that_can_take_it():
+    from cobra_ppm.core.physics import WHOLE, set_share
+
+    class Plain:
+        pass
+
+    set_share(Plain(), WHOLE)  # nothing to undo
+    import pytest
+
+    with pytest.raises(TypeError, match="cannot simulate a share"):
+        set_share(Plain(), StaticShare(0, 2))

@@ -48,9 +48,9 @@ def test_sigterm_lets_the_in_flight_request_finish_and_exits_0():
     server = start_server(workers=1)
     body = {
         "tower": {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.03, 0, 0.1125]}]},
-        "samples": 12,
+        "samples": 50,
         "seed": 5,
-        "grid": [3, 3],
+        "grid": [5, 5],
     }
     result: dict = {}
 
@@ -61,7 +61,10 @@ def test_sigterm_lets_the_in_flight_request_finish_and_exits_0():
 
     thread = threading.Thread(target=call)
     thread.start()
-    time.sleep(0.3)  # the request is admitted and computing
+    deadline = time.monotonic() + 30
+    while httpx.get(f"{server.http_url}/v1/info", timeout=5).json()["pool"]["busy"] < 1:
+        assert time.monotonic() < deadline, "the request never reached the worker"
+        time.sleep(0.01)  # wait until the request is admitted and computing
     server.process.send_signal(signal.SIGTERM)
     time.sleep(0.2)
     try:
@@ -76,6 +79,6 @@ def test_sigterm_lets_the_in_flight_request_finish_and_exits_0():
         pass  # the listener may already be closed: also a refusal
     thread.join(120)
     assert result["response"].status_code == 200
-    assert len(result["response"].json()["candidates"]) == 9
+    assert len(result["response"].json()["candidates"]) == 25
     assert server.process.wait(60) == 0
     assert '"drained": true' in server.log()

@@ -162,9 +162,13 @@ def set_share(simulator: object, share: Share) -> None:
     the others undecided; a screen in front decides its clear-cut states in every
     share. :data:`WHOLE` restores the undivided engine.
     """
+    taken = False
     for engine in simulator_chain(simulator):
         if hasattr(engine, "share"):
             engine.share = share
+            taken = True
+    if not taken and share != WHOLE:
+        raise TypeError(f"{type(simulator).__name__} cannot simulate a share of the work")
 
 
 class Simulator(Protocol):

@@ -57,7 +57,7 @@ class EarlyStop:
     """When a rollout may stop before the horizon (thresholds in SI units)."""
 
     check_every: int = 4  # physics steps between checks
-    rest_linear: float = 1e-2  # m/s: below this every block counts as at rest ...
+    rest_linear: float = 1e-2  # m/s: at most this, every block counts as at rest ...
     rest_angular: float = 3e-2  # rad/s
     rest_window: float = 0.015  # s ... for this long (0.015 s: one check)
     min_time: float = 0.05  # s, never decide before this (plus a drop's fall)

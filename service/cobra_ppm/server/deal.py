@@ -10,13 +10,14 @@ here are not equally fast from moment to moment. With first-come dealing a slowe
 worker simply takes fewer states.
 
 Each deal owns one slot of (generation, next index) and one lock. The server only
-writes a slot (never locks it, so the event loop never waits on a worker): it sets
-the generation when the deal starts and clears it when it ends, so a worker still
-running a cancelled job stops taking states instead of taking them from a later
-deal. A worker killed while it holds a slot's lock (a window of microseconds)
-leaves that lock taken: the others give up on it after ``LOCK_TIMEOUT_S``, the
-evaluation is scored again with a fixed deal, and the slot is retired. The same
-retirement follows any deal that left states undecided, whatever the cause.
+writes a slot (never waits on its lock, so the event loop never waits on a worker):
+it sets the generation when the deal starts and clears it when it ends, so a worker
+still running a cancelled job stops taking states instead of taking them from a
+later deal. A worker killed while it holds a slot's lock (a window of microseconds)
+leaves that lock taken: the others give up on it after ``LOCK_TIMEOUT_S``, and when
+the deal ends the server finds the lock taken (a try that does not wait) and
+retires the slot. A deal that left states undecided, whatever the cause, is scored
+again in full with a fixed deal (``InferenceService._evaluate``).
 """
 
 from __future__ import annotations
@@ -58,19 +59,21 @@ class Counters:
             return
         slot = self._free.pop()
         self._generation += 1
+        # Written without the lock. A straggler of an earlier deal inside its critical
+        # section can at worst write its old index + 1 over the reset: states are then
+        # skipped, never dealt twice, and the skip is caught as an undecided sample.
         self.array[2 * slot + 1] = 0
         self.array[2 * slot] = self._generation  # after the reset: the deal is open
         try:
             yield [("counter", slot, self._generation, k == 0) for k in range(parts)]
         finally:
             self.array[2 * slot] = 0  # stragglers of this deal stop taking states
-            self._free.insert(0, slot)
-
-    def retire(self, shares: list[ShareSpec]) -> None:
-        """Stop using the slot of a finished deal that left states undecided."""
-        if shares and shares[0][0] == "counter" and shares[0][1] in self._free:
-            self._free.remove(shares[0][1])
-            self.retired += 1
+            lock = self.locks[slot]
+            if lock.acquire(block=False):  # free: the slot is healthy
+                lock.release()
+                self._free.insert(0, slot)
+            else:  # held by a worker that died inside (or, rarely, one inside right now)
+                self.retired += 1
 
 
 @dataclass(frozen=True)

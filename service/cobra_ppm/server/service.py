@@ -134,6 +134,7 @@ class InferenceService:
                 "alive": self.pool.alive,
                 "busy": self.pool.busy,
                 "restarts": self.pool.restarts,
+                "retired_deal_slots": self.pool.counters.retired,
                 "pids": self.pool.pids(),
             },
             "settings": self.settings.public(),
@@ -279,8 +280,7 @@ class InferenceService:
         if not covers(results):
             # a worker crashed under its share and the retry found the deal taken (the
             # states that worker had taken are lost), or a dead worker left the slot's
-            # lock taken: retire the slot and score again with a fixed deal
-            self.pool.counters.retire(shares)
+            # lock taken: score the whole evaluation again with a fixed deal
             log.warning("a share was lost with its worker; scoring again with a fixed deal")
             fixed = [("static", k, parts) for k in range(parts)]
             results = await self._run_shares(query, points, fixed, deadline)
