@@ -193,9 +193,9 @@ CURRENT = dict(
 
 
 def analyse(args: argparse.Namespace) -> None:
+    loaded = [dict(np.load(path)) for path in args.paths]  # each file read once
     recordings = []
-    for path in args.paths:
-        data = np.load(path)
+    for path, data in zip(args.paths, loaded, strict=True):
         traces = data["traces"].astype(float)
         final = horizon_verdicts(data)
         recordings.append((traces, data["drops"], final))
@@ -213,7 +213,7 @@ def analyse(args: argparse.Namespace) -> None:
             cells.append(f"{steps.mean():5.1f} / {int(np.sum(verdict != final)):3d}")
         print(f"  {label:58s}", "   ".join(cells))
 
-    screen_rules(args.paths)
+    screen_rules(loaded)
     row("first rule (0.08 s at 2 mm/s, 0.02 rad/s; no early fall)", **FIRST)
     row("current rule (EarlyStop defaults)")
     print("at rest (linear / angular speed, window), current fall rule:")
@@ -246,7 +246,7 @@ def horizon_verdicts(data: Any) -> np.ndarray:
     )
 
 
-def screen_rules(paths: list[str]) -> None:
+def screen_rules(recordings: list[dict[str, np.ndarray]]) -> None:
     """What the drop rules of the screen decide, and how many of those differ."""
     t = ScreenThresholds()
     rules: dict[str, Any] = {
@@ -265,15 +265,11 @@ def screen_rules(paths: list[str]) -> None:
         ),
     }
     print("screen rules for a released block: states decided / decided differently")
-    decided_by_any = []
-    for path in paths:
-        data = np.load(path)
-        decided_by_any.append(np.zeros(len(data["drops"]), dtype=bool))
+    finals = [horizon_verdicts(data) for data in recordings]
+    decided_by_any = [np.zeros(len(data["drops"]), dtype=bool) for data in recordings]
     for label, (rule, verdict) in rules.items():
         cells = []
-        for k, path in enumerate(paths):
-            data = np.load(path)
-            final = horizon_verdicts(data)
+        for k, (data, final) in enumerate(zip(recordings, finals, strict=True)):
             chosen = rule(data["margins"], data["drops"], data["top_limited"])
             if "applies" in data:
                 chosen &= data["applies"]  # the screen decides only where it applies

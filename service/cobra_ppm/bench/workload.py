@@ -15,9 +15,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from cobra_ppm.core.inference import posterior_mean
 from cobra_ppm.core.queries import Defaults
-from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.reasoner import Reasoner, merge_parts
 from cobra_ppm.core.types import Block, Limits, Tower
 
 CUBE = 0.075
@@ -124,10 +123,9 @@ def action_fidelity_one(
                 r: Reasoner = reasoner,
                 seen: list[torch.Tensor] = captured,
             ) -> tuple[np.ndarray, float, int]:
-                outcome, weights = r.candidate_outcomes(q, points)
-                seen.append(outcome)  # the first call scores the grid and the baseline
-                ess = float(1.0 / torch.sum(weights * weights))
-                return posterior_mean(weights, outcome).numpy(), ess, int(outcome.numel())
+                part = r.candidate_part(q, points)
+                seen.append(torch.as_tensor(part.stable))  # the first call: the grid
+                return merge_parts([part])
 
             answer, ms = timed(reasoner.run_next_best_action, query, evaluate)
         out[mode] = {"outcome": captured[0], "answer": answer, "ms": ms}

@@ -36,6 +36,11 @@ LOCK_TIMEOUT_S = 0.5  # a worker waits this long for a slot's lock, then stops t
 ShareSpec = tuple[Any, ...]
 
 
+def fixed_deal(parts: int) -> list[ShareSpec]:
+    """Every ``parts``-th state from each part: the deal when no slot can be used."""
+    return [("static", k, parts) for k in range(parts)]
+
+
 class Counters:
     """The slots in shared memory; created by the pool before any worker is spawned."""
 
@@ -55,7 +60,7 @@ class Counters:
     def deal(self, parts: int) -> Iterator[list[ShareSpec]]:
         """The share of each of ``parts`` jobs for one evaluation."""
         if parts == 1 or not self._free:
-            yield [("static", k, parts) for k in range(parts)]
+            yield fixed_deal(parts)
             return
         slot = self._free.pop()
         self._generation += 1

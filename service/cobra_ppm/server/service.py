@@ -38,6 +38,7 @@ from cobra_ppm.errors import (
     Overloaded,
     WorkerCrashed,
 )
+from cobra_ppm.server.deal import fixed_deal
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
 from cobra_ppm.server.settings import Settings
@@ -282,8 +283,7 @@ class InferenceService:
             # states that worker had taken are lost), or a dead worker left the slot's
             # lock taken: score the whole evaluation again with a fixed deal
             log.warning("a share was lost with its worker; scoring again with a fixed deal")
-            fixed = [("static", k, parts) for k in range(parts)]
-            results = await self._run_shares(query, points, fixed, deadline)
+            results = await self._run_shares(query, points, fixed_deal(parts), deadline)
         return merge_parts(results)
 
     async def _run_shares(
