@@ -99,3 +99,15 @@ def live_server() -> Iterator[LiveServer]:
     server = start_server(workers=2)
     yield server
     server.stop()
+
+
+# Under CI=true a skipped test is a failure: CI installs every package the suite drives
+# (scripts/system_deps.sh and the dev extra), so a skip there means a missing install step.
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()  # type: ignore[attr-defined]
+    if os.environ.get("CI") == "true" and report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.longrepr = f"skipped under CI=true (a missing install step?): {reason}"
