@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import pytest
 
-from cobra_ppm.core.model import GaussianPositionPrior
+from cobra_ppm.core.model import GaussianPositionPrior, Prior
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Limits, Noise, Tower
@@ -53,7 +54,7 @@ def test_observation_mean_shifts_the_posterior():
     assert abs(result.p_stable - exact) < binomial_tolerance(exact, N)
 
 
-def test_gaussian_prior_reweights_samples_to_the_conjugate_posterior():
+def test_gaussian_prior_is_proposed_from_the_conjugate_posterior_so_weights_stay_equal():
     prior_mean, prior_sigma = -0.01, 0.008
     prior = GaussianPositionPrior({0: (prior_mean, 0.0, 0.0375)}, {0: (prior_sigma, 1.0, 1.0)})
     reasoner = Reasoner(defaults=BIG, simulator=ThresholdSimulator(CUT), prior=prior)
@@ -62,6 +63,31 @@ def test_gaussian_prior_reweights_samples_to_the_conjugate_posterior():
     post_mean = (Z_X / SIGMA**2 + prior_mean / prior_sigma**2) / precision
     exact = phi((post_mean - CUT) * math.sqrt(precision))
     flat = phi((Z_X - CUT) / SIGMA)
-    assert result.ess < 0.9 * N  # the prior really re-weighted the samples
+    assert result.ess == pytest.approx(N, rel=1e-9)  # conjugate proposal: equal weights
     assert abs(result.p_stable - exact) < binomial_tolerance(exact, result.ess)
     assert abs(result.p_stable - flat) > 0.2  # and it is not the flat answer
+
+
+class OpaqueGaussianPrior(Prior):
+    """The same Gaussian density, but not declared Gaussian: the guide stays
+    observation-centred and the importance weights must do the re-weighting."""
+
+    def __init__(self, inner: GaussianPositionPrior) -> None:
+        self.inner = inner
+
+    def distribution(self, n_blocks: int) -> Any:
+        return self.inner.distribution(n_blocks)
+
+
+def test_a_prior_the_guide_does_not_know_reweights_samples_to_the_posterior():
+    prior_mean, prior_sigma = -0.01, 0.008
+    inner = GaussianPositionPrior({0: (prior_mean, 0.0, 0.0375)}, {0: (prior_sigma, 1.0, 1.0)})
+    reasoner = Reasoner(
+        defaults=BIG, simulator=ThresholdSimulator(CUT), prior=OpaqueGaussianPrior(inner)
+    )
+    result = reasoner.stability(tower(), samples=N, seed=13, noise=noise())
+    precision = 1 / SIGMA**2 + 1 / prior_sigma**2
+    post_mean = (Z_X / SIGMA**2 + prior_mean / prior_sigma**2) / precision
+    exact = phi((post_mean - CUT) * math.sqrt(precision))
+    assert result.ess < 0.9 * N  # the prior really re-weighted the samples
+    assert abs(result.p_stable - exact) < binomial_tolerance(exact, result.ess)

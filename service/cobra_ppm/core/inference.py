@@ -1,15 +1,15 @@
 """Vectorised importance sampling over a ``pyro.plate`` of samples (SPEC §2, §5).
 
-One guide trace draws every sample at once; the model is replayed against it
-(under ``poutine.do`` for an intervention). The log weight of sample i is the sum,
-over the sites of the ``samples`` plate, of ``log p - log q``: the prior p(S), the
-likelihood p(z | S), and the actuation noise, which the guide draws from the
-model's own distribution so that it cancels. An intervention is not evidence and
-carries no weight: in the mutilated graph of ``do(A = a)`` the action has no
-factor. Under ``poutine.do`` the trace's ``action`` site is the policy's own
-sample (Pyro splits the node; the intervened copy ``action__CF`` stops inside the
-handler), and the guide samples it from the same policy, so it cancels; sites
-named ``*__CF`` are skipped should a handler ever expose them.
+One guide trace draws every sample at once; the model is replayed against it (under
+``poutine.do`` for an intervention). The log weight of sample i is the sum, over the
+sites of the ``samples`` plate, of ``log p - log q``: the prior p(S), the likelihood
+p(z_1..z_K | S) (summed over the ``looks`` plate), and the actuation noise, which
+the guide draws from the model's own distribution so that it cancels. An
+intervention is not evidence and carries no weight: in the mutilated graph of ``do(A
+= a)`` the action has no factor. Under ``poutine.do`` the trace's ``action`` site is
+the policy's own sample (Pyro splits the node; the intervened copy ``action__CF``
+stops inside the handler), and the guide samples it from the same policy, so it
+cancels; sites named ``*__CF`` are skipped should a handler ever expose them.
 
 The estimate is self-normalised; the interval is the Wilson score interval at the
 effective sample size, which stays inside [0, 1] and is honest at p = 0 or 1.
@@ -25,6 +25,7 @@ from typing import Any
 import pyro
 import pyro.poutine as poutine
 import torch
+from pyro.poutine.util import site_is_subsample
 
 SAMPLE_PLATE = "samples"
 
@@ -54,6 +55,8 @@ def _per_sample_log_prob(trace: poutine.Trace, n_samples: int) -> torch.Tensor:
     total = torch.zeros(n_samples, dtype=torch.float64)
     for name, site in trace.nodes.items():
         if site["type"] != "sample" or name.endswith("__CF") or not _in_sample_plate(site):
+            continue
+        if site_is_subsample(site):  # a nested plate's own site (the looks) has no density
             continue
         log_prob = site["fn"].log_prob(site["value"])  # type: ignore[attr-defined]
         total = total + log_prob.reshape(-1, n_samples).sum(0).to(torch.float64)

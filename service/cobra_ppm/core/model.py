@@ -19,18 +19,27 @@ next-best-action query against the same latent states and the same actuation
 noise. The observation noise W_Z enters as the likelihood of the observed site
 (z given S fixes W_Z = z - S).
 
-The proposal (``guide``) is observation-centred, q(S | z) = N(z - mu_Z, sigma_Z);
-it samples the actuation noise and the policy's action from the model's own
-distributions, so those factors cancel in the importance weights. Its sites are
-drawn in a fixed order, latent state first and candidate-dependent sites last, so
-the same seed gives the same latent states and actuation noise whatever the number
-of candidates: a query split across workers by candidates reproduces the
-single-process numbers.
+Several looks z_1..z_K of one tower (SPEC §7) are observed in a ``pyro.plate("looks",
+K)``: each look carries its own, independent W_Z from the same noise model.
+
+The proposal (``guide``) is the exact posterior of each coordinate under the
+Gaussian parts of the model: from the looks alone, N(mean_k(z_k) - mu_Z, sigma_Z /
+sqrt(K)) (the precision-weighted mean: every look has the same precision); for a
+coordinate with a Gaussian prior, the conjugate product of that prior and the looks.
+So the importance weights stay equal (ESS = N) however many looks there are and
+however tight a prior is; with one look and a flat prior it is q(S | z) = N(z -
+mu_Z, sigma_Z), the paper's proposal. It samples the actuation noise and the
+policy's action from the model's own distributions, so those factors cancel in the
+importance weights. Its sites are drawn in a fixed order, latent state first and
+candidate-dependent sites last, so the same seed gives the same latent states and
+actuation noise whatever the number of candidates: a query split across workers by
+candidates reproduces the single-process numbers.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -43,7 +52,7 @@ from pyro.distributions.torch_distribution import TorchDistribution
 
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutResult, Simulator
-from cobra_ppm.core.types import Noise, PlacedBlock, Tower
+from cobra_ppm.core.types import Noise, PlacedBlock, PositionPrior, Tower
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -58,37 +67,56 @@ class Prior:
     def distribution(self, n_blocks: int) -> TorchDistribution:
         return dist.ImproperUniform(constraints.real, (), (n_blocks, 3))
 
+    def gaussian(self, n_blocks: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+        """(loc, scale, known) (B, 3) of the coordinates that have a Gaussian prior, or None.
+
+        The guide uses it to propose those coordinates from the conjugate posterior.
+        """
+        return None
+
 
 class FlatPrior(Prior):
     """p(S) ∝ 1: importance weights are all equal under the observation-centred proposal."""
 
 
 class GaussianPositionPrior(Prior):
-    """Known position of some blocks: N(mean, sigma) on the chosen blocks' x, y, z.
+    """Known position of some blocks: N(mean, sigma) on the chosen blocks' coordinates.
 
-    ``mean`` and ``sigma`` map a block index to 3-vectors; other blocks stay flat.
-    For example a table-mounted fixture whose bottom block position is known.
+    ``mean`` and ``sigma`` map a block index to 3-vectors (x, y, z) or 2-vectors
+    (x, y; the height stays flat, as the wire's ``prior`` has it); other blocks stay
+    flat. For example a table-mounted fixture whose bottom block position is known.
     """
 
     def __init__(
         self,
-        mean: dict[int, tuple[float, float, float]],
-        sigma: dict[int, tuple[float, float, float]],
+        mean: dict[int, Sequence[float]],
+        sigma: dict[int, Sequence[float]],
     ) -> None:
         if set(mean) != set(sigma):
             raise ValueError("mean and sigma must name the same blocks")
+        if any(len(mean[i]) != len(sigma[i]) or len(mean[i]) not in (2, 3) for i in mean):
+            raise ValueError("each block's mean and sigma must both be (x, y) or (x, y, z)")
         self.mean = mean
         self.sigma = sigma
 
-    def distribution(self, n_blocks: int) -> TorchDistribution:
+    @classmethod
+    def horizontal(cls, priors: Sequence[PositionPrior]) -> GaussianPositionPrior:
+        """The prior of a request's ``prior`` entries (x, y per block)."""
+        return cls({p.block: p.mean for p in priors}, {p.block: p.sigma for p in priors})
+
+    def gaussian(self, n_blocks: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         loc = torch.zeros(n_blocks, 3, dtype=torch.float64)
         scale = torch.ones(n_blocks, 3, dtype=torch.float64)
         mask = torch.zeros(n_blocks, 3, dtype=torch.bool)
         for index, m in self.mean.items():
-            loc[index] = torch.tensor(m, dtype=torch.float64)
-            scale[index] = torch.tensor(self.sigma[index], dtype=torch.float64)
-            mask[index] = True
-        return _PartlyGaussian(loc, scale, mask)
+            axes = len(m)
+            loc[index, :axes] = torch.tensor(m, dtype=torch.float64)
+            scale[index, :axes] = torch.tensor(self.sigma[index], dtype=torch.float64)
+            mask[index, :axes] = True
+        return loc, scale, mask
+
+    def distribution(self, n_blocks: int) -> TorchDistribution:
+        return _PartlyGaussian(*self.gaussian(n_blocks))
 
 
 class _PartlyGaussian(TorchDistribution):
@@ -133,9 +161,15 @@ class TowerModel:
     prior: Prior
     placed: PlacedBlock | None = None
     policy: Policy = centre_policy
+    # every look z_1..z_K of the tower; empty: the one look ``observed``
+    looks: tuple[Tower, ...] = ()
 
     def __post_init__(self) -> None:
         self.z = torch.tensor([b.position for b in self.observed.blocks], dtype=torch.float64)
+        self.z_looks = torch.tensor(
+            [[b.position for b in look.blocks] for look in self.looks or (self.observed,)],
+            dtype=torch.float64,
+        )  # (K, B, 3)
         self.mu_z = torch.tensor(self.noise.observation_mean, dtype=torch.float64)
         self.sigma_z = torch.tensor(self.noise.observation_sigma, dtype=torch.float64)
         self.mu_a = torch.tensor(self.noise.action_mean, dtype=torch.float64)
@@ -155,11 +189,12 @@ class TowerModel:
     def model(self, n_samples: int, n_candidates: int | None = None) -> torch.Tensor:
         with pyro.plate("samples", n_samples, dim=-1):
             state = pyro.sample("true_state", self.prior.distribution(self.n_blocks))
-            pyro.sample(
-                "observation",
-                dist.Normal(state + self.mu_z, self.sigma_z).to_event(2),
-                obs=self.z,
-            )
+            with pyro.plate("looks", self.z_looks.shape[0], dim=-2):
+                pyro.sample(
+                    "observation",
+                    dist.Normal(state + self.mu_z, self.sigma_z).to_event(2),
+                    obs=self.z_looks.unsqueeze(-3),  # (K, 1, B, 3) against samples (N,)
+                )
             if n_candidates is not None:
                 actuation = pyro.sample("actuation_noise", self._actuation_distribution())
         if n_candidates is None:
@@ -175,15 +210,28 @@ class TowerModel:
 
     def guide(self, n_samples: int, n_candidates: int | None = None) -> None:
         with pyro.plate("samples", n_samples, dim=-1):
-            pyro.sample(
-                "true_state",
-                dist.Normal(self.z - self.mu_z, self.sigma_z).to_event(2),
-            )
+            pyro.sample("true_state", self.proposal())
             if n_candidates is not None:
                 pyro.sample("actuation_noise", self._actuation_distribution())
         if n_candidates is not None:
             with pyro.plate("candidates", n_candidates, dim=-2):
                 pyro.sample("action", self._policy_distribution())
+
+    def proposal(self) -> TorchDistribution:
+        """q(S | z_1..z_K): the exact posterior of each coordinate's Gaussian factors."""
+        looks = self.z_looks.shape[0]
+        loc = (self.z_looks - self.mu_z).mean(0)  # (B, 3); one look: z - mu_Z exactly
+        scale = (self.sigma_z / math.sqrt(looks)).expand_as(loc)
+        gaussian = self.prior.gaussian(self.n_blocks)
+        if gaussian is not None:
+            prior_loc, prior_scale, known = gaussian
+            look_precision = looks / self.sigma_z**2
+            prior_precision = 1.0 / prior_scale**2
+            variance = 1.0 / (look_precision + prior_precision)
+            conjugate = variance * (look_precision * loc + prior_precision * prior_loc)
+            loc = torch.where(known, conjugate, loc)
+            scale = torch.where(known, variance.sqrt(), scale)
+        return dist.Normal(loc, scale).to_event(2)
 
     # -- the transition function S_{k-1}, A, W_A -> IsStable(S_k) ---------------
 

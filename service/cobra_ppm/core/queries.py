@@ -3,6 +3,12 @@
 REST, gRPC and the Python API all build a :class:`StabilityQuery` or an
 :class:`ActionQuery` through these functions, so they validate the same way and
 name offending fields the same way (``samples``, ``tower.blocks[2].mass``, ...).
+
+A query holds its perceived tower as ``observations``, the looks (one for a request
+that sends ``tower``, 1 to 32 for one that sends ``observations``), and ``tower``,
+their fusion (:func:`cobra_ppm.core.types.fuse_looks`: the look itself when there
+is one), which places the candidate grid and the baseline. ``prior`` lists the
+blocks whose horizontal position the robot knows.
 """
 
 from __future__ import annotations
@@ -13,7 +19,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower
+from cobra_ppm.core.types import (
+    DEFAULT_LIMITS,
+    MAX_OBSERVATIONS,
+    Limits,
+    Noise,
+    PlacedBlock,
+    PositionPrior,
+    Tower,
+    fuse_looks,
+)
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
@@ -50,6 +65,13 @@ class StabilityQuery:
     seed: int
     threshold: float
     return_samples: bool = False
+    observations: tuple[Tower, ...] = ()
+    prior: tuple[PositionPrior, ...] = ()
+
+    @property
+    def looks(self) -> tuple[Tower, ...]:
+        """Every perceived tower the model observes (``(tower,)`` when built by hand)."""
+        return self.observations or (self.tower,)
 
 
 @dataclass(frozen=True)
@@ -62,6 +84,13 @@ class ActionQuery:
     seed: int
     tau_stable: float
     tau_cluster: float
+    observations: tuple[Tower, ...] = ()
+    prior: tuple[PositionPrior, ...] = ()
+
+    @property
+    def looks(self) -> tuple[Tower, ...]:
+        """Every perceived tower the model observes (``(tower,)`` when built by hand)."""
+        return self.observations or (self.tower,)
 
 
 def check_int(value: Any, name: str, low: int, high: int) -> int:
@@ -105,24 +134,67 @@ def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
         raise InvalidInput(unknown[0], "unknown field")
 
 
-def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
-    raw = data.get("tower")
+def _looks(data: Mapping[str, Any], limits: Limits) -> tuple[Tower, ...]:
+    """The perceived towers: ``tower`` (one look) or ``observations`` (1 to 32), not both."""
+    tower, observations = data.get("tower"), data.get("observations")
+    if tower is not None and observations is not None:
+        raise InvalidInput("observations", "give either tower or observations, not both")
+    if tower is not None:
+        return (Tower.from_dict(tower, "tower", limits),)
+    if observations is None:
+        raise InvalidInput("tower", "is required (or observations, a list of looks)")
+    if isinstance(observations, str | bytes) or not isinstance(observations, list | tuple):
+        raise InvalidInput("observations", "must be a list of towers")
+    if not 1 <= len(observations) <= MAX_OBSERVATIONS:
+        raise InvalidInput(
+            "observations", f"must hold 1 to {MAX_OBSERVATIONS} towers, got {len(observations)}"
+        )
+    looks = tuple(
+        Tower.from_dict(raw, f"observations[{i}]", limits) for i, raw in enumerate(observations)
+    )
+    for i, look in enumerate(looks[1:], start=1):
+        if len(look) != len(looks[0]):
+            raise InvalidInput(
+                f"observations[{i}].blocks",
+                f"holds {len(look)} blocks; every look must show the same "
+                f"{len(looks[0])} blocks as observations[0], in the same order",
+            )
+    return looks
+
+
+def _prior(data: Mapping[str, Any], n_blocks: int, limits: Limits) -> tuple[PositionPrior, ...]:
+    raw = data.get("prior")
     if raw is None:
-        raise InvalidInput("tower", "is required")
-    return Tower.from_dict(raw, "tower", limits)
+        return ()
+    if isinstance(raw, str | bytes) or not isinstance(raw, list | tuple):
+        raise InvalidInput("prior", "must be a list of {block, mean, sigma}")
+    priors = tuple(
+        PositionPrior.from_dict(item, f"prior[{i}]", n_blocks, limits) for i, item in enumerate(raw)
+    )
+    seen: set[int] = set()
+    for i, entry in enumerate(priors):
+        if entry.block in seen:
+            raise InvalidInput(f"prior[{i}].block", f"block {entry.block} has a prior already")
+        seen.add(entry.block)
+    return priors
 
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
     """Parse and validate a ``POST /v1/stability`` body."""
-    _reject_unknown(data, {"tower", "noise", "samples", "seed", "threshold", "return_samples"})
+    _reject_unknown(
+        data,
+        {"tower", "observations", "prior", "noise", "samples", "seed", "threshold"}
+        | {"return_samples"},
+    )
     limits = defaults.limits
+    looks = _looks(data, limits)
     return_samples = data.get("return_samples") or False
     if not isinstance(return_samples, bool):
         raise InvalidInput("return_samples", "must be a boolean")
     samples = data.get("samples")
     threshold = data.get("threshold")
     return StabilityQuery(
-        tower=_tower(data, limits),
+        tower=fuse_looks(looks),
         noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
         samples=defaults.samples
         if samples is None
@@ -130,6 +202,8 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
         seed=check_seed(data.get("seed")),
         threshold=defaults.threshold if threshold is None else check_unit(threshold, "threshold"),
         return_samples=return_samples,
+        observations=looks,
+        prior=_prior(data, len(looks[0]), limits),
     )
 
 
@@ -137,13 +211,15 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     """Parse and validate a ``POST /v1/next-best-action`` body."""
     _reject_unknown(
         data,
-        {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster"},
+        {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
+        | {"tau_stable", "tau_cluster"},
     )
     limits = defaults.limits
-    tower = _tower(data, limits)
+    looks = _looks(data, limits)
+    tower = fuse_looks(looks)
     if len(tower) >= limits.max_blocks:
         raise InvalidInput(
-            "tower.blocks",
+            "tower.blocks" if data.get("tower") is not None else "observations[0].blocks",
             f"holds {len(tower)} blocks; with the placed block the limit is {limits.max_blocks}",
         )
     samples = data.get("samples")
@@ -165,4 +241,6 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         tau_cluster=defaults.tau_cluster
         if tau_cluster is None
         else check_unit(tau_cluster, "tau_cluster"),
+        observations=looks,
+        prior=_prior(data, len(tower), limits),
     )

@@ -35,7 +35,7 @@ from cobra_ppm.core.inference import (
     site_value,
     wilson_interval,
 )
-from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
+from cobra_ppm.core.model import FlatPrior, GaussianPositionPrior, Prior, TowerModel
 from cobra_ppm.core.physics import WHOLE, Share, Simulator, set_share
 from cobra_ppm.core.queries import (
     ActionQuery,
@@ -50,7 +50,7 @@ from cobra_ppm.core.results import (
     ScoredAction,
     StabilityResult,
 )
-from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, Tower
+from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
 Mode = Literal["fast", "reference"]
 # evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, rollouts); the service
@@ -103,10 +103,22 @@ class Reasoner:
 
     # -- building queries from Python values ------------------------------------
 
+    def model_for(
+        self, query: StabilityQuery | ActionQuery, placed: PlacedBlock | None = None
+    ) -> TowerModel:
+        """The CBN of one query: its looks, its noise, and its prior (the request's
+        ``prior`` when it gives one, else this Reasoner's)."""
+        prior = GaussianPositionPrior.horizontal(query.prior) if query.prior else self.prior
+        return TowerModel(
+            query.tower, query.noise, self.simulator, prior, placed, looks=query.looks
+        )
+
     def stability_query(
         self,
-        tower: Tower | dict[str, Any],
+        tower: Tower | dict[str, Any] | None = None,
         *,
+        observations: Sequence[Tower | dict[str, Any]] | None = None,
+        prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
         samples: int | None = None,
         seed: int | None = None,
         noise: Noise | dict[str, Any] | None = None,
@@ -114,7 +126,7 @@ class Reasoner:
         return_samples: bool = False,
     ) -> StabilityQuery:
         body: dict[str, Any] = {
-            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            **_perceived(tower, observations, prior),
             "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
             "samples": samples,
             "seed": seed,
@@ -125,8 +137,10 @@ class Reasoner:
 
     def action_query(
         self,
-        tower: Tower | dict[str, Any],
+        tower: Tower | dict[str, Any] | None = None,
         *,
+        observations: Sequence[Tower | dict[str, Any]] | None = None,
+        prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
         block: PlacedBlock | dict[str, Any] | None = None,
         grid: Sequence[int] | None = None,
         samples: int | None = None,
@@ -145,7 +159,7 @@ class Reasoner:
         else:
             block_dict = block
         body: dict[str, Any] = {
-            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            **_perceived(tower, observations, prior),
             "block": block_dict,
             "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
             "grid": None if grid is None else list(grid),
@@ -158,16 +172,19 @@ class Reasoner:
 
     # -- stability ---------------------------------------------------------------
 
-    def stability(self, tower: Tower | dict[str, Any], **options: Any) -> StabilityResult:
+    def stability(
+        self, tower: Tower | dict[str, Any] | None = None, **options: Any
+    ) -> StabilityResult:
         """Φ_stable = P(IsStable(S_{k+1}) | z_k) for the perceived ``tower``.
 
-        Options: ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``.
+        Options: ``observations`` (several looks, instead of ``tower``), ``prior``,
+        ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``.
         """
         return self.run_stability(self.stability_query(tower, **options))
 
     def run_stability(self, query: StabilityQuery) -> StabilityResult:
         started = time.perf_counter()
-        model = TowerModel(query.tower, query.noise, self.simulator, self.prior)
+        model = self.model_for(query)
         with seeded(query.seed):
             weighted, trace = importance(model.model, model.guide, query.samples)
         outcome = site_value(trace, "is_stable")
@@ -225,7 +242,7 @@ class Reasoner:
         :func:`merge_parts` of all the shares of a deal is the unsplit answer, bit
         for bit.
         """
-        model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
+        model = self.model_for(query, query.block)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
         set_share(self.simulator, share)
         try:
@@ -257,11 +274,12 @@ class Reasoner:
         return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
-        self, tower: Tower | dict[str, Any], **options: Any
+        self, tower: Tower | dict[str, Any] | None = None, **options: Any
     ) -> NextBestActionResult:
         """Score every grid candidate and choose the placement (SPEC §3).
 
-        Options: ``block``, ``grid``, ``samples``, ``seed``, ``noise``, ``tau_stable``,
+        Options: ``observations`` (instead of ``tower``), ``prior``, ``block``, ``grid``,
+        ``samples``, ``seed``, ``noise``, ``tau_stable``,
         ``tau_cluster``.
         """
         return self.run_next_best_action(self.action_query(tower, **options))
@@ -270,6 +288,22 @@ class Reasoner:
         self, query: ActionQuery, evaluate: Evaluator | None = None
     ) -> NextBestActionResult:
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
+
+
+def _perceived(
+    tower: Tower | dict[str, Any] | None,
+    observations: Sequence[Tower | dict[str, Any]] | None,
+    prior: Sequence[PositionPrior | dict[str, Any]] | None,
+) -> dict[str, Any]:
+    """The wire fields of what the robot perceived and knows: the parser checks them."""
+    body: dict[str, Any] = {}
+    if tower is not None:
+        body["tower"] = tower.to_dict() if isinstance(tower, Tower) else tower
+    if observations is not None:
+        body["observations"] = [t.to_dict() if isinstance(t, Tower) else t for t in observations]
+    if prior is not None:
+        body["prior"] = [p.to_dict() if isinstance(p, PositionPrior) else p for p in prior]
+    return body
 
 
 @dataclass(frozen=True)

@@ -381,3 +381,78 @@ class DecisionConfig:
     tau_stable: float = 0.8
     tau_cluster: float = 0.2
     stability_threshold: float = 0.5
+
+
+# ---------------------------------------------------------------------------
+# several looks and known positions (SPEC §7)
+
+MAX_OBSERVATIONS = 32
+
+
+@dataclass(frozen=True)
+class PositionPrior:
+    """A known horizontal position of one block: N(mean, diag sigma²) on its (x, y).
+
+    Horizontal only: heights are re-seated (each block rests on the one below), so a
+    prior on z would carry no information.
+    """
+
+    block: int
+    mean: tuple[float, float]
+    sigma: tuple[float, float]
+
+    @classmethod
+    def from_dict(
+        cls, data: Mapping[str, Any], name: str, n_blocks: int, limits: Limits = DEFAULT_LIMITS
+    ) -> PositionPrior:
+        _reject_unknown(data, ("block", "mean", "sigma"), name)
+        index = data.get("block")
+        if isinstance(index, float) and index.is_integer():
+            index = int(index)
+        if isinstance(index, bool) or not isinstance(index, int):
+            raise InvalidInput(f"{name}.block", "must be a block index (an integer)")
+        if not 0 <= index < n_blocks:
+            raise InvalidInput(f"{name}.block", f"must be a block index from 0 to {n_blocks - 1}")
+        if data.get("mean") is None:
+            raise InvalidInput(f"{name}.mean", "is required")
+        if data.get("sigma") is None:
+            raise InvalidInput(f"{name}.sigma", "is required")
+        mx, my = _vector(data["mean"], f"{name}.mean", 2)
+        for i, m in enumerate((mx, my)):
+            if abs(m) > limits.max_abs_position:
+                raise InvalidInput(
+                    f"{name}.mean[{i}]", f"must be within ±{limits.max_abs_position} m"
+                )
+        sx, sy = _vector(data["sigma"], f"{name}.sigma", 2)
+        for i, s in enumerate((sx, sy)):
+            if s <= 0.0:
+                raise InvalidInput(f"{name}.sigma[{i}]", "must be positive")
+            if not limits.min_sigma <= s <= limits.max_sigma:
+                raise InvalidInput(
+                    f"{name}.sigma[{i}]",
+                    f"must be between {limits.min_sigma} and {limits.max_sigma} m",
+                )
+        return cls(index, (mx, my), (sx, sy))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"block": self.block, "mean": list(self.mean), "sigma": list(self.sigma)}
+
+
+def fuse_looks(looks: Sequence[Tower]) -> Tower:
+    """The tower the looks agree on: each block at the mean of its perceived centres.
+
+    Everything but the position (size, mass, friction, orientation, id) is the first
+    look's. With one look this is that look, unchanged.
+    """
+    if len(looks) == 1:
+        return looks[0]
+    centres = [
+        tuple(sum(look.blocks[i].position[a] for look in looks) / len(looks) for a in range(3))
+        for i in range(len(looks[0]))
+    ]
+    return Tower(
+        tuple(
+            replace(block, position=(c[0], c[1], c[2]))
+            for block, c in zip(looks[0].blocks, centres, strict=True)
+        )
+    )
