@@ -69,7 +69,27 @@ def _noise(message: pb.Noise, data: Any, name: str) -> None:
     _fill(message, data, name, {})
 
 
-_NESTED: dict[str, Callable[..., None]] = {"tower": _tower, "block": _block, "noise": _noise}
+def _observations(field: Any, data: Any, name: str) -> None:
+    if isinstance(data, str | bytes) or not isinstance(data, list | tuple):
+        raise InvalidArgument(f"{name}: must be a list of towers", field=name)
+    for i, tower in enumerate(data):
+        _tower(field.add(), tower, f"{name}[{i}]")
+
+
+def _prior(field: Any, data: Any, name: str) -> None:
+    if isinstance(data, str | bytes) or not isinstance(data, list | tuple):
+        raise InvalidArgument(f"{name}: must be a list of {{block, mean, sigma}}", field=name)
+    for i, entry in enumerate(data):
+        _fill(field.add(), entry, f"{name}[{i}]", {})
+
+
+_NESTED: dict[str, Callable[..., None]] = {
+    "tower": _tower,
+    "observations": _observations,
+    "prior": _prior,
+    "block": _block,
+    "noise": _noise,
+}
 
 
 def stability_request(body: Mapping[str, Any]) -> pb.StabilityRequest:

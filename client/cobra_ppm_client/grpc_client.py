@@ -42,6 +42,7 @@ from cobra_ppm_client.models import (
     NextBestActionRequest,
     NextBestActionResult,
     NoiseLike,
+    PriorLike,
     StabilityRequest,
     StabilityResult,
     TowerLike,
@@ -161,8 +162,10 @@ class GrpcClient(_GrpcBase):
 
     def stability(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         noise: NoiseLike | None = None,
         samples: int | None = None,
         seed: int | None = None,
@@ -172,13 +175,17 @@ class GrpcClient(_GrpcBase):
         request_id: str | None = None,
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``PredictStability``."""
-        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples)
+        request = StabilityRequest(
+            tower, noise, samples, seed, threshold, return_samples, observations, prior
+        )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
     def next_best_action(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         block: BlockLike | None = None,
         noise: NoiseLike | None = None,
         grid: tuple[int, int] | None = None,
@@ -191,7 +198,16 @@ class GrpcClient(_GrpcBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower,
+            block,
+            noise,
+            grid,
+            samples,
+            seed,
+            tau_stable,
+            tau_cluster,
+            observations,
+            prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -280,8 +296,10 @@ class AsyncGrpcClient(_GrpcBase):
 
     async def stability(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         noise: NoiseLike | None = None,
         samples: int | None = None,
         seed: int | None = None,
@@ -291,13 +309,17 @@ class AsyncGrpcClient(_GrpcBase):
         request_id: str | None = None,
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``PredictStability``."""
-        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples)
+        request = StabilityRequest(
+            tower, noise, samples, seed, threshold, return_samples, observations, prior
+        )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
     async def next_best_action(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         block: BlockLike | None = None,
         noise: NoiseLike | None = None,
         grid: tuple[int, int] | None = None,
@@ -310,7 +332,16 @@ class AsyncGrpcClient(_GrpcBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower,
+            block,
+            noise,
+            grid,
+            samples,
+            seed,
+            tau_stable,
+            tau_cluster,
+            observations,
+            prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

@@ -29,7 +29,7 @@ server as ``x-timeout-ms`` so it stops work the caller no longer waits for; a
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
 import httpx
@@ -53,6 +53,7 @@ from cobra_ppm_client.models import (
     NextBestActionRequest,
     NextBestActionResult,
     NoiseLike,
+    PriorLike,
     StabilityRequest,
     StabilityResult,
     TowerLike,
@@ -180,8 +181,10 @@ class HttpClient(_HttpBase):
 
     def stability(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         noise: NoiseLike | None = None,
         samples: int | None = None,
         seed: int | None = None,
@@ -191,13 +194,17 @@ class HttpClient(_HttpBase):
         request_id: str | None = None,
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``POST /v1/stability``."""
-        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples)
+        request = StabilityRequest(
+            tower, noise, samples, seed, threshold, return_samples, observations, prior
+        )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
     def next_best_action(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         block: BlockLike | None = None,
         noise: NoiseLike | None = None,
         grid: tuple[int, int] | None = None,
@@ -210,7 +217,16 @@ class HttpClient(_HttpBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower,
+            block,
+            noise,
+            grid,
+            samples,
+            seed,
+            tau_stable,
+            tau_cluster,
+            observations,
+            prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -331,8 +347,10 @@ class AsyncHttpClient(_HttpBase):
 
     async def stability(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         noise: NoiseLike | None = None,
         samples: int | None = None,
         seed: int | None = None,
@@ -342,13 +360,17 @@ class AsyncHttpClient(_HttpBase):
         request_id: str | None = None,
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``POST /v1/stability``."""
-        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples)
+        request = StabilityRequest(
+            tower, noise, samples, seed, threshold, return_samples, observations, prior
+        )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
     async def next_best_action(
         self,
-        tower: TowerLike,
+        tower: TowerLike | None = None,
         *,
+        observations: Sequence[TowerLike] | None = None,
+        prior: Sequence[PriorLike] | None = None,
         block: BlockLike | None = None,
         noise: NoiseLike | None = None,
         grid: tuple[int, int] | None = None,
@@ -361,7 +383,16 @@ class AsyncHttpClient(_HttpBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower,
+            block,
+            noise,
+            grid,
+            samples,
+            seed,
+            tau_stable,
+            tau_cluster,
+            observations,
+            prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

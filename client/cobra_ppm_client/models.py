@@ -128,6 +128,37 @@ def noise_dict(noise: NoiseLike) -> JSONDict:
     return noise.to_dict() if isinstance(noise, Noise) else dict(noise)
 
 
+@dataclass(frozen=True)
+class PositionPrior:
+    """A known horizontal position of block ``block``: N(mean, sigma²) on its x and y (m)."""
+
+    block: int
+    mean: Sequence[float]  # [x, y]
+    sigma: Sequence[float]  # [sx, sy]
+
+    def to_dict(self) -> JSONDict:
+        return {"block": int(self.block), "mean": _floats(self.mean), "sigma": _floats(self.sigma)}
+
+
+PriorLike: TypeAlias = PositionPrior | Mapping[str, Any]
+
+
+def prior_dict(prior: PriorLike) -> JSONDict:
+    return prior.to_dict() if isinstance(prior, PositionPrior) else dict(prior)
+
+
+def _perceived(request: Any) -> JSONDict:
+    """``tower``, ``observations`` (several looks) and ``prior``, as set on a request."""
+    out: JSONDict = {}
+    if request.tower is not None:
+        out["tower"] = tower_dict(request.tower)
+    if request.observations is not None:
+        out["observations"] = [tower_dict(t) for t in request.observations]
+    if request.prior is not None:
+        out["prior"] = [prior_dict(p) for p in request.prior]
+    return out
+
+
 def _check_known(body: Mapping[str, Any], cls: type) -> None:
     if not isinstance(body, Mapping):
         raise InvalidArgument("body: must be an object", field="body")
@@ -135,23 +166,25 @@ def _check_known(body: Mapping[str, Any], cls: type) -> None:
     for key in body:
         if key not in known:
             raise InvalidArgument(f"{key}: unknown field", field=str(key))
-    if "tower" not in body:
-        raise InvalidArgument("tower: is required", field="tower")
+    if "tower" not in body and "observations" not in body:
+        raise InvalidArgument("tower: is required (or observations)", field="tower")
 
 
 @dataclass(frozen=True)
 class StabilityRequest:
     """Body of ``POST /v1/stability`` / ``PredictStability``."""
 
-    tower: TowerLike
+    tower: TowerLike | None = None  # one look; or ``observations``
     noise: NoiseLike | None = None
     samples: int | None = None
     seed: int | None = None
     threshold: float | None = None
     return_samples: bool | None = None
+    observations: Sequence[TowerLike] | None = None  # 1 to 32 looks of the same blocks
+    prior: Sequence[PriorLike] | None = None
 
     def to_dict(self) -> JSONDict:
-        out: JSONDict = {"tower": tower_dict(self.tower)}
+        out: JSONDict = _perceived(self)
         if self.noise is not None:
             out["noise"] = noise_dict(self.noise)
         for name in ("samples", "seed", "threshold", "return_samples"):
@@ -171,7 +204,7 @@ class StabilityRequest:
 class NextBestActionRequest:
     """Body of ``POST /v1/next-best-action`` / ``SelectNextBestAction``."""
 
-    tower: TowerLike
+    tower: TowerLike | None = None  # one look; or ``observations``
     block: BlockLike | None = None
     noise: NoiseLike | None = None
     grid: Sequence[int] | None = None  # [L, W]
@@ -179,9 +212,11 @@ class NextBestActionRequest:
     seed: int | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
+    observations: Sequence[TowerLike] | None = None  # 1 to 32 looks of the same blocks
+    prior: Sequence[PriorLike] | None = None
 
     def to_dict(self) -> JSONDict:
-        out: JSONDict = {"tower": tower_dict(self.tower)}
+        out: JSONDict = _perceived(self)
         if self.block is not None:
             out["block"] = block_dict(self.block)
         if self.noise is not None:

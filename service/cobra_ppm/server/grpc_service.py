@@ -142,12 +142,28 @@ def _noise(n: pb.Noise) -> dict[str, Any]:
     return {k: v for k, v in out.items() if v is not None}
 
 
-def _tower(request: Any) -> dict[str, Any]:
-    return {"blocks": [_block(b) for b in request.tower.blocks]}
+def _tower(tower: pb.Tower) -> dict[str, Any]:
+    return {"blocks": [_block(b) for b in tower.blocks]}
+
+
+def _position_prior(p: pb.PositionPrior) -> dict[str, Any]:
+    return {"block": p.block, "mean": list(p.mean), "sigma": list(p.sigma)}
+
+
+def _perceived(request: Any) -> dict[str, Any]:
+    """``tower`` / ``observations`` / ``prior`` as the REST body has them (absent if unset)."""
+    body: dict[str, Any] = {}
+    if request.HasField("tower"):
+        body["tower"] = _tower(request.tower)
+    if len(request.observations):
+        body["observations"] = [_tower(t) for t in request.observations]
+    if len(request.prior):
+        body["prior"] = [_position_prior(p) for p in request.prior]
+    return body
 
 
 def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
-    body: dict[str, Any] = {"tower": _tower(request)}
+    body = _perceived(request)
     if request.HasField("noise"):
         body["noise"] = _noise(request.noise)
     for name in ("samples", "seed", "threshold", "return_samples"):
@@ -157,7 +173,7 @@ def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
 
 
 def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
-    body: dict[str, Any] = {"tower": _tower(request)}
+    body = _perceived(request)
     if request.HasField("block"):
         body["block"] = _block(request.block)
     if request.HasField("noise"):

@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from cobra_ppm.core.types import Limits
+from cobra_ppm.core.types import MAX_OBSERVATIONS, Limits
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
@@ -52,8 +52,32 @@ class NoiseModel(_Strict):
     action_mean: Vec3 | None = None
 
 
+class PositionPriorModel(_Strict):
+    block: int = Field(description="index of the block in the tower, bottom = 0")
+    mean: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
+        description="known horizontal centre [x, y], m"
+    )
+    sigma: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
+        description="its standard deviation [sx, sy], m"
+    )
+
+
+Observations = Annotated[
+    list[TowerModel],
+    Field(
+        description="1 to 32 looks of the same blocks in the same order, instead of tower",
+    ),
+]
+Priors = Annotated[
+    list[PositionPriorModel],
+    Field(description="Gaussian priors on the (x, y) of blocks whose position is known"),
+]
+
+
 class StabilityRequest(_Strict):
-    tower: TowerModel
+    tower: TowerModel | None = Field(None, description="one look; or observations instead")
+    observations: Observations | None = None
+    prior: Priors | None = None
     noise: NoiseModel | None = None
     samples: int | None = Field(None, description="importance samples (default 50)")
     seed: int | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
@@ -62,7 +86,9 @@ class StabilityRequest(_Strict):
 
 
 class NextBestActionRequest(_Strict):
-    tower: TowerModel
+    tower: TowerModel | None = Field(None, description="one look; or observations instead")
+    observations: Observations | None = None
+    prior: Priors | None = None
     block: PlacedBlockModel | None = None
     noise: NoiseModel | None = None
     grid: Annotated[list[int], Field(min_length=2, max_length=2)] | None = None
@@ -149,6 +175,10 @@ def document_limits(
         for field_name in ("threshold", "tau_stable", "tau_cluster"):
             _constrain(props.get(field_name, {}), **unit)
         _constrain(props.get("grid", {}), minimum=1, maximum=limits.max_grid)
+        looks = props.get("observations", {})
+        for branch in looks.get("anyOf", [looks]):
+            if branch.get("type") == "array":
+                branch.update(minItems=1, maxItems=MAX_OBSERVATIONS)
     blocks = schemas.get("TowerModel", {}).get("properties", {}).get("blocks", {})
     blocks.update(minItems=1, maxItems=limits.max_blocks)
     for name in ("BlockModel", "PlacedBlockModel"):
@@ -160,6 +190,13 @@ def document_limits(
         )
         _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
         _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
+    prior = schemas.get("PositionPriorModel", {}).get("properties", {})
+    _constrain(prior.get("block", {}), minimum=0, maximum=limits.max_blocks - 1)
+    reach = limits.max_abs_position
+    _constrain(prior.get("mean", {}), minimum=-reach, maximum=reach)
+    _constrain(
+        prior.get("sigma", {}), minimum=max(min_sigma, limits.min_sigma), maximum=limits.max_sigma
+    )
     noise = schemas.get("NoiseModel", {}).get("properties", {})
     for field_name in ("observation_sigma", "action_sigma"):
         bounds = {"minimum": min_sigma} if min_sigma > 0 else {"exclusiveMinimum": 0.0}

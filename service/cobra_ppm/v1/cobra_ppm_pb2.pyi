@@ -40,21 +40,35 @@ class Noise(_message.Message):
     action_mean: _containers.RepeatedScalarFieldContainer[float]
     def __init__(self, observation_sigma: _Optional[_Iterable[float]] = ..., observation_mean: _Optional[_Iterable[float]] = ..., action_sigma: _Optional[_Iterable[float]] = ..., action_mean: _Optional[_Iterable[float]] = ...) -> None: ...
 
+class PositionPrior(_message.Message):
+    __slots__ = ("block", "mean", "sigma")
+    BLOCK_FIELD_NUMBER: _ClassVar[int]
+    MEAN_FIELD_NUMBER: _ClassVar[int]
+    SIGMA_FIELD_NUMBER: _ClassVar[int]
+    block: int
+    mean: _containers.RepeatedScalarFieldContainer[float]
+    sigma: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, block: _Optional[int] = ..., mean: _Optional[_Iterable[float]] = ..., sigma: _Optional[_Iterable[float]] = ...) -> None: ...
+
 class StabilityRequest(_message.Message):
-    __slots__ = ("tower", "noise", "samples", "seed", "threshold", "return_samples")
+    __slots__ = ("tower", "observations", "prior", "noise", "samples", "seed", "threshold", "return_samples")
     TOWER_FIELD_NUMBER: _ClassVar[int]
+    OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
+    PRIOR_FIELD_NUMBER: _ClassVar[int]
     NOISE_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     THRESHOLD_FIELD_NUMBER: _ClassVar[int]
     RETURN_SAMPLES_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
+    observations: _containers.RepeatedCompositeFieldContainer[Tower]
+    prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
     noise: Noise
     samples: int
     seed: int
     threshold: float
     return_samples: bool
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., threshold: _Optional[float] = ..., return_samples: _Optional[bool] = ...) -> None: ...
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., threshold: _Optional[float] = ..., return_samples: _Optional[bool] = ...) -> None: ...
 
 class SampleDetail(_message.Message):
     __slots__ = ("positions", "weight", "stable")
@@ -89,8 +103,10 @@ class StabilityResponse(_message.Message):
     def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ...) -> None: ...
 
 class NextBestActionRequest(_message.Message):
-    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster")
+    __slots__ = ("tower", "observations", "prior", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster")
     TOWER_FIELD_NUMBER: _ClassVar[int]
+    OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
+    PRIOR_FIELD_NUMBER: _ClassVar[int]
     BLOCK_FIELD_NUMBER: _ClassVar[int]
     NOISE_FIELD_NUMBER: _ClassVar[int]
     GRID_FIELD_NUMBER: _ClassVar[int]
@@ -99,6 +115,8 @@ class NextBestActionRequest(_message.Message):
     TAU_STABLE_FIELD_NUMBER: _ClassVar[int]
     TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
+    observations: _containers.RepeatedCompositeFieldContainer[Tower]
+    prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
     block: Block
     noise: Noise
     grid: _containers.RepeatedScalarFieldContainer[int]
@@ -106,7 +124,7 @@ class NextBestActionRequest(_message.Message):
     seed: int
     tau_stable: float
     tau_cluster: float
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ...) -> None: ...
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ...) -> None: ...
 
 class Action(_message.Message):
     __slots__ = ("x", "y", "p_stable")
