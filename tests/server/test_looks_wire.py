@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import grpc
 import httpx
 import pytest
@@ -10,6 +12,7 @@ from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
 from cobra_ppm_client import GrpcClient, HttpClient, PositionPrior
+from tests.conftest import start_server
 
 
 def look(dx: float, dy: float) -> dict:
@@ -158,3 +161,22 @@ def test_a_look_with_other_blocks_is_422_and_invalid_argument_naming_it(live_ser
                 timeout=30,
             )
         assert dict(caught.value.trailing_metadata())["cobra-field"] == "prior[0].block"
+
+
+def test_server_takes_its_default_noise_from_cobra_noise_file(tmp_path):
+
+    noise = {"observation_sigma": [0.009, 0.0022, 0.0028], "observation_mean": [0.0, 0.001, 0.0]}
+    path = tmp_path / "noise.json"
+    path.write_text(json.dumps({"noise": noise, "calibration": {}}))
+    server = start_server(workers=1, env={"COBRA_NOISE_FILE": str(path)})
+    try:
+        info = httpx.get(f"{server.http_url}/v1/info", timeout=10).json()
+        assert info["defaults"]["noise"]["observation_sigma"] == noise["observation_sigma"]
+        assert info["defaults"]["noise"]["observation_mean"] == noise["observation_mean"]
+        body = {"tower": look(0, 0), "samples": 16, "seed": 9}
+        served = httpx.post(f"{server.http_url}/v1/stability", json=body, timeout=60).json()
+    finally:
+        server.stop()
+    with Reasoner() as reasoner:
+        local = reasoner.stability(look(0, 0), samples=16, seed=9, noise=noise)
+    assert served["p_stable"] == local.p_stable

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 # module names under cobra_ppm.cli, in the order their commands are listed
-COMMAND_MODULES = ("serve", "query", "evaluate", "bench", "example")
+COMMAND_MODULES = ("serve", "query", "evaluate", "calibrate", "bench", "example")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -67,3 +67,24 @@ class WorldNoise:
         """Applied placements (trials, 3) = (x, y, dz): the commanded (x, y) plus W_A."""
         noise = rng.normal(0.0, 1.0, size=(trials, 3)) * np.asarray(self.action_sigma)
         return np.array([xy[0], xy[1], 0.0]) + noise
+
+
+def simulated_pairs(
+    kind: str, pairs: int, rng: np.random.Generator, sigma: Vec3 | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A paired recording (reference, observed) (n, 3) drawn with Table I noise.
+
+    Reference positions are block centres spread over a 20 cm square of table, one
+    to three cubes high; the observed ones add zero-mean Gaussian noise of ``sigma``
+    (default: Table I's measurement or placement values).
+    """
+    if sigma is None:
+        sigma = TABLE_I_OBSERVATION_SIGMA if kind == "measurement" else TABLE_I_ACTION_SIGMA
+    reference = np.column_stack(
+        [
+            rng.uniform(-0.1, 0.1, pairs),
+            rng.uniform(-0.1, 0.1, pairs),
+            0.0375 + 0.075 * rng.integers(0, 3, pairs),
+        ]
+    )
+    return reference, reference + rng.normal(0.0, 1.0, (pairs, 3)) * np.asarray(sigma)

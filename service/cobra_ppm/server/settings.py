@@ -67,6 +67,8 @@ class Settings(BaseSettings):
     stability_threshold: float = Field(0.5, ge=0, le=1)
     tau_stable: float = Field(0.8, ge=0, le=1)
     tau_cluster: float = Field(0.2, ge=0, le=1)
+    # a noise file of ``cobra-ppm calibrate --out``: the default noise model (requests override)
+    noise_file: str | None = None
     grid_length: int = Field(5, ge=1)
     grid_width: int = Field(5, ge=1)
     # physics (SPEC §2)
@@ -88,7 +90,17 @@ class Settings(BaseSettings):
             raise ValueError("default_samples exceeds max_samples")
         if max(self.grid_length, self.grid_width) > self.max_grid:
             raise ValueError("default grid exceeds max_grid")
+        self.default_noise()  # a bad noise file stops the start, saying what is wrong
         return self
+
+    def default_noise(self) -> Noise:
+        """The isotropic σ settings, or the noise file's calibrated model over them."""
+        base = Noise.isotropic(self.observation_sigma, self.action_sigma)
+        if self.noise_file is None:
+            return base
+        from cobra_ppm.core.calibration import read_noise_file
+
+        return read_noise_file(self.noise_file, base, self.limits())
 
     def limits(self) -> Limits:
         return Limits(
@@ -100,7 +112,7 @@ class Settings(BaseSettings):
 
     def defaults(self) -> Defaults:
         return Defaults(
-            noise=Noise.isotropic(self.observation_sigma, self.action_sigma),
+            noise=self.default_noise(),
             samples=self.default_samples,
             threshold=self.stability_threshold,
             grid=(self.grid_length, self.grid_width),
