@@ -6,11 +6,17 @@
     cobra-ppm eval oracle    --from results/stability/stability.json --out results/oracle
     cobra-ppm eval action-oracle --from results/action/action.json --out results/action_oracle
     cobra-ppm eval simgap    --towers 200 --out results/simgap
+    cobra-ppm eval stability --looks 4 --model-noise anisotropic --out results/stability_k4
+    cobra-ppm eval looks     --looks 1 2 4 8 --towers 1000 --out results/looks
+    cobra-ppm eval stability --url http://cobra.example:8000 --concurrency 16   # a deployment
 
 Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
 spreads the cases over spawned processes (default: every core), each with its own
-Reasoner and MuJoCo. Needs the server and eval extras (torch, pyro, pybullet,
-mujoco, matplotlib, tqdm); they are imported inside the handlers.
+Reasoner and MuJoCo. ``stability`` and ``action`` take ``--url URL`` or ``--grpc
+HOST:PORT`` to send the model's queries to a deployed service, ``--concurrency``
+at a time (MuJoCo still runs here); the same seeds give the same figures. Needs the
+server and eval extras (torch, pyro, pybullet, mujoco, matplotlib, tqdm); they are
+imported inside the handlers.
 """
 
 from __future__ import annotations
@@ -56,6 +62,43 @@ def _model(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _service(parser: argparse.ArgumentParser) -> None:
+    target = parser.add_mutually_exclusive_group()
+    target.add_argument("--url", help="send the model's queries to this REST service")
+    target.add_argument("--grpc", metavar="HOST:PORT", help="... or to this gRPC service")
+    parser.add_argument(
+        "--concurrency", type=int, default=4, help="requests in flight to the service"
+    )
+    parser.add_argument(
+        "--api-key-env",
+        default="COBRA_API_KEY",
+        help="environment variable holding the service's API key, if it needs one",
+    )
+
+
+def _target(args: argparse.Namespace) -> Any:
+    if args.url is None and args.grpc is None:
+        return None
+    from cobra_ppm.evaluation.service import ServiceTarget
+
+    return ServiceTarget(
+        url=args.url,
+        grpc=args.grpc,
+        api_key=os.environ.get(args.api_key_env) or None,
+        concurrency=args.concurrency,
+    )
+
+
+def _looks_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--looks", type=int, default=1, help="looks per tower, each with its own noise (1-32)"
+    )
+    parser.add_argument(
+        "--model-noise-file",
+        help="a calibrated noise file (cobra-ppm calibrate --out) the model reasons with",
+    )
+
+
 def _world(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--perception-noise",
@@ -86,11 +129,20 @@ def _stability(args: argparse.Namespace) -> int:
         seed=args.seed,
         model_noise=args.model_noise,
         world_observation_sigma=_perception_sigma(args.perception_noise),
+        looks=args.looks,
+        model_noise_file=args.model_noise_file,
     )
-    report = run_stability(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    report = run_stability(
+        settings,
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+        service=_target(args),
+    )
     m = report["metrics"]
     keys = ("accuracy", "f1", "precision", "recall", "threshold")
     summary = {
+        "looks": args.looks,
         "towers": m["n"],
         "stand": m["positives"],
         "auc": m["auc"],
@@ -114,13 +166,36 @@ def _action(args: argparse.Namespace) -> int:
         model_noise=args.model_noise,
         world_observation_sigma=_perception_sigma(args.perception_noise),
     )
-    report = run_action(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    report = run_action(
+        settings,
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+        service=_target(args),
+    )
     summary = {
         "table": report["table"],
         "infeasible": report["infeasible"],
         "elapsed_s": report["elapsed_s"],
     }
     return _print_summary(summary, args.out)
+
+
+def _looks(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.looks import LooksSettings, run_looks
+
+    settings = LooksSettings(
+        looks=tuple(args.looks),
+        towers=args.towers,
+        samples=args.samples,
+        seed=args.seed,
+        model_noise=args.model_noise,
+        model_noise_file=args.model_noise_file,
+        oracle_towers=args.oracle_towers,
+        oracle_samples=args.oracle_samples,
+    )
+    report = run_looks(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    return _print_summary({"rows": report["rows"], "elapsed_s": report["elapsed_s"]}, args.out)
 
 
 def _heatmap(args: argparse.Namespace) -> int:
@@ -205,9 +280,26 @@ def register(subparsers: Any) -> None:
     stability = tasks.add_parser("stability", help="Task 1: stability prediction")
     stability.add_argument("--towers", type=int, default=1000)
     _model(stability)
+    _looks_option(stability)
     _world(stability)
+    _service(stability)
     _common(stability, "results/stability")
     stability.set_defaults(func=_stability)
+
+    looks = tasks.add_parser(
+        "looks", help="Task 1 at several looks per tower, next to the Bayes oracle at each"
+    )
+    looks.add_argument("--looks", type=int, nargs="+", default=[1, 2, 4, 8])
+    looks.add_argument("--towers", type=int, default=1000)
+    looks.add_argument("--samples", type=int, default=50, help="importance samples per query")
+    looks.add_argument("--model-noise", choices=("isotropic", "anisotropic"), default="anisotropic")
+    looks.add_argument("--model-noise-file", help="a calibrated noise file instead")
+    looks.add_argument(
+        "--oracle-towers", type=int, default=None, help="towers the oracle scores (default all)"
+    )
+    looks.add_argument("--oracle-samples", type=int, default=50)
+    _common(looks, "results/looks")
+    looks.set_defaults(func=_looks)
 
     action = tasks.add_parser("action", help="Task 2: next-best action vs the centre baseline")
     action.add_argument("--towers", type=int, default=50)
@@ -215,6 +307,7 @@ def register(subparsers: Any) -> None:
     action.add_argument("--grid", type=_grid, default=(5, 5), help="candidate grid, e.g. 5x5")
     _model(action)
     _world(action)
+    _service(action)
     _common(action, "results/action")
     action.set_defaults(func=_action)
 

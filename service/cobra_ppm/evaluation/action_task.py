@@ -5,7 +5,8 @@ picks the third block's placement (SPEC §3); the baseline places at the centre
 of the perceived top block. Each choice is executed ``trials`` times on the true
 tower in MuJoCo under each placement-noise run (the same noise draws for both
 policies), and once without placement noise. Success = the 3-block tower passes
-IsStable after the horizon.
+IsStable after the horizon. With a ``service`` the model's choices come from a
+deployed service (:mod:`.service`); the figures are the same.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
     placement_sigma,
 )
-from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_records
+from cobra_ppm.evaluation.pool import ground_truth, run_records
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
+from cobra_ppm.evaluation.service import ServiceModel, ServiceTarget, local_answer
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
 POLICIES = ("model", "baseline")
@@ -87,23 +89,42 @@ def _executions(
     return runs
 
 
-def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
-    """One tower: draw it, perceive it, choose (model and baseline), execute in MuJoCo."""
-    index, settings = job
+def _tower_and_view(index: int, settings: ActionSettings) -> tuple[Tower, Tower]:
     rng = np.random.default_rng([settings.seed, index])
     tower = standing_tower(rng, 2, settings.offset_sigma, ground_truth())
     seen = WorldNoise(observation_sigma=settings.world_observation_sigma).perceive(tower, rng)
-    answer = reasoner().next_best_action(
-        seen,
-        grid=settings.grid,
-        samples=settings.samples,
-        seed=case_seed(settings.seed, index),
-        noise=model_noise(settings.model_noise),
-        tau_stable=settings.tau_stable,
-        tau_cluster=settings.tau_cluster,
-    )
+    return tower, seen
+
+
+def query_body(seen: Tower, settings: ActionSettings, index: int) -> dict[str, Any]:
+    """The wire body of the model's next-best-action query for one perceived tower."""
+    return {
+        "tower": seen.to_dict(),
+        "grid": list(settings.grid),
+        "samples": settings.samples,
+        "seed": case_seed(settings.seed, index),
+        "noise": model_noise(settings.model_noise).to_dict(),
+        "tau_stable": settings.tau_stable,
+        "tau_cluster": settings.tau_cluster,
+    }
+
+
+def perceive_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
+    """One tower drawn and perceived; the model's query body (the service mode's first step)."""
+    index, settings = job
+    _, seen = _tower_and_view(index, settings)
+    return {"index": index, "body": query_body(seen, settings, index)}
+
+
+def _record(
+    index: int,
+    settings: ActionSettings,
+    tower: Tower,
+    seen: Tower,
+    answer: dict[str, Any],
+) -> dict[str, Any]:
     choices = {
-        "model": (answer.action.x, answer.action.y),
+        "model": (answer["action"]["x"], answer["action"]["y"]),
         "baseline": (seen.top.position[0], seen.top.position[1]),
     }
     return {
@@ -112,12 +133,27 @@ def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
         "perceived_positions": [list(b.position) for b in seen.blocks],
         "action": list(choices["model"]),
         "baseline": list(choices["baseline"]),
-        "feasible": answer.feasible,
-        "p_action": answer.action.p_stable,
-        "p_baseline": answer.baseline.p_stable,
-        "stable_set": list(answer.stable_set),
+        "feasible": answer["feasible"],
+        "p_action": answer["action"]["p_stable"],
+        "p_baseline": answer["baseline"]["p_stable"],
+        "stable_set": list(answer["stable_set"]),
         "executions": _executions(settings, index, tower, choices),
     }
+
+
+def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
+    """One tower: draw it, perceive it, choose (model and baseline), execute in MuJoCo."""
+    index, settings = job
+    tower, seen = _tower_and_view(index, settings)
+    answer = local_answer("next_best_action", query_body(seen, settings, index))
+    return _record(index, settings, tower, seen, answer)
+
+
+def execute_case(job: tuple[int, ActionSettings, dict[str, Any]]) -> dict[str, Any]:
+    """One tower re-drawn (the same seed) and the service's answer executed in MuJoCo."""
+    index, settings, answer = job
+    tower, seen = _tower_and_view(index, settings)
+    return _record(index, settings, tower, seen, answer)
 
 
 def success_table(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -137,14 +173,36 @@ def success_table(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[str
 
 
 def run_action(
-    settings: ActionSettings, out: Path, *, workers: int = 1, progress: bool = True
+    settings: ActionSettings,
+    out: Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    service: ServiceTarget | None = None,
 ) -> dict[str, Any]:
-    """Run Task 2 and write ``action.json`` (the table, every tower's choices and outcomes)."""
+    """Run Task 2 and write ``action.json`` (the table, every tower's choices and outcomes).
+
+    With ``service`` the model's choices come from a deployed service; the towers
+    are drawn and the choices executed here, over ``workers`` processes.
+    """
     started = time.perf_counter()
     jobs = [(i, settings) for i in range(settings.towers)]
-    records = run_records(
-        action_case, jobs, workers=workers, description="action", progress=progress
-    )
+    if service is None:
+        records = run_records(
+            action_case, jobs, workers=workers, description="action", progress=progress
+        )
+    else:
+        perceived = run_records(
+            perceive_case, jobs, workers=workers, description="perceive", progress=progress
+        )
+        with ServiceModel(service) as model:
+            answers = model.answer_all(
+                "next_best_action", [r["body"] for r in perceived], progress=progress
+            )
+        executions = [(i, settings, a) for i, a in enumerate(answers)]
+        records = run_records(
+            execute_case, executions, workers=workers, description="execute", progress=progress
+        )
     report: dict[str, Any] = {
         "task": "action",
         "settings": asdict(settings),
@@ -154,6 +212,7 @@ def run_action(
         "elapsed_s": time.perf_counter() - started,
         "provenance": provenance(),
         "workers": workers,
+        "service": None if service is None else service.name,
         "towers": records,
     }
     out.mkdir(parents=True, exist_ok=True)

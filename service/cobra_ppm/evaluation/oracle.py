@@ -11,7 +11,9 @@ Its AUC and accuracy bound what the model can reach on this benchmark; the gap
 between the model and the oracle is what the model's assumptions cost.
 
 It reads the towers a Task-1 run saved (``stability.json``), so both score the
-very same perceived towers.
+very same perceived towers. With K looks per tower the mean of the looks is a
+sufficient statistic (independent Gaussian noise of the same σ), observed with
+σ / √K: the oracle's ceiling rises with K as the model's evidence does.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from cobra_ppm.evaluation.towers import column
 class OracleSettings:
     samples: int = 50
     seed: int = 0
+    towers: int | None = None  # score only the run's first n towers (None: all)
 
 
 def posterior(
@@ -61,14 +64,15 @@ def posterior(
 def oracle_case(job: tuple[int, dict[str, Any], dict[str, Any], OracleSettings]) -> dict[str, Any]:
     index, record, run_settings, settings = job
     rng = np.random.default_rng([settings.seed, index, 99])
-    observed = np.array(record["perceived_positions"])
+    looks = np.array(record.get("looks") or [record["perceived_positions"]])  # (K, B, 3)
+    observed = looks.mean(axis=0)
     b = observed.shape[0]
     xy = np.zeros((settings.samples, b, 2))
     for axis in range(2):
         mean, cov = posterior(
             observed[:, axis],
             run_settings["offset_sigma"],
-            run_settings["world_observation_sigma"][axis],
+            run_settings["world_observation_sigma"][axis] / np.sqrt(looks.shape[0]),
         )
         xy[:, :, axis] = rng.multivariate_normal(mean, cov, size=settings.samples, method="eigh")
     tower = column(np.zeros((b, 2)))
@@ -88,7 +92,8 @@ def run_oracle(
     """Score every tower of a saved Task-1 run with the oracle; write ``oracle.json``."""
     started = time.perf_counter()
     run = json.loads(source.read_text())
-    jobs = [(r["index"], r, run["settings"], settings) for r in run["towers"]]
+    towers = run["towers"][: settings.towers] if settings.towers is not None else run["towers"]
+    jobs = [(r["index"], r, run["settings"], settings) for r in towers]
     records = run_records(
         oracle_case, jobs, workers=workers, description="oracle", progress=progress
     )

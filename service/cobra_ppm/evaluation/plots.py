@@ -159,3 +159,25 @@ def heatmap_png(panels: list[dict[str, Any]], path: Path) -> None:
     fig.colorbar(images[-1], ax=axes[0].tolist(), label="predicted Φ_a", shrink=0.9)
     fig.savefig(path, dpi=_DPI, bbox_inches="tight")
     plt.close(fig)
+
+
+def looks_png(rows: list[dict[str, Any]], path: Path, paper_auc: float | None = None) -> None:
+    """AUC, accuracy and Brier score against looks per tower: the model and the oracle."""
+    ks = [r["looks"] for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.6))
+    for ax, key, label in zip(
+        axes,
+        ("auc", "accuracy", "brier"),
+        ("ROC AUC", "accuracy (Youden τ)", "Brier score"),
+        strict=True,
+    ):
+        ax.plot(ks, [r["model"][key] for r in rows], "o-", lw=2, label="model")
+        oracle = [r["oracle"][key] if r.get("oracle") else np.nan for r in rows]
+        ax.plot(ks, oracle, "s--", lw=2, label="Bayes oracle (ceiling)")
+        if key == "auc" and paper_auc is not None:
+            ax.axhline(paper_auc, ls=":", c="grey", lw=1, label=f"paper {paper_auc}")
+        ax.set(xscale="log", xlabel="looks per tower K", title=label)
+        ax.set_xticks(ks, [str(k) for k in ks])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize=8)
+    _save(fig, path)

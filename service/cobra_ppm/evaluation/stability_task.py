@@ -5,6 +5,13 @@ through the world's anisotropic measurement noise (Table I) and answers
 ``Φ_stable`` with its own configured noise (isotropic averages by default).
 Figures: accuracy, F1, precision and recall at the Youden threshold, ROC AUC,
 Brier score, PR and reliability curves (:mod:`.metrics`).
+
+With ``looks = K`` the robot sees each tower K times, each look with independent
+world noise, and the model observes all K (``observations``); the first look is
+the one a one-look run sees, so runs at several K share their towers. The model's
+noise is one of :func:`.noise.model_noise` or a calibrated noise file. With a
+``service`` the model's queries go to a deployed service (:mod:`.service`)
+instead of this process's workers; the figures are the same.
 """
 
 from __future__ import annotations
@@ -16,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.types import Vec3
+from cobra_ppm.core.types import Noise, Tower, Vec3
 from cobra_ppm.evaluation import metrics, plots
 from cobra_ppm.evaluation.noise import (
     TABLE_I_OBSERVATION_SIGMA,
@@ -24,8 +31,9 @@ from cobra_ppm.evaluation.noise import (
     WorldNoise,
     model_noise,
 )
-from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_records
+from cobra_ppm.evaluation.pool import ground_truth, run_records
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
+from cobra_ppm.evaluation.service import ServiceModel, ServiceTarget, local_answer
 from cobra_ppm.evaluation.towers import STABILITY_OFFSET_SIGMA, random_tower, stands
 
 PAPER = {
@@ -47,40 +55,92 @@ class StabilitySettings:
     world_observation_sigma: Vec3 = TABLE_I_OBSERVATION_SIGMA
     offset_sigma: float = STABILITY_OFFSET_SIGMA
     blocks: int = 3
+    looks: int = 1
+    # a calibrated noise file (``cobra-ppm calibrate --out``): its fields over model_noise
+    model_noise_file: str | None = None
 
 
-def stability_case(job: tuple[int, StabilitySettings]) -> dict[str, Any]:
-    """One tower: draw it, label it in MuJoCo, perceive it, ask the model."""
+def model_noise_of(settings: StabilitySettings) -> Noise:
+    base = model_noise(settings.model_noise)
+    if settings.model_noise_file is None:
+        return base
+    from cobra_ppm.core.calibration import read_noise_file
+
+    return read_noise_file(settings.model_noise_file, base)
+
+
+def perceive_case(job: tuple[int, StabilitySettings]) -> dict[str, Any]:
+    """One tower: draw it, label it in MuJoCo, perceive it K times; the model's query body."""
     index, settings = job
     rng = np.random.default_rng([settings.seed, index])
     tower = random_tower(rng, settings.blocks, settings.offset_sigma)
     label = stands(tower, ground_truth())
-    seen = WorldNoise(observation_sigma=settings.world_observation_sigma).perceive(tower, rng)
-    answer = reasoner().stability(
-        seen,
-        samples=settings.samples,
-        seed=case_seed(settings.seed, index),
-        noise=model_noise(settings.model_noise),
-    )
+    world = WorldNoise(observation_sigma=settings.world_observation_sigma)
+    looks = [world.perceive(tower, rng) for _ in range(settings.looks)]
     return {
         "index": index,
         "label": label,
-        "p_stable": answer.p_stable,
-        "ess": answer.ess,
         "true_positions": [list(b.position) for b in tower.blocks],
-        "perceived_positions": [list(b.position) for b in seen.blocks],
+        "perceived_positions": _positions(looks[0]),
+        "looks": [_positions(look) for look in looks],
+        "body": query_body(looks, settings, index),
     }
 
 
+def _positions(tower: Tower) -> list[list[float]]:
+    return [list(b.position) for b in tower.blocks]
+
+
+def query_body(looks: list[Tower], settings: StabilitySettings, index: int) -> dict[str, Any]:
+    """The wire body of the model's query (``tower`` for one look, so any server takes it)."""
+    perceived: dict[str, Any] = (
+        {"tower": looks[0].to_dict()}
+        if len(looks) == 1
+        else {"observations": [look.to_dict() for look in looks]}
+    )
+    return {
+        **perceived,
+        "samples": settings.samples,
+        "seed": case_seed(settings.seed, index),
+        "noise": model_noise_of(settings).to_dict(),
+    }
+
+
+def _scored(record: dict[str, Any], answer: dict[str, Any]) -> dict[str, Any]:
+    scored = {k: v for k, v in record.items() if k != "body"}
+    return {**scored, "p_stable": answer["p_stable"], "ess": answer["ess"]}
+
+
+def stability_case(job: tuple[int, StabilitySettings]) -> dict[str, Any]:
+    """One tower, perceived and answered by this process's Reasoner."""
+    record = perceive_case(job)
+    return _scored(record, local_answer("stability", record["body"]))
+
+
 def run_stability(
-    settings: StabilitySettings, out: Path, *, workers: int = 1, progress: bool = True
+    settings: StabilitySettings,
+    out: Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    service: ServiceTarget | None = None,
 ) -> dict[str, Any]:
     """Run Task 1, write ``stability.json`` and the ROC, PR and reliability PNGs."""
     started = time.perf_counter()
     jobs = [(i, settings) for i in range(settings.towers)]
-    records = run_records(
-        stability_case, jobs, workers=workers, description="stability", progress=progress
-    )
+    if service is None:
+        records = run_records(
+            stability_case, jobs, workers=workers, description="stability", progress=progress
+        )
+    else:
+        perceived = run_records(
+            perceive_case, jobs, workers=workers, description="perceive", progress=progress
+        )
+        with ServiceModel(service) as model:
+            answers = model.answer_all(
+                "stability", [r["body"] for r in perceived], progress=progress
+            )
+        records = [_scored(r, a) for r, a in zip(perceived, answers, strict=True)]
     labels = np.array([r["label"] for r in records], dtype=bool)
     scores = np.array([r["p_stable"] for r in records])
     report: dict[str, Any] = {
@@ -91,11 +151,13 @@ def run_stability(
         "elapsed_s": time.perf_counter() - started,
         "provenance": provenance(),
         "workers": workers,
+        "service": None if service is None else service.name,
         "towers": records,
     }
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "stability.json", report)
-    title = f"Task 1, model noise {settings.model_noise}"
+    noise_name = settings.model_noise_file or settings.model_noise
+    title = f"Task 1, model noise {noise_name}, {settings.looks} look(s)"
     plots.roc_png(report["metrics"], out / "roc.png", title)
     plots.pr_png(report["metrics"], out / "pr.png", title)
     plots.reliability_png(report["metrics"], out / "reliability.png", title)

@@ -1,0 +1,108 @@
+"""Where an evaluation's model queries go: this process, or a deployed service.
+
+A campaign's cases are drawn, perceived and executed in MuJoCo locally (the world
+of SPEC §4 lives here); only the model's queries (the REST bodies of SPEC §6)
+travel. In process, :func:`local_answer` runs them on this process's Reasoner;
+with ``--url`` or ``--grpc`` a :class:`ServiceModel` sends them to a deployed
+service, ``concurrency`` at a time, so a campaign scales with the deployment's
+replicas. Both give the same numbers for the same seeds: a query's answer
+depends only on its body (the service's fast path is the in-process one).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from tqdm import tqdm
+
+Method = Literal["stability", "next_best_action"]
+
+
+def local_answer(method: Method, body: dict[str, Any]) -> dict[str, Any]:
+    """The answer of this process's Reasoner (fast mode) to one wire body."""
+    from cobra_ppm.core.queries import action_query, stability_query
+    from cobra_ppm.evaluation.pool import reasoner
+
+    engine = reasoner()
+    if method == "stability":
+        return dict(engine.run_stability(stability_query(body, engine.defaults)).to_dict())
+    return dict(engine.run_next_best_action(action_query(body, engine.defaults)).to_dict())
+
+
+@dataclass(frozen=True)
+class ServiceTarget:
+    """A deployed service: ``url`` (REST) or ``grpc`` (host:port), and an optional key."""
+
+    url: str | None = None
+    grpc: str | None = None
+    api_key: str | None = None
+    concurrency: int = 4
+    timeout_s: float = 300.0
+
+    def __post_init__(self) -> None:
+        if (self.url is None) == (self.grpc is None):
+            raise ValueError("give exactly one of url and grpc")
+        if self.concurrency < 1:
+            raise ValueError("concurrency must be at least 1")
+
+    @property
+    def name(self) -> str:
+        return self.url if self.url is not None else f"grpc://{self.grpc}"
+
+
+class ServiceModel:
+    """Sends wire bodies to a deployed service with the Python client; safe across threads."""
+
+    def __init__(self, target: ServiceTarget) -> None:
+        from cobra_ppm_client import GrpcClient, HttpClient
+
+        self.target = target
+        self._client: Any
+        if target.url is not None:
+            self._client = HttpClient(target.url, api_key=target.api_key, timeout=target.timeout_s)
+        else:
+            self._client = GrpcClient(
+                target.grpc or "", api_key=target.api_key, timeout=target.timeout_s
+            )
+
+    def answer(self, method: Method, body: dict[str, Any]) -> dict[str, Any]:
+        from cobra_ppm_client import NextBestActionRequest, StabilityRequest
+
+        request: Any = (
+            StabilityRequest.from_dict(body)
+            if method == "stability"
+            else NextBestActionRequest.from_dict(body)
+        )
+        return dict(self._client.send(request).to_dict())
+
+    def answer_all(
+        self,
+        method: Method,
+        bodies: Sequence[dict[str, Any]],
+        *,
+        progress: bool = True,
+        description: str = "queries",
+    ) -> list[dict[str, Any]]:
+        """Every body's answer, in order, ``concurrency`` requests in flight."""
+        bar = tqdm(total=len(bodies), desc=description, disable=not progress, unit="query")
+        try:
+            with ThreadPoolExecutor(self.target.concurrency) as threads:
+                answers = []
+                for answer in threads.map(lambda b: self.answer(method, b), bodies):
+                    answers.append(answer)
+                    bar.update()
+                return answers
+        finally:
+            bar.close()
+
+    def close(self) -> None:
+        self._client.close()
+
+    def __enter__(self) -> ServiceModel:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
