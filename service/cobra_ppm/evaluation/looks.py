@@ -6,7 +6,8 @@ posterior and MuJoCo, so at each K the table says what the model reaches and
 what any reasoner could. The runs share their towers (look 1 is the same at every
 K). The oracle is the expensive half (one MuJoCo rollout per posterior sample), so
 it may score only the first ``oracle_towers``; the model's figures on that subset
-are reported beside it.
+are reported beside it. A K whose run (or oracle) is already in ``out`` with the
+same settings is read back, not re-run, so an interrupted sweep resumes.
 """
 
 from __future__ import annotations
@@ -55,28 +56,25 @@ def run_looks(
     rows = []
     for k in settings.looks:
         folder = out / f"k{k}"
-        run = run_stability(
-            StabilitySettings(
-                towers=settings.towers,
-                samples=settings.samples,
-                seed=settings.seed,
-                model_noise=settings.model_noise,
-                model_noise_file=settings.model_noise_file,
-                looks=k,
-            ),
-            folder,
-            workers=workers,
-            progress=progress,
+        task = StabilitySettings(
+            towers=settings.towers,
+            samples=settings.samples,
+            seed=settings.seed,
+            model_noise=settings.model_noise,
+            model_noise_file=settings.model_noise_file,
+            looks=k,
+        )
+        run = _saved(folder / "stability.json", asdict(task)) or run_stability(
+            task, folder, workers=workers, progress=progress
         )
         row: dict[str, Any] = {"looks": k, "model": headline(run["metrics"]), "oracle": None}
         if settings.oracle_towers != 0:
-            oracle = run_oracle(
+            ceiling = OracleSettings(
+                samples=settings.oracle_samples, seed=settings.seed, towers=settings.oracle_towers
+            )
+            oracle = _saved(folder / "oracle" / "oracle.json", asdict(ceiling)) or run_oracle(
                 folder / "stability.json",
-                OracleSettings(
-                    samples=settings.oracle_samples,
-                    seed=settings.seed,
-                    towers=settings.oracle_towers,
-                ),
+                ceiling,
                 folder / "oracle",
                 workers=workers,
                 progress=progress,
@@ -89,8 +87,18 @@ def run_looks(
             row["oracle"] = headline(oracle["metrics"])
             row["model_on_oracle_towers"] = headline(metrics.stability_report(labels, scores))
         rows.append(row)
+        rows.sort(key=lambda r: r["looks"])
         _write(settings, rows, out, started)  # each K as it lands: a long run is never lost
     return json.loads((out / "looks.json").read_text())
+
+
+def _saved(path: Path, settings: dict[str, Any]) -> dict[str, Any] | None:
+    """A run already written with these very settings (a sweep resumes where it stopped)."""
+    if not path.exists():
+        return None
+    report: dict[str, Any] = json.loads(path.read_text())
+    plain = json.loads(json.dumps(settings))  # tuples as lists, as the file has them
+    return report if report.get("settings") == plain else None
 
 
 def _write(settings: LooksSettings, rows: list[dict[str, Any]], out: Path, started: float) -> None:
