@@ -173,10 +173,13 @@ def looks_png(rows: list[dict[str, Any]], path: Path, paper_auc: float | None = 
     ):
         ax.plot(ks, [r["model"][key] for r in rows], "o-", lw=2, label="model")
         oracle = [r["oracle"][key] if r.get("oracle") else np.nan for r in rows]
-        ax.plot(ks, oracle, "s--", lw=2, label="Bayes oracle (ceiling)")
+        scored = {r.get("oracle_towers") for r in rows if r.get("oracle")}
+        towers = f", {scored.pop()} towers" if len(scored) == 1 else ""
+        ax.plot(ks, oracle, "s--", lw=2, label=f"Bayes oracle (ceiling{towers})")
         if key == "auc" and paper_auc is not None:
             ax.axhline(paper_auc, ls=":", c="grey", lw=1, label=f"paper {paper_auc}")
         ax.set(xscale="log", xlabel="looks per tower K", title=label)
+        ax.minorticks_off()
         ax.set_xticks(ks, [str(k) for k in ks])
         ax.grid(alpha=0.3)
     axes[0].legend(loc="lower right", fontsize=8)
