@@ -42,6 +42,7 @@ from cobra_ppm.server.schemas import (
 )
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import http_status
+from cobra_ppm.server.ui import mount_ui
 
 OPEN_PATHS = frozenset({"/healthz", "/readyz"})
 ERRORS: dict[int | str, dict[str, Any]] = {
@@ -285,4 +286,5 @@ def create_app(service: InferenceService) -> FastAPI:
         """Versions, defaults, limits and pool size."""
         return service.info()
 
+    mount_ui(app, settings)
     return app
