@@ -51,7 +51,10 @@ SECURITY_HEADERS = {
 }
 JSON_TYPE = "application/json"
 TYPES = {".js": "text/javascript", ".css": "text/css", ".svg": "image/svg+xml"}
-DOCS_LINK = " A browser page over this API, with the tower, its samples and the candidate heatmap: [/ui](/ui)."
+DOCS_LINK = (
+    " A browser page over this API, with the tower, its posterior samples and the"
+    " candidate heatmap: [/ui](/ui)."
+)
 
 
 def page_config(settings: Settings) -> dict[str, Any]:
@@ -117,9 +120,9 @@ class UiPage:
         method = scope.get("method", "GET")
         found = self.files.get(path)
         if method not in ("GET", "HEAD"):
-            status, body, kind = 405, _error("method_not_allowed", "the page is read-only")
+            status, (body, kind) = 405, _error("method_not_allowed", "the page is read-only")
         elif found is None:
-            status, body, kind = 404, _error("not_found", f"no such file: {path}")
+            status, (body, kind) = 404, _error("not_found", f"no such file: {path}")
         else:
             status, (body, kind) = 200, found
         headers = [

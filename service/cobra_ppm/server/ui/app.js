@@ -47,6 +47,16 @@ function compact(value) {
   return JSON.stringify(value);
 }
 
+/** Indented JSON that keeps short arrays and objects (a block, a position) on one line. */
+function pretty(value, indent = "") {
+  const flat = compact(value);
+  if (flat.length + indent.length <= 88 || value === null || typeof value !== "object") return flat;
+  const inner = `${indent}  `;
+  if (Array.isArray(value)) return `[\n${value.map((v) => inner + pretty(v, inner)).join(",\n")}\n${indent}]`;
+  const entries = Object.entries(value).map(([k, v]) => `${inner}${JSON.stringify(k)}: ${pretty(v, inner)}`);
+  return `{\n${entries.join(",\n")}\n${indent}}`;
+}
+
 /** The tower as text: one block a line, as the shipped examples are written. */
 function formatTower(tower) {
   const lines = tower.blocks.map((b) => `    ${compact(b)}`);
@@ -252,7 +262,7 @@ async function run(kind) {
     } catch {
       answer = null;
     }
-    $("response-text").textContent = answer ? JSON.stringify(answer, null, 2) : text;
+    $("response-text").textContent = answer ? pretty(answer) : text;
     if (!response.ok) {
       const error = (answer && answer.error) || { message: text || response.statusText };
       showError({ ...error, status: response.status });
@@ -378,7 +388,7 @@ function renderRequest() {
   const origin = window.location.origin;
   const auth = state.config.auth || Boolean(state.apiKey);
   const text = {
-    json: `POST ${endpoint(kind)}\n${JSON.stringify(body, null, 2)}`,
+    json: `POST ${endpoint(kind)}\n${pretty(body)}`,
     curl: curlCommand(kind, body, origin, auth),
     python: pythonCode(kind, body, origin, auth),
   }[state.tab];

@@ -72,7 +72,7 @@ export class View3D {
 
   fitDistance() {
     const blocks = this.scene.tower ? this.scene.tower.blocks : [];
-    return Math.max(0.25, topHeight(blocks) * 2.6 + 0.1);
+    return Math.max(0.22, topHeight(blocks) * 1.7 + 0.12);
   }
 
   camera(width, height) {
@@ -174,10 +174,10 @@ export class View3D {
     for (const s of samples) {
       // drawn re-seated, as the model simulates them
       const seated = seat(s.positions, blocks);
-      const alpha = 0.15 + 0.45 * (s.weight / maxWeight);
+      const alpha = 0.08 + 0.32 * (s.weight / maxWeight);
       seated.forEach((p, i) => {
         const b = resolved(blocks[i]);
-        this.strokeBox(cam, { ...b, position: p }, s.stable ? STABLE : UNSTABLE, 1, alpha);
+        this.strokeBox(cam, { ...b, position: p }, s.stable ? STABLE : UNSTABLE, 0.8, alpha);
       });
     }
   }

@@ -1,0 +1,230 @@
+"""The page at /ui in a real browser (system Chromium) against a real server on loopback."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import pytest
+
+from tests.conftest import LiveServer
+from tests.ui.conftest import API_KEY
+
+QUERY_TIMEOUT_MS = 180_000
+INVALID_TOWER = {
+    "blocks": [
+        {"position": [0.0, 0.0, 0.0375]},
+        {"position": [0.0, 0.0, 0.1125], "size": [-0.075, 0.075, 0.075]},
+    ]
+}
+
+
+@dataclass
+class Visit:
+    """A page opened on the server, with what it logged and asked for."""
+
+    page: Any
+    origin: str
+    console_errors: list[str] = field(default_factory=list)
+    foreign: list[str] = field(default_factory=list)
+    api_bodies: list[dict[str, Any]] = field(default_factory=list)
+    api_headers: list[dict[str, str]] = field(default_factory=list)
+
+    def run(self, button: str, result: str) -> dict[str, Any]:
+        """Click a run button, wait for the answer to be drawn; the body the page sent."""
+        sent = len(self.api_bodies)
+        self.page.click(f"[data-testid={button}]")
+        self.page.wait_for_selector(
+            f"#{result}[data-state=done], #{result}[data-state=error]", timeout=QUERY_TIMEOUT_MS
+        )
+        assert len(self.api_bodies) == sent + 1, "the page sent no query"
+        return self.api_bodies[-1]
+
+
+@pytest.fixture
+def visit(browser: Any, ui_server: LiveServer) -> Iterator[Visit]:
+    yield from _open(browser, ui_server)
+
+
+@pytest.fixture
+def keyed_visit(browser: Any, keyed_server: LiveServer) -> Iterator[Visit]:
+    yield from _open(browser, keyed_server)
+
+
+def _open(browser: Any, server: LiveServer) -> Iterator[Visit]:
+    context = browser.new_context(viewport={"width": 1400, "height": 1000})
+    page = context.new_page()
+    seen = Visit(page, server.http_url)
+
+    def on_route(route: Any) -> None:
+        if route.request.url.startswith(server.http_url + "/"):
+            route.continue_()
+        else:  # record it and never let it leave the machine
+            seen.foreign.append(route.request.url)
+            route.abort()
+
+    def on_request(request: Any) -> None:
+        if request.url.startswith(server.http_url + "/v1/") and request.method == "POST":
+            seen.api_bodies.append(json.loads(request.post_data))
+            seen.api_headers.append(request.headers)
+
+    context.route("**/*", on_route)
+    page.on("request", on_request)
+    page.on("console", lambda m: m.type == "error" and seen.console_errors.append(m.text))
+    page.on("pageerror", lambda e: seen.console_errors.append(f"uncaught: {e}"))
+    page.goto(server.http_url + "/ui")
+    page.wait_for_selector("body[data-ready=true]", timeout=30_000)
+    yield seen
+    context.close()
+
+
+def _post(server: LiveServer, path: str, body: dict[str, Any], key: str | None = None) -> Any:
+    headers = {"authorization": f"Bearer {key}"} if key else {}
+    return httpx.post(server.http_url + path, json=body, headers=headers, timeout=180.0)
+
+
+def _set_tower(visit: Visit, tower: dict[str, Any]) -> None:
+    visit.page.fill("[data-testid=tower-json]", json.dumps(tower))
+
+
+# -- in the browser --------------------------------------------------------------------
+
+
+def test_page_loads_with_no_console_error_and_no_request_to_another_origin(
+    visit: Visit,
+) -> None:
+    visit.run("run-stability", "stability-result")
+    visit.run("run-nba", "nba-result")
+    assert visit.console_errors == []
+    assert visit.foreign == []
+
+
+def test_stability_shows_the_api_p_stable_for_the_same_body(
+    visit: Visit, ui_server: LiveServer
+) -> None:
+    visit.page.select_option("[data-testid=example]", "overhang_3")
+    visit.page.wait_for_function(
+        "document.querySelector('[data-testid=tower-json]').value.includes('0.055')"
+    )
+    body = visit.run("run-stability", "stability-result")
+    assert body["tower"]["blocks"][2]["position"] == [0.055, 0.0, 0.1875]
+    assert body["return_samples"] is True and body["seed"] == 1
+    answer = _post(ui_server, "/v1/stability", body).json()
+    shown = visit.page.get_attribute("[data-testid=p-stable]", "data-value")
+    assert shown is not None and float(shown) == answer["p_stable"]
+    assert visit.page.inner_text("[data-testid=p-stable]") == str(answer["p_stable"])
+    drawn = visit.page.locator("[data-testid=samples] circle").count()
+    assert drawn == len(answer["samples_detail"]) * 3
+    assert visit.console_errors == []
+
+
+def test_next_best_action_draws_the_api_candidates_and_chosen_action(
+    visit: Visit, ui_server: LiveServer
+) -> None:
+    visit.page.select_option("[data-testid=example]", "offset_2")
+    visit.page.wait_for_function(
+        "document.querySelector('[data-testid=tower-json]').value.includes('0.025')"
+    )
+    body = visit.run("run-nba", "nba-result")
+    answer = _post(ui_server, "/v1/next-best-action", body).json()
+    cells = visit.page.locator("[data-testid=heatmap] > *")
+    assert cells.count() == 25 == len(answer["candidates"])
+    drawn = cells.evaluate_all(
+        "cells => cells.map(c => [c.dataset.x, c.dataset.y, c.dataset.p].map(Number))"
+    )
+    assert drawn == [[c["x"], c["y"], c["p_stable"]] for c in answer["candidates"]]
+    chosen = visit.page.locator("[data-testid=chosen-action]")
+    assert float(chosen.get_attribute("data-x") or "nan") == answer["action"]["x"]
+    assert float(chosen.get_attribute("data-y") or "nan") == answer["action"]["y"]
+    # the mark is drawn where it says: its circle's centre in world metres
+    circle = chosen.locator("circle")
+    assert float(circle.get_attribute("cx") or "nan") == answer["action"]["x"]
+    assert float(circle.get_attribute("cy") or "nan") == answer["action"]["y"]
+    assert visit.page.locator("#nba-table tr.chosen").count() == 1
+    assert visit.console_errors == []
+
+
+def test_invalid_tower_shows_the_servers_error_naming_the_field(
+    visit: Visit, ui_server: LiveServer
+) -> None:
+    _set_tower(visit, INVALID_TOWER)
+    body = visit.run("run-stability", "stability-result")
+    expected = _post(ui_server, "/v1/stability", body)
+    assert expected.status_code == 422
+    error = expected.json()["error"]
+    assert error["field"] == "tower.blocks[1].size[0]"
+    box = visit.page.locator("[data-testid=error]")
+    assert box.is_visible()
+    assert error["message"] in box.inner_text()
+    assert visit.page.inner_text("[data-testid=error-field]") == error["field"]
+    assert visit.page.get_attribute("#blocks tr[data-index='1']", "aria-invalid") == "true"
+
+
+def test_an_invalid_form_field_is_rejected_by_the_server_by_name(visit: Visit) -> None:
+    visit.page.fill("#samples", "many")
+    body = visit.run("run-stability", "stability-result")
+    assert body["samples"] == "many"  # sent as typed: the server is the one validator
+    assert visit.page.inner_text("[data-testid=error-field]") == "samples"
+    assert visit.page.get_attribute("#samples", "aria-invalid") == "true"
+
+
+def test_the_python_code_shown_gives_the_same_answer(visit: Visit, ui_server: LiveServer) -> None:
+    visit.page.fill("#samples", "20")
+    visit.run("run-stability", "stability-result")
+    visit.page.click("[data-tab=python]")
+    code = visit.page.inner_text("[data-testid=request]")
+    assert "from cobra_ppm_client import HttpClient" in code
+    printed = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    shown = visit.page.get_attribute("[data-testid=p-stable]", "data-value")
+    assert shown is not None and float(printed.split()[0]) == float(shown)
+
+
+@pytest.mark.skipif(shutil.which("curl") is None, reason="no curl on this machine")
+def test_the_curl_command_shown_gives_the_same_answer(visit: Visit) -> None:
+    visit.page.fill("#samples", "20")
+    visit.run("run-stability", "stability-result")
+    visit.page.click("[data-tab=curl]")
+    command = visit.page.inner_text("[data-testid=request]")
+    printed = subprocess.run(
+        ["bash", "-c", command], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    shown = visit.page.get_attribute("[data-testid=p-stable]", "data-value")
+    assert shown is not None and json.loads(printed)["p_stable"] == float(shown)
+
+
+def test_with_api_keys_the_page_works_once_a_key_is_entered(
+    keyed_visit: Visit, keyed_server: LiveServer
+) -> None:
+    page = keyed_visit.page
+    assert page.locator("#key-panel").is_visible()
+    page.click("[data-testid=run-stability]")  # no key yet: the page asks, sends nothing
+    assert "API key" in page.inner_text("[data-testid=error]")
+    assert keyed_visit.api_bodies == []
+
+    page.fill("[data-testid=api-key]", "wrong-key")
+    page.click("[data-testid=save-key]")
+    keyed_visit.run("run-stability", "stability-result")
+    assert "HTTP 401" in page.inner_text("[data-testid=error]")
+
+    page.fill("[data-testid=api-key]", API_KEY)
+    page.click("[data-testid=save-key]")
+    body = keyed_visit.run("run-stability", "stability-result")
+    assert keyed_visit.api_headers[-1]["authorization"] == f"Bearer {API_KEY}"
+    assert page.locator("[data-testid=error]").is_hidden()
+    answer = _post(keyed_server, "/v1/stability", body, key=API_KEY).json()
+    shown = page.get_attribute("[data-testid=p-stable]", "data-value")
+    assert shown is not None and float(shown) == answer["p_stable"]
+    page.click("[data-tab=curl]")
+    curl = page.inner_text("[data-testid=request]")
+    assert "$COBRA_API_KEY" in curl and API_KEY not in curl
+    # the only console errors are the browser's notes on the refused (401) query
+    assert all("401" in text for text in keyed_visit.console_errors)
+    assert keyed_visit.foreign == []
