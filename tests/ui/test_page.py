@@ -89,6 +89,11 @@ def _post(server: LiveServer, path: str, body: dict[str, Any], key: str | None =
     return httpx.post(server.http_url + path, json=body, headers=headers, timeout=180.0)
 
 
+def _choose_example(visit: Visit, name: str) -> None:
+    visit.page.select_option("[data-testid=example]", name)
+    visit.page.wait_for_selector(f"[data-testid=tower-json][data-example={name}]")
+
+
 def _set_tower(visit: Visit, tower: dict[str, Any]) -> None:
     visit.page.fill("[data-testid=tower-json]", json.dumps(tower))
 
@@ -108,10 +113,7 @@ def test_page_loads_with_no_console_error_and_no_request_to_another_origin(
 def test_stability_shows_the_api_p_stable_for_the_same_body(
     visit: Visit, ui_server: LiveServer
 ) -> None:
-    visit.page.select_option("[data-testid=example]", "overhang_3")
-    visit.page.wait_for_function(
-        "document.querySelector('[data-testid=tower-json]').value.includes('0.055')"
-    )
+    _choose_example(visit, "overhang_3")
     body = visit.run("run-stability", "stability-result")
     assert body["tower"]["blocks"][2]["position"] == [0.055, 0.0, 0.1875]
     assert body["return_samples"] is True and body["seed"] == 1
@@ -127,10 +129,7 @@ def test_stability_shows_the_api_p_stable_for_the_same_body(
 def test_next_best_action_draws_the_api_candidates_and_chosen_action(
     visit: Visit, ui_server: LiveServer
 ) -> None:
-    visit.page.select_option("[data-testid=example]", "offset_2")
-    visit.page.wait_for_function(
-        "document.querySelector('[data-testid=tower-json]').value.includes('0.025')"
-    )
+    _choose_example(visit, "offset_2")
     body = visit.run("run-nba", "nba-result")
     answer = _post(ui_server, "/v1/next-best-action", body).json()
     cells = visit.page.locator("[data-testid=heatmap] > *")

@@ -48,12 +48,12 @@ function compact(value) {
 }
 
 /** Indented JSON that keeps short arrays and objects (a block, a position) on one line. */
-function pretty(value, indent = "") {
+function pretty(value, indent = "", lead = 0) {
   const flat = compact(value);
-  if (flat.length + indent.length <= 88 || value === null || typeof value !== "object") return flat;
+  if (indent.length + lead + flat.length <= 60 || value === null || typeof value !== "object") return flat;
   const inner = `${indent}  `;
   if (Array.isArray(value)) return `[\n${value.map((v) => inner + pretty(v, inner)).join(",\n")}\n${indent}]`;
-  const entries = Object.entries(value).map(([k, v]) => `${inner}${JSON.stringify(k)}: ${pretty(v, inner)}`);
+  const entries = Object.entries(value).map(([k, v]) => `${inner}${JSON.stringify(k)}: ${pretty(v, inner, JSON.stringify(k).length + 2)}`);
   return `{\n${entries.join(",\n")}\n${indent}}`;
 }
 
@@ -88,6 +88,7 @@ function parseTower() {
 }
 
 function onTowerText() {
+  delete $("tower-json").dataset.example;
   const parsed = parseTower();
   if (parsed.ok && isDrawable(parsed.tower)) setTower(parsed.tower, { text: false });
 }
@@ -256,6 +257,7 @@ async function run(kind) {
     if (state.apiKey) headers.authorization = `Bearer ${state.apiKey}`;
     const response = await fetch(endpoint(kind), { method: "POST", headers, body: JSON.stringify(body) });
     const text = await response.text();
+    const arrivedMs = performance.now() - started;
     let answer = null;
     try {
       answer = JSON.parse(text);
@@ -284,11 +286,15 @@ async function run(kind) {
     }
     redraw();
     renderResults(kind);
+    await nextPaint();
     const shownMs = performance.now() - started;
     result.dataset.state = "done";
     result.dataset.shownMs = String(shownMs);
-    const timing = `shown ${shownMs.toFixed(0)} ms after the click; the server computed for ${answer.elapsed_ms.toFixed(0)} ms`;
-    $(kind === "stability" ? "stability-time" : "nba-time").textContent = timing;
+    result.dataset.answerMs = String(arrivedMs);
+    result.dataset.serverMs = String(answer.elapsed_ms);
+    $(kind === "stability" ? "stability-time" : "nba-time").textContent =
+      `answer after ${arrivedMs.toFixed(0)} ms (the server computed for ${answer.elapsed_ms.toFixed(0)} ms), ` +
+      `shown ${shownMs.toFixed(0)} ms after the click`;
     setStatus("");
   } catch (error) {
     showError({ code: "network", message: `could not reach the server: ${error.message}` });
@@ -301,6 +307,11 @@ async function run(kind) {
 }
 
 // -- rendering ------------------------------------------------------------------------
+
+/** Resolves once the browser has painted what was drawn (the frame after the next). */
+function nextPaint() {
+  return new Promise((resolve) => requestAnimationFrame(() => setTimeout(resolve, 0)));
+}
 
 function redraw() {
   const scene = {
@@ -470,6 +481,7 @@ async function loadJson(url) {
 async function loadExample(name) {
   if (!name) return;
   setTower(await loadJson(`/ui/examples/${encodeURIComponent(name)}.json`));
+  $("tower-json").dataset.example = name; // which example the text now holds
 }
 
 function fillDefaults(defaults) {

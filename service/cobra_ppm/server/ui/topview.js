@@ -130,9 +130,11 @@ function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
     el("title", {}, cell).textContent = `candidate ${i}: Φ = ${c.p_stable} at (${fmt(c.x)}, ${fmt(c.y)}) m`;
     return pts;
   });
-  const fontSize = Math.min(du, dv) * 0.3;
-  nba.candidates.forEach((c, i) => {
-    el("text", { x: c.x, y: -c.y + fontSize * 0.35, "font-size": fontSize, fill: textOn(c.p_stable), class: "cell-label" }, labels).textContent = Number(c.p_stable).toFixed(2);
+  // labels in the upper part of each cell, so the marks at cell centres leave them readable
+  const fontSize = Math.min(du, dv) * 0.28;
+  const lift = Math.min(du, dv) * 0.22;
+  nba.candidates.forEach((c) => {
+    el("text", { x: c.x, y: -c.y - lift + fontSize * 0.35, "font-size": fontSize, fill: textOn(c.p_stable), class: "cell-label" }, labels).textContent = Number(c.p_stable).toFixed(2);
   });
   const marks = el("g", { class: "marks" }, world);
   for (const i of nba.stable_set) {
@@ -141,12 +143,14 @@ function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
   const bestIndex = nba.candidates.findIndex((c) => c.x === nba.best.x && c.y === nba.best.y);
   const bestPts = bestIndex >= 0 ? cells[bestIndex] : cellPolygon(nba.best.x, nba.best.y, du, dv, yaw);
   el("polygon", { points: points(bestPts), class: "best-cell", "data-testid": "best-cell", "vector-effect": "non-scaling-stroke" }, marks);
-  const baseline = el("circle", { cx: nba.baseline.x, cy: nba.baseline.y, r: unit * 1.6, class: "baseline", "data-testid": "baseline", "data-x": String(nba.baseline.x), "data-y": String(nba.baseline.y), "vector-effect": "non-scaling-stroke" }, marks);
+  const baseline = el("g", { class: "baseline", "data-testid": "baseline", "data-x": String(nba.baseline.x), "data-y": String(nba.baseline.y) }, marks);
+  el("circle", { cx: nba.baseline.x, cy: nba.baseline.y, r: unit * 1.3, class: "baseline-under", "vector-effect": "non-scaling-stroke" }, baseline);
+  el("circle", { cx: nba.baseline.x, cy: nba.baseline.y, r: unit * 1.3, class: "baseline-over", "vector-effect": "non-scaling-stroke" }, baseline);
   el("title", {}, baseline).textContent = `centre baseline: Φ = ${nba.baseline.p_stable}`;
   el("polygon", { points: points(nextPrint), class: "next-block", "vector-effect": "non-scaling-stroke" }, marks);
   const { x, y } = nba.action;
   const chosen = el("g", { class: "chosen", "data-testid": "chosen-action", "data-x": String(x), "data-y": String(y), "data-p": String(nba.action.p_stable) }, marks);
-  const r = unit * 2.2;
+  const r = unit * 1.8;
   el("circle", { cx: x, cy: y, r, fill: "none", stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
   el("line", { x1: x - r * 1.6, y1: y, x2: x + r * 1.6, y2: y, stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
   el("line", { x1: x, y1: y - r * 1.6, x2: x, y2: y + r * 1.6, stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
@@ -156,6 +160,11 @@ function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
 /** The legend under the top view: the Φ colour scale with τ_stable, and the marks. */
 export function drawLegend(container, { tauStable = null, nba = false, samples = false } = {}) {
   container.replaceChildren();
+  if (nba) drawScale(container, tauStable);
+  drawKeys(container, nba, samples);
+}
+
+function drawScale(container, tauStable) {
   const svg = el("svg", { viewBox: "0 0 320 44", class: "scale", role: "img", "aria-label": "colour scale of Φ from 0 to 1" });
   const defs = el("defs", {}, svg);
   const gradient = el("linearGradient", { id: "phi-gradient", x1: 0, x2: 1, y1: 0, y2: 0 }, defs);
@@ -169,9 +178,12 @@ export function drawLegend(container, { tauStable = null, nba = false, samples =
   if (tauStable !== null && Number.isFinite(tauStable)) {
     const xt = 10 + 300 * tauStable;
     el("line", { x1: xt, x2: xt, y1: 13, y2: 31, stroke: "#000", "stroke-width": 2 }, svg);
-    el("text", { x: xt, y: 12, class: "tick tau" }, svg).textContent = `τ ${tauStable}`;
+    el("text", { x: Math.min(298, Math.max(22, xt)), y: 12, class: "tick tau" }, svg).textContent = `τ ${tauStable}`;
   }
   container.appendChild(svg);
+}
+
+function drawKeys(container, nba, samples) {
   const keys = document.createElement("ul");
   keys.className = "keys";
   const items = [];

@@ -56,7 +56,9 @@ export class View3D {
 
   /** scene = {tower, stability?, nba?, grid?, showSamples?} */
   setScene(scene) {
-    const refit = !this.scene.tower || !scene.tower || this.scene.tower.blocks.length !== scene.tower.blocks.length;
+    const refit =
+      !this.scene.tower || !scene.tower || this.scene.tower.blocks.length !== scene.tower.blocks.length ||
+      Boolean(this.scene.nba) !== Boolean(scene.nba);
     this.scene = scene;
     if (refit) this.distance = null;
     this.draw();
@@ -67,12 +69,19 @@ export class View3D {
     if (!blocks.length) return [0, 0, 0.05];
     const xs = blocks.map((b) => b.position[0]);
     const ys = blocks.map((b) => b.position[1]);
-    return [(Math.min(...xs) + Math.max(...xs)) / 2, (Math.min(...ys) + Math.max(...ys)) / 2, topHeight(blocks) / 2];
+    return [(Math.min(...xs) + Math.max(...xs)) / 2, (Math.min(...ys) + Math.max(...ys)) / 2, this.sceneHeight() / 2];
+  }
+
+  /** Height of what is drawn: the tower, and the block to place when there is an answer. */
+  sceneHeight() {
+    const blocks = this.scene.tower ? this.scene.tower.blocks : [];
+    if (!blocks.length) return 0.1;
+    const top = resolved(blocks[blocks.length - 1]);
+    return topHeight(blocks) + (this.scene.nba ? top.size[2] : 0);
   }
 
   fitDistance() {
-    const blocks = this.scene.tower ? this.scene.tower.blocks : [];
-    return Math.max(0.22, topHeight(blocks) * 1.7 + 0.12);
+    return Math.max(0.22, this.sceneHeight() * 1.7 + 0.12);
   }
 
   camera(width, height) {
