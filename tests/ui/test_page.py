@@ -227,3 +227,49 @@ def test_with_api_keys_the_page_works_once_a_key_is_entered(
     # the only console errors are the browser's notes on the refused (401) query
     assert all("401" in text for text in keyed_visit.console_errors)
     assert keyed_visit.foreign == []
+
+
+def test_the_block_form_and_the_tower_text_follow_each_other(visit: Visit) -> None:
+    _choose_example(visit, "offset_2")
+    page = visit.page
+    page.fill("[aria-label='block 1 x']", "0.03")
+    page.press("[aria-label='block 1 x']", "Enter")
+    tower = json.loads(page.input_value("[data-testid=tower-json]"))
+    assert tower["blocks"][1]["position"] == [0.03, 0.01, 0.1125]
+    page.click("#add-block")
+    tower = json.loads(page.input_value("[data-testid=tower-json]"))
+    assert len(tower["blocks"]) == 3
+    assert tower["blocks"][2]["position"] == [0.03, 0.01, 0.1875]  # resting on the top face
+    _set_tower(visit, {"blocks": [{"position": [0.0, 0.0, 0.0375]}]})
+    assert page.locator("#blocks tbody tr").count() == 1
+    assert visit.console_errors == []
+
+
+def test_a_tower_file_loads_into_the_page(visit: Visit, tmp_path: Any) -> None:
+    path = tmp_path / "tower.json"
+    tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.02, 0.0, 0.1125]}]}
+    path.write_text(json.dumps(tower))
+    visit.page.set_input_files("#tower-file", str(path))
+    visit.page.wait_for_function("document.querySelectorAll('#blocks tbody tr').length === 2")
+    assert json.loads(visit.page.input_value("[data-testid=tower-json]")) == tower
+
+
+def test_the_3d_view_orbits_on_drag_and_zooms_on_the_wheel(visit: Visit) -> None:
+    canvas = visit.page.locator("[data-testid=view3d]")
+    box = canvas.bounding_box()
+    assert box is not None
+    before = canvas.screenshot()
+    middle = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    visit.page.mouse.move(*middle)
+    visit.page.mouse.down()
+    visit.page.mouse.move(middle[0] + 120, middle[1] + 40, steps=5)
+    visit.page.mouse.up()
+    orbited = canvas.screenshot()
+    assert orbited != before
+    visit.page.mouse.wheel(0, -400)
+    visit.page.wait_for_timeout(100)
+    assert canvas.screenshot() != orbited
+    visit.page.dblclick("[data-testid=view3d]")  # back to the start view
+    visit.page.wait_for_timeout(100)
+    assert canvas.screenshot() == before
+    assert visit.console_errors == []
