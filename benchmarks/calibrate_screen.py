@@ -90,7 +90,7 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     config = PhysicsConfig()
-    with PyBulletSimulator(config, early_stop=False) as reference:
+    with PyBulletSimulator(config) as reference:
         towers = stability_states(args.states, rng)
         report(
             "tower at rest",

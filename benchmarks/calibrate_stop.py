@@ -26,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.bench.workload import action_towers, stability_towers
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult, up_axes
-from cobra_ppm.core.pybullet_engine import EarlyStop, PyBulletSimulator
+from cobra_ppm.core.envelope import EarlyStop, Envelope
+from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult, up_axes
+from cobra_ppm.core.pybullet_engine import PyBulletSimulator
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.screen import (
     ScreenedSimulator,
@@ -42,7 +43,7 @@ class Recorder(PyBulletSimulator):
     """Full-horizon rollouts that keep per-step traces (disp, tilt, |v|, |ω|)."""
 
     def __init__(self) -> None:
-        super().__init__(early_stop=False)
+        super().__init__()
         self.traces: list[np.ndarray] = []
         self.kinds: list[str] = []
         self.kind = ""
@@ -52,7 +53,8 @@ class Recorder(PyBulletSimulator):
         self.applies: list[bool] = []
         self.verdicts: list[bool] = []
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        # every state the screen leaves is recorded over the full horizon (no early stop)
         per_contact = contact_margins(batch)
         lift = batch.positions[..., 2] - batch.rest_positions[..., 2]
         drops = lift.max(axis=1)
@@ -65,7 +67,7 @@ class Recorder(PyBulletSimulator):
         self.kinds.extend([self.kind] * batch.count)
         return super().rollout(batch)
 
-    def _run(self, batch: RolloutBatch, index: int, bodies: list[int]) -> Any:
+    def _run_full(self, batch: RolloutBatch, index: int, bodies: list[int]) -> Any:
         p, cid = self._p, self._client
         reference = [tuple(map(float, r)) for r in batch.rest_positions[index]]
         up0 = [tuple(map(float, u)) for u in up_axes(batch.orientations[index])]
@@ -93,7 +95,10 @@ BASE_SCREEN = ScreenThresholds(
 
 
 def record(args: argparse.Namespace) -> None:
-    fast = Reasoner(simulator=ScreenedSimulator(PyBulletSimulator(), BASE_SCREEN))
+    fast = Reasoner(
+        simulator=ScreenedSimulator(PyBulletSimulator()),
+        envelope=Envelope(screen_thresholds=BASE_SCREEN),
+    )
     recorder = Recorder()
     # the screen's ambiguous states go to the recorder instead of the early-stop engine
     fast.simulator.inner = recorder  # type: ignore[attr-defined]
@@ -132,7 +137,7 @@ def replay(
     final: np.ndarray,
     config: PhysicsConfig | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Verdicts and steps of one stop rule on recorded traces (n, T, 4); mirrors ``_run``.
+    """Verdicts and steps of one stop rule on recorded traces (n, T, 4); mirrors ``_run_early``.
 
     ``final`` is each state's full-horizon verdict, returned where the rule never stops.
     """

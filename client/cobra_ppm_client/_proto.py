@@ -104,6 +104,7 @@ def stability_result(message: pb.StabilityResponse) -> StabilityResult:
         seed=message.seed,
         elapsed_ms=message.elapsed_ms,
         samples_detail=detail or None,
+        routes=_routes(message),
     )
 
 
@@ -118,4 +119,13 @@ def next_best_action_result(message: pb.NextBestActionResponse) -> NextBestActio
         samples=message.samples,
         seed=message.seed,
         elapsed_ms=message.elapsed_ms,
+        routes=_routes(message),
+        chosen_by=message.chosen_by or None,
     )
+
+
+def _routes(message: Any) -> dict[str, int] | None:
+    if not message.HasField("routes"):
+        return None
+    r = message.routes
+    return {"screen": r.screen, "early_stop": r.early_stop, "full": r.full}

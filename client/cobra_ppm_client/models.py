@@ -149,12 +149,13 @@ class StabilityRequest:
     seed: int | None = None
     threshold: float | None = None
     return_samples: bool | None = None
+    mode: str | None = None  # "fast" (default) or "reference"
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"tower": tower_dict(self.tower)}
         if self.noise is not None:
             out["noise"] = noise_dict(self.noise)
-        for name in ("samples", "seed", "threshold", "return_samples"):
+        for name in ("samples", "seed", "threshold", "return_samples", "mode"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -179,6 +180,7 @@ class NextBestActionRequest:
     seed: int | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
+    mode: str | None = None  # "fast" (default) or "reference"
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"tower": tower_dict(self.tower)}
@@ -188,7 +190,7 @@ class NextBestActionRequest:
             out["noise"] = noise_dict(self.noise)
         if self.grid is not None:
             out["grid"] = list(self.grid)
-        for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+        for name in ("samples", "seed", "tau_stable", "tau_cluster", "mode"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -271,6 +273,8 @@ class StabilityResult:
     seed: int
     elapsed_ms: float
     samples_detail: tuple[SampleDetail, ...] | None = field(default=None, compare=True)
+    # samples decided by each route: {"screen": n, "early_stop": n, "full": n}
+    routes: Mapping[str, int] | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StabilityResult:
@@ -288,6 +292,7 @@ class StabilityResult:
             samples_detail=None
             if detail is None
             else tuple(SampleDetail.from_dict(d) for d in detail),
+            routes=_routes(data.get("routes")),
         )
 
     def to_dict(self) -> JSONDict:
@@ -303,6 +308,8 @@ class StabilityResult:
         }
         if self.samples_detail is not None:
             out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
+        if self.routes is not None:
+            out["routes"] = dict(self.routes)
         return out
 
 
@@ -326,6 +333,9 @@ class NextBestActionResult:
     samples: int
     seed: int
     elapsed_ms: float
+    # samples decided by each route: {"screen": n, "early_stop": n, "full": n}
+    routes: Mapping[str, int] | None = None
+    chosen_by: str | None = None  # "centroid" or "best" (the best cell); None: not sent
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> NextBestActionResult:
@@ -339,10 +349,12 @@ class NextBestActionResult:
             samples=int(data["samples"]),
             seed=int(data["seed"]),
             elapsed_ms=float(data["elapsed_ms"]),
+            routes=_routes(data.get("routes")),
+            chosen_by=data.get("chosen_by"),
         )
 
     def to_dict(self) -> JSONDict:
-        return {
+        out: JSONDict = {
             "action": self.action.to_dict(),
             "feasible": self.feasible,
             "best": self.best.to_dict(),
@@ -353,3 +365,14 @@ class NextBestActionResult:
             "seed": self.seed,
             "elapsed_ms": self.elapsed_ms,
         }
+        if self.chosen_by is not None:
+            out["chosen_by"] = self.chosen_by
+        if self.routes is not None:
+            out["routes"] = dict(self.routes)
+        return out
+
+
+def _routes(raw: Any) -> Mapping[str, int] | None:
+    if raw is None:
+        return None
+    return {name: int(raw.get(name, 0)) for name in ("screen", "early_stop", "full")}

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from cobra_ppm.bench.workload import action_fidelity_one, stability_fidelity_one, stability_towers
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
 from cobra_ppm.core.geometry import placement_batch, stability_batch
-from cobra_ppm.core.physics import RolloutBatch
+from cobra_ppm.core.physics import RolloutBatch, RolloutOptions
 from cobra_ppm.core.screen import _margins_general, contact_margins, static_margins
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 
@@ -97,7 +98,8 @@ def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
     assert np.array_equal(np.logical_or.reduce([p.stable for p in parts]), whole.stable)
     p_split = merge_parts(parts)
     assert np.array_equal(p_split[0], p_whole[0]) and p_split[1] == p_whole[1]
-    assert p_split[2] == p_whole[2] == points.shape[0] * samples  # no sample counted twice
+    assert p_split[2] == p_whole[2]  # the same routes: no sample counted twice
+    assert p_split[2].total == points.shape[0] * samples
     with pytest.raises(RuntimeError, match="undecided"):
         merge_parts(parts[:2])
 
@@ -122,10 +124,13 @@ def test_an_odd_grid_scores_the_centre_baseline_once(edge, cells):
     assert len(distinct(even)[0]) == 17
 
 
+FAST = RolloutOptions(DEFAULT_ENVELOPE)
+
+
 class _NoPhysics:
     config = PhysicsConfig()
 
-    def rollout(self, batch):
+    def rollout(self, batch, options=None):
         raise AssertionError(f"{batch.count} states were sent to the physics engine")
 
 
@@ -145,7 +150,7 @@ def test_the_screen_decides_clear_released_blocks_without_physics(offset, lift, 
     batch = placement_batch(
         positions, t, PlacedBlock(), np.array([[offset, 0.0, lift]]), PhysicsConfig()
     )
-    result = ScreenedSimulator(_NoPhysics()).rollout(batch)
+    result = ScreenedSimulator(_NoPhysics()).rollout(batch, FAST)
     assert bool(result.stable[0]) is stands and result.steps[0] == 0
 
 
@@ -164,11 +169,11 @@ def test_a_high_drop_onto_a_nearly_toppling_sub_stack_falls(lift, decided):
     assert np.argmin(contact_margins(batch)[0]) == 1
     assert contact_margins(batch)[0, 1] == pytest.approx(0.0005)
     if decided:
-        result = ScreenedSimulator(_NoPhysics()).rollout(batch)
+        result = ScreenedSimulator(_NoPhysics()).rollout(batch, FAST)
         assert not result.stable[0] and result.steps[0] == 0
     else:
         with pytest.raises(AssertionError, match="1 states were sent"):
-            ScreenedSimulator(_NoPhysics()).rollout(batch)
+            ScreenedSimulator(_NoPhysics()).rollout(batch, FAST)
 
 
 def test_the_screen_leaves_a_released_block_with_a_narrow_base_to_physics():
@@ -183,4 +188,4 @@ def test_the_screen_leaves_a_released_block_with_a_narrow_base_to_physics():
     )
     assert contact_margins(batch)[0] == pytest.approx([0.0145, 0.003, CUBE / 2 - 0.003])
     with pytest.raises(AssertionError, match="1 states were sent"):
-        ScreenedSimulator(_NoPhysics()).rollout(batch)
+        ScreenedSimulator(_NoPhysics()).rollout(batch, FAST)

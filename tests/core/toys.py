@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult
+from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult
 from cobra_ppm.core.types import PhysicsConfig
 
 
@@ -16,7 +16,7 @@ class ThresholdSimulator:
         self.config = PhysicsConfig()
         self.batches: list[RolloutBatch] = []
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         self.batches.append(batch)
         stable = batch.positions[:, 0, 0] > self.cut
         zeros = np.zeros(batch.count)
@@ -31,7 +31,7 @@ class PlacementWindowSimulator:
         self.config = PhysicsConfig()
         self.batches: list[RolloutBatch] = []
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         self.batches.append(batch)
         offset = batch.positions[:, -1, 0] - batch.positions[:, -2, 0]
         stable = np.abs(offset) < self.half_width

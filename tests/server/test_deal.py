@@ -106,16 +106,3 @@ def test_shares_dealt_in_any_interleaving_merge_into_the_unsplit_answer():
     assert all(p.decided.any() and not p.decided.all() for p in parts)
     p, ess, rollouts = merge_parts(parts)
     assert np.array_equal(p, whole[0]) and ess == whole[1] and rollouts == whole[2]
-
-
-def test_a_share_needs_an_engine_that_can_take_it():
-    from cobra_ppm.core.physics import WHOLE, set_share
-
-    class Plain:
-        pass
-
-    set_share(Plain(), WHOLE)  # nothing to undo
-    import pytest
-
-    with pytest.raises(TypeError, match="cannot simulate a share"):
-        set_share(Plain(), StaticShare(0, 2))

@@ -55,7 +55,12 @@ def stability_dict(r: pb.StabilityResponse) -> dict:
         "ess": r.ess,
         "interval": list(r.interval),
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
     }
+
+
+def routes_dict(r: pb.Routes) -> dict:
+    return {"screen": r.screen, "early_stop": r.early_stop, "full": r.full}
 
 
 def action_dict(r: pb.NextBestActionResponse) -> dict:
@@ -71,6 +76,8 @@ def action_dict(r: pb.NextBestActionResponse) -> dict:
         "stable_set": list(r.stable_set),
         "samples": r.samples,
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
+        "chosen_by": r.chosen_by,
     }
 
 

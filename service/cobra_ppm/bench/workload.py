@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner, merge_parts
 from cobra_ppm.core.types import Block, Limits, Tower
@@ -122,7 +123,7 @@ def action_fidelity_one(
                 points: np.ndarray,
                 r: Reasoner = reasoner,
                 seen: list[torch.Tensor] = captured,
-            ) -> tuple[np.ndarray, float, int]:
+            ) -> tuple[np.ndarray, float, Routes]:
                 part = r.candidate_part(q, points)
                 seen.append(torch.as_tensor(part.stable))  # the first call: the grid
                 return merge_parts([part])

@@ -12,6 +12,8 @@ Nodes, in causal order, and their Pyro sites::
     S_k      transition          PyBullet simulation of S plus the new block
                                  released at a + W_A
     IsStable "is_stable"         deterministic verdict of the simulated end state
+             "route"             how each verdict was reached (physics.SCREEN,
+                                 EARLY_STOP, FULL; UNDECIDED in another share)
 
 All sample sites live in a ``pyro.plate("samples", N)``; the action lives in a
 ``pyro.plate("candidates", C)`` so one trace evaluates every candidate of a
@@ -42,7 +44,7 @@ from pyro.distributions import constraints
 from pyro.distributions.torch_distribution import TorchDistribution
 
 from cobra_ppm.core.geometry import placement_batch, stability_batch
-from cobra_ppm.core.physics import RolloutResult, Simulator
+from cobra_ppm.core.physics import REFERENCE, RolloutOptions, Simulator
 from cobra_ppm.core.types import Noise, PlacedBlock, Tower
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -124,7 +126,9 @@ class TowerModel:
 
     ``model(n_samples)`` answers the stability query (no placement);
     ``model(n_samples, n_candidates)`` adds the action, the actuation noise and the
-    placement of ``placed``. ``transition`` hands start states to ``simulator``.
+    placement of ``placed``. ``transition`` hands start states to ``simulator``
+    with ``options`` (where shortcuts apply, the share of the work, the cancel check);
+    the verdicts and their routes come back as the trace's deterministic sites.
     """
 
     observed: Tower
@@ -133,6 +137,7 @@ class TowerModel:
     prior: Prior
     placed: PlacedBlock | None = None
     policy: Policy = centre_policy
+    options: RolloutOptions = REFERENCE
 
     def __post_init__(self) -> None:
         self.z = torch.tensor([b.position for b in self.observed.blocks], dtype=torch.float64)
@@ -140,7 +145,6 @@ class TowerModel:
         self.sigma_z = torch.tensor(self.noise.observation_sigma, dtype=torch.float64)
         self.mu_a = torch.tensor(self.noise.action_mean, dtype=torch.float64)
         self.sigma_a = torch.tensor(self.noise.action_sigma, dtype=torch.float64)
-        self.last_rollout: RolloutResult | None = None
 
     @property
     def n_blocks(self) -> int:
@@ -163,14 +167,15 @@ class TowerModel:
             if n_candidates is not None:
                 actuation = pyro.sample("actuation_noise", self._actuation_distribution())
         if n_candidates is None:
-            stable = self.transition(state)
+            stable, route = self.transition(state)
         else:
             with pyro.plate("candidates", n_candidates, dim=-2):
                 # under poutine.do this returns the intervened value
                 action = pyro.sample("action", self._policy_distribution())
                 # what the transition receives: the intervention under do(), else the policy
                 pyro.deterministic("applied_action", action, event_dim=1)
-            stable = self.transition(state, action, actuation)
+            stable, route = self.transition(state, action, actuation)
+        pyro.deterministic("route", route)
         return pyro.deterministic("is_stable", stable)
 
     def guide(self, n_samples: int, n_candidates: int | None = None) -> None:
@@ -192,12 +197,15 @@ class TowerModel:
         state: torch.Tensor,
         action: torch.Tensor | None = None,
         actuation: torch.Tensor | None = None,
-    ) -> torch.Tensor:
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """IsStable of every start state, and the route that decided it (same shape)."""
         positions = state.detach().cpu().numpy()
         if action is None:
-            result = self.simulator.rollout(stability_batch(positions, self.observed))
-            self.last_rollout = result
-            return torch.as_tensor(result.stable, dtype=torch.float64)
+            result = self.simulator.rollout(stability_batch(positions, self.observed), self.options)
+            return (
+                torch.as_tensor(result.stable, dtype=torch.float64),
+                torch.as_tensor(result.routes, dtype=torch.float64),
+            )
         assert actuation is not None and self.placed is not None
         actions = action.detach().cpu().numpy().reshape(-1, 2)  # (C, 2)
         noise = actuation.detach().cpu().numpy()  # (N, 3)
@@ -215,6 +223,9 @@ class TowerModel:
             applied.reshape(n_cand * n_samp, 3),
             self.simulator.config,
         )
-        result = self.simulator.rollout(batch)
-        self.last_rollout = result
-        return torch.as_tensor(result.stable.reshape(n_cand, n_samp), dtype=torch.float64)
+        result = self.simulator.rollout(batch, self.options)
+        shape = (n_cand, n_samp)
+        return (
+            torch.as_tensor(result.stable.reshape(shape), dtype=torch.float64),
+            torch.as_tensor(result.routes.reshape(shape), dtype=torch.float64),
+        )

@@ -1,10 +1,13 @@
 """The physics seam: a batch of start states in, end states and stability verdicts out.
 
 The Pyro model calls a :class:`Simulator` as its transition function. Anything with
-a ``rollout(batch) -> RolloutResult`` method will do: the PyBullet engine of the
-model (``pybullet_engine.py``), the static-equilibrium screen that wraps it
+a ``rollout(batch, options) -> RolloutResult`` method will do: the PyBullet engine of
+the model (``pybullet_engine.py``), the static-equilibrium screen that wraps it
 (``screen.py``), the MuJoCo ground truth of the evaluation, or a toy simulator in
-the tests whose answer is known in closed form.
+the tests whose answer is known in closed form. Like a functional environment's
+``transition(state, action, rng, params)``, a rollout gets everything it needs as
+arguments (:class:`RolloutOptions`: where shortcuts apply, its share of the work, the
+cancel check) and returns its diagnostics (the route of every sample) with the result.
 
 The verdict is SPEC §2's ``IsStable``: after the horizon every block has moved less
 than ``move_threshold`` from its reference pose and its up axis has tilted less
@@ -15,13 +18,16 @@ it would rest, so the release drop itself is not counted as movement.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from cobra_ppm.core.types import PhysicsConfig
+
+if TYPE_CHECKING:
+    from cobra_ppm.core.envelope import Envelope
 
 
 @dataclass(frozen=True)
@@ -67,52 +73,77 @@ class RolloutBatch:
         )
 
 
+# How a sample's verdict was reached (``RolloutResult.route``): decided statically by
+# the screen, simulated until its verdict was known, or simulated for the full horizon
+# (the reference's own computation); UNDECIDED where another share of the work holds it.
+UNDECIDED, SCREEN, EARLY_STOP, FULL = -1, 0, 1, 2
+ROUTE_NAMES = {SCREEN: "screen", EARLY_STOP: "early_stop", FULL: "full"}
+
+
+@dataclass(frozen=True)
+class Routes:
+    """How many samples each route decided (the answer's ``routes``)."""
+
+    screen: int = 0
+    early_stop: int = 0
+    full: int = 0
+
+    @staticmethod
+    def count(route: np.ndarray) -> Routes:
+        route = np.asarray(route)
+        return Routes(
+            int(np.sum(route == SCREEN)),
+            int(np.sum(route == EARLY_STOP)),
+            int(np.sum(route == FULL)),
+        )
+
+    @property
+    def total(self) -> int:
+        return self.screen + self.early_stop + self.full
+
+    def __add__(self, other: Routes) -> Routes:
+        return Routes(
+            self.screen + other.screen,
+            self.early_stop + other.early_stop,
+            self.full + other.full,
+        )
+
+    def to_dict(self) -> dict[str, int]:
+        return {"screen": self.screen, "early_stop": self.early_stop, "full": self.full}
+
+
 @dataclass(frozen=True)
 class RolloutResult:
-    """Per start state: the verdict, and what it was decided on."""
+    """Per start state: the verdict, what it was decided on, and by which route."""
 
     stable: np.ndarray  # (M,) bool
     displacement: np.ndarray  # (M,) largest block displacement from its reference, m
     tilt_deg: np.ndarray  # (M,) largest tilt of a block's up axis, degrees
     steps: np.ndarray  # (M,) physics steps simulated (0 = decided without simulating)
-    # (M,) bool: which verdicts this simulator decided; None = all. A simulator asked for
-    # one share of the work (see :class:`Share`) leaves the other shares undecided.
-    decided: np.ndarray | None = None
+    # (M,) int: SCREEN, EARLY_STOP, FULL, or UNDECIDED where another share of the work
+    # (see :class:`Share`) holds the sample; None = every sample simulated in full
+    route: np.ndarray | None = None
 
     @staticmethod
     def empty() -> RolloutResult:
         return RolloutResult(
-            np.zeros(0, dtype=bool), np.zeros(0), np.zeros(0), np.zeros(0, dtype=np.int64)
+            np.zeros(0, dtype=bool),
+            np.zeros(0),
+            np.zeros(0),
+            np.zeros(0, dtype=np.int64),
+            np.zeros(0, dtype=np.int8),
         )
 
-    @staticmethod
-    def concat(parts: list[RolloutResult], order: np.ndarray | None = None) -> RolloutResult:
-        if not parts:
-            return RolloutResult.empty()
-        stable = np.concatenate([p.stable for p in parts])
-        disp = np.concatenate([p.displacement for p in parts])
-        tilt = np.concatenate([p.tilt_deg for p in parts])
-        steps = np.concatenate([p.steps for p in parts])
-        decided = np.concatenate([p.decided_mask for p in parts])
-        if order is not None:
-            out = np.empty_like(order)
-            out[order] = np.arange(len(order))
-            stable, disp, tilt, steps = stable[out], disp[out], tilt[out], steps[out]
-            decided = decided[out]
-        return RolloutResult(stable, disp, tilt, steps, None if decided.all() else decided)
+    @property
+    def routes(self) -> np.ndarray:
+        """The route of every sample (M,)."""
+        if self.route is None:
+            return np.full(len(self.stable), FULL, dtype=np.int8)
+        return self.route
 
     @property
     def decided_mask(self) -> np.ndarray:
-        return np.ones(len(self.stable), dtype=bool) if self.decided is None else self.decided
-
-
-def simulator_chain(simulator: object) -> list[object]:
-    """``simulator`` and every simulator it wraps (through ``.inner``), outermost first."""
-    chain = []
-    while simulator is not None:
-        chain.append(simulator)
-        simulator = getattr(simulator, "inner", None)
-    return chain
+        return self.routes != UNDECIDED
 
 
 class Share(Protocol):
@@ -155,20 +186,22 @@ class StaticShare:
 WHOLE = StaticShare()
 
 
-def set_share(simulator: object, share: Share) -> None:
-    """Give the physics engine behind ``simulator`` its share of the work.
+@dataclass(frozen=True)
+class RolloutOptions:
+    """Everything a rollout needs besides its start states, passed with every call.
 
-    The engine then simulates only the start states the share deals it and marks
-    the others undecided; a screen in front decides its clear-cut states in every
-    share. :data:`WHOLE` restores the undivided engine.
+    ``envelope``: where the fast path's shortcuts apply (:mod:`cobra_ppm.core.envelope`);
+    None runs every sample for the full horizon (the reference). ``share``: which of the
+    samples left to the physics engine it simulates itself. ``interrupt``: checked
+    between rollouts; True stops the computation with DeadlineExceeded.
     """
-    taken = False
-    for engine in simulator_chain(simulator):
-        if hasattr(engine, "share"):
-            engine.share = share
-            taken = True
-    if not taken and share != WHOLE:
-        raise TypeError(f"{type(simulator).__name__} cannot simulate a share of the work")
+
+    envelope: Envelope | None = None
+    share: Share = WHOLE
+    interrupt: Callable[[], bool] | None = None
+
+
+REFERENCE = RolloutOptions()
 
 
 class Simulator(Protocol):
@@ -176,8 +209,8 @@ class Simulator(Protocol):
 
     config: PhysicsConfig
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
-        """Simulate every start state of ``batch`` for the horizon; return the verdicts."""
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        """Simulate every start state of ``batch``; return the verdicts and their routes."""
         ...
 
 

@@ -10,85 +10,61 @@ measured bit-for-bit equal to a fresh world after any history, at half the cost
 of a full rebuild; every rollout is a pure function of its start state, so the
 same seed gives the same answer whatever ran before (tested).
 
-Two ways to run a rollout, behind the same ``rollout(batch)``:
+Two routes for a start state, chosen per sample by the rollout's options:
 
-* ``early_stop=False`` (the reference): every start state is simulated for the
-  full horizon and judged on its end state.
-* ``early_stop=True``: a rollout stops as soon as its verdict is known. Once the
-  placed block has landed, a block tilted past ``fall_tilt`` or moved past
-  ``fall_move`` (or past the verdict's own thresholds) decides "unstable"; every
-  block at rest for ``rest_window`` seconds decides "stable" and the current pose
-  is taken as the end pose.
-
-The stop thresholds are measured, not guessed: ``benchmarks/calibrate_stop.py``
-records full-horizon traces of the start states the screen leaves to PyBullet
-(two independent recordings, 3,063 and 2,485 states, from queries on towers the
-benchmark does not use) and replays candidate rules on them. The rule below needs
-46.5 physics steps per rollout on average, against 73.2 for the first, more
-cautious rule (at rest for 0.08 s at 2 mm/s and 0.02 rad/s, no early fall), and
-decided 3,063 / 3,063 and 2,482 / 2,485 as the full horizon did (the first rule:
-all and 2,484). The angular speed is what matters: a block that has stopped
-turning 0.05 s after landing stays, while sliding dies out within a millimetre;
-a 0.04 rad/s threshold or a 6° fall tilt began to differ more.
+* full (the reference, and any sample outside the early stop's domain): simulated
+  for the full horizon and judged on its end state;
+* early stop (``options.envelope`` given and the sample inside its ``early_stop``
+  domain): the rollout stops as soon as its verdict is known. Once the placed block
+  has landed, a block tilted past ``fall_tilt`` or moved past ``fall_move`` (or past
+  the verdict's own thresholds) decides "unstable"; every block at rest for
+  ``rest_window`` seconds decides "stable" and the current pose is taken as the end
+  pose. The rule's thresholds live with their domain in ``envelope.py``; the
+  recordings they were calibrated on are described in ``docs/calibration.md``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.physics import WHOLE, RolloutBatch, RolloutResult, Share, up_axes
+from cobra_ppm.core.envelope import EarlyStop
+from cobra_ppm.core.physics import (
+    EARLY_STOP,
+    FULL,
+    REFERENCE,
+    UNDECIDED,
+    RolloutBatch,
+    RolloutOptions,
+    RolloutResult,
+    up_axes,
+)
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
 
 # the table world is kept between rollouts (blocks are added, simulated and removed,
-# which was measured bit-for-bit equal to a fresh world); a periodic full rebuild
-# bounds whatever a long-lived client accumulates
+# which is bit-for-bit equal to a fresh world: tests/core/test_physics.py checks it over
+# 1,000 varied rollouts that cross rebuilds); a periodic full rebuild bounds whatever a
+# long-lived client accumulates
 REBUILD_EVERY = 5000
-
-
-@dataclass(frozen=True)
-class EarlyStop:
-    """When a rollout may stop before the horizon (thresholds in SI units)."""
-
-    check_every: int = 4  # physics steps between checks
-    rest_linear: float = 1e-2  # m/s: at most this, every block counts as at rest ...
-    rest_angular: float = 3e-2  # rad/s
-    rest_window: float = 0.015  # s ... for this long (0.015 s: one check)
-    min_time: float = 0.05  # s, never decide before this (plus a drop's fall)
-    fall_tilt: float = 7.0  # degrees: a landed block tilted this far does not come back
-    fall_move: float = 0.008  # m: nor one moved this far from its rest pose
 
 
 class PyBulletSimulator:
     """A :class:`~cobra_ppm.core.physics.Simulator` backed by one headless PyBullet client."""
 
     def __init__(
-        self,
-        config: PhysicsConfig | None = None,
-        *,
-        early_stop: bool = True,
-        stop_rule: EarlyStop | None = None,
+        self, config: PhysicsConfig | None = None, *, rebuild_every: int = REBUILD_EVERY
     ) -> None:
         self.config = config or PhysicsConfig()
-        self.early_stop = early_stop
-        self.stop_rule = stop_rule or EarlyStop()
+        self.rebuild_every = rebuild_every
         self._p: Any = None
         self._client: int | None = None
         self._table: int | None = None
         self._shapes: dict[tuple[float, float, float], int] = {}
         self._since_rebuild = 0
-        self.rollouts = 0
-        self.steps = 0
-        # checked between rollouts; a worker sets it to its cancel event's is_set
-        self.interrupt: Callable[[], bool] | None = None
-        # which start states this engine simulates itself (see physics.Share)
-        self.share: Share = WHOLE
 
     # -- lifecycle ---------------------------------------------------------------
 
@@ -122,26 +98,28 @@ class PyBulletSimulator:
 
     # -- the transition ----------------------------------------------------------
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         n = batch.count
         stable = np.zeros(n, dtype=bool)
         displacement = np.full(n, np.nan)
         tilt = np.full(n, np.nan)
         steps = np.zeros(n, dtype=np.int64)
-        decided = np.zeros(n, dtype=bool)
-        for i in self.share.indices(n):
-            if self.interrupt is not None and self.interrupt():
+        route = np.full(n, UNDECIDED, dtype=np.int8)
+        envelope = options.envelope
+        stop_rule = None if envelope is None else envelope.stop_rule
+        early = np.zeros(n, dtype=bool) if envelope is None else envelope.where("early_stop", batch)
+        for i in options.share.indices(n):
+            if options.interrupt is not None and options.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
-            stable[i], displacement[i], tilt[i], steps[i] = self._simulate(batch, i)
-            decided[i] = True
-        self.rollouts += int(decided.sum())
-        self.steps += int(steps.sum())
-        return RolloutResult(stable, displacement, tilt, steps, None if decided.all() else decided)
+            rule = stop_rule if early[i] else None
+            stable[i], displacement[i], tilt[i], steps[i], stopped = self._simulate(batch, i, rule)
+            route[i] = EARLY_STOP if stopped else FULL
+        return RolloutResult(stable, displacement, tilt, steps, route)
 
     def _world(self) -> tuple[Any, int]:
-        """The table world, built once per client and rebuilt every ``REBUILD_EVERY`` rollouts."""
+        """The table world, built once per client and rebuilt every ``rebuild_every`` rollouts."""
         p, cid = self._connect()
-        if self._table is None or self._since_rebuild >= REBUILD_EVERY:
+        if self._table is None or self._since_rebuild >= self.rebuild_every:
             cfg = self.config
             p.resetSimulation(physicsClientId=cid)
             p.setGravity(0.0, 0.0, cfg.gravity, physicsClientId=cid)
@@ -205,27 +183,37 @@ class PyBulletSimulator:
         cfg = self.config
         return disp < cfg.move_threshold and tilt < cfg.tilt_threshold_deg, disp, tilt
 
-    def _simulate(self, batch: RolloutBatch, index: int) -> tuple[bool, float, float, int]:
+    def _simulate(
+        self, batch: RolloutBatch, index: int, rule: EarlyStop | None
+    ) -> tuple[bool, float, float, int, bool]:
+        """One start state: (stable, displacement, tilt, steps, stopped early)."""
         bodies = self._build(batch, index)
         try:
-            return self._run(batch, index, bodies)
+            if rule is None:
+                return (*self._run_full(batch, index, bodies), False)
+            return self._run_early(batch, index, bodies, rule)
         finally:
             self._clear(bodies)
 
-    def _run(
+    def _run_full(
         self, batch: RolloutBatch, index: int, bodies: list[int]
     ) -> tuple[bool, float, float, int]:
         p, cid = self._p, self._client
         total = self.config.steps
         reference = [tuple(map(float, r)) for r in batch.rest_positions[index]]
         up0 = [tuple(map(float, u)) for u in up_axes(batch.orientations[index])]
-        if not self.early_stop:
-            for _ in range(total):
-                p.stepSimulation(physicsClientId=cid)
-            stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
-            return stable, disp, tilt, total
+        for _ in range(total):
+            p.stepSimulation(physicsClientId=cid)
+        stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
+        return stable, disp, tilt, total
 
-        rule = self.stop_rule
+    def _run_early(
+        self, batch: RolloutBatch, index: int, bodies: list[int], rule: EarlyStop
+    ) -> tuple[bool, float, float, int, bool]:
+        p, cid = self._p, self._client
+        total = self.config.steps
+        reference = [tuple(map(float, r)) for r in batch.rest_positions[index]]
+        up0 = [tuple(map(float, u)) for u in up_axes(batch.orientations[index])]
         dt = 1.0 / self.config.rate_hz
         window = max(1, math.ceil(rule.rest_window / dt / rule.check_every))
         # the drop of a released block must be over before "at rest" means anything
@@ -245,8 +233,9 @@ class PyBulletSimulator:
             stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
             # before min_steps a released block is still falling, which is not toppling
             falling = not stable or tilt >= rule.fall_tilt or disp >= rule.fall_move
-            if falling and step >= min_steps:
-                return False, disp, tilt, step
+            # at the horizon the verdict is the full route's own (a 7-14° tilt stands)
+            if falling and min_steps <= step < total:
+                return False, disp, tilt, step, True
             resting = True
             for body in bodies:
                 lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
@@ -255,6 +244,6 @@ class PyBulletSimulator:
                     break
             quiet = quiet + 1 if resting and step >= min_steps else 0
             if quiet >= window:
-                return True, disp, tilt, step
+                return True, disp, tilt, step, step < total
         stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
-        return stable, disp, tilt, total
+        return stable, disp, tilt, total, False

@@ -11,12 +11,14 @@ import math
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
+Mode = Literal["fast", "reference"]
+MODES: tuple[str, ...] = ("fast", "reference")
 
 
 @dataclass(frozen=True)
@@ -50,6 +52,7 @@ class StabilityQuery:
     seed: int
     threshold: float
     return_samples: bool = False
+    mode: Mode | None = None  # None: the reasoner's own (the server's setting)
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,7 @@ class ActionQuery:
     seed: int
     tau_stable: float
     tau_cluster: float
+    mode: Mode | None = None
 
 
 def check_int(value: Any, name: str, low: int, high: int) -> int:
@@ -97,6 +101,14 @@ def check_grid(value: Any, limits: Limits) -> tuple[int, int]:
     return (length, width)
 
 
+def check_mode(value: Any) -> Mode | None:
+    if value is None:
+        return None
+    if value not in MODES:
+        raise InvalidInput("mode", f"must be one of {', '.join(repr(m) for m in MODES)}")
+    return value
+
+
 def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
     if not isinstance(data, Mapping):
         raise InvalidInput("body", "must be a JSON object")
@@ -114,7 +126,9 @@ def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
     """Parse and validate a ``POST /v1/stability`` body."""
-    _reject_unknown(data, {"tower", "noise", "samples", "seed", "threshold", "return_samples"})
+    _reject_unknown(
+        data, {"tower", "noise", "samples", "seed", "threshold", "return_samples", "mode"}
+    )
     limits = defaults.limits
     return_samples = data.get("return_samples") or False
     if not isinstance(return_samples, bool):
@@ -130,6 +144,7 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
         seed=check_seed(data.get("seed")),
         threshold=defaults.threshold if threshold is None else check_unit(threshold, "threshold"),
         return_samples=return_samples,
+        mode=check_mode(data.get("mode")),
     )
 
 
@@ -137,7 +152,7 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     """Parse and validate a ``POST /v1/next-best-action`` body."""
     _reject_unknown(
         data,
-        {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster"},
+        {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode"},
     )
     limits = defaults.limits
     tower = _tower(data, limits)
@@ -165,4 +180,5 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         tau_cluster=defaults.tau_cluster
         if tau_cluster is None
         else check_unit(tau_cluster, "tau_cluster"),
+        mode=check_mode(data.get("mode")),
     )

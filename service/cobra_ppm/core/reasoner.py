@@ -13,7 +13,10 @@ sampler of :mod:`cobra_ppm.core.inference`.
 
 ``mode="reference"`` simulates every sample for the full horizon (the
 straightforward computation, for checking and measuring the fast path);
-``mode="fast"`` is what the service runs: same samples, same answers, less work.
+``mode="fast"`` is what the service runs: the same samples, decided by the static
+screen or an early stop where the envelope (``envelope.py``) says those shortcuts
+were measured to agree with the reference, and simulated in full elsewhere. A
+query may ask for either mode; every answer counts the samples each route decided.
 """
 
 from __future__ import annotations
@@ -21,12 +24,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import torch
 
 from cobra_ppm.core.decision import Selection, select_action
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.inference import (
     importance,
@@ -36,10 +40,19 @@ from cobra_ppm.core.inference import (
     wilson_interval,
 )
 from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
-from cobra_ppm.core.physics import WHOLE, Share, Simulator, set_share
+from cobra_ppm.core.physics import (
+    SCREEN,
+    UNDECIDED,
+    WHOLE,
+    RolloutOptions,
+    Routes,
+    Share,
+    Simulator,
+)
 from cobra_ppm.core.queries import (
     ActionQuery,
     Defaults,
+    Mode,
     StabilityQuery,
     action_query,
     stability_query,
@@ -52,23 +65,18 @@ from cobra_ppm.core.results import (
 )
 from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, Tower
 
-Mode = Literal["fast", "reference"]
-# evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, rollouts); the service
+# evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, routes); the service
 # passes one that spreads the candidates over its worker pool
-Evaluator = Callable[[ActionQuery, np.ndarray], tuple[np.ndarray, float, int]]
+Evaluator = Callable[[ActionQuery, np.ndarray], tuple[np.ndarray, float, Routes]]
 
 
-def make_simulator(mode: Mode, physics: PhysicsConfig) -> Simulator:
-    """The simulator behind a mode: reference = full horizon, fast = screened + early stop."""
+def make_simulator(physics: PhysicsConfig) -> Simulator:
+    """One PyBullet client behind the static screen: each rollout's options say which
+    shortcuts it may take (none in reference mode)."""
     from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+    from cobra_ppm.core.screen import ScreenedSimulator
 
-    if mode == "reference":
-        return PyBulletSimulator(physics, early_stop=False)
-    if mode == "fast":
-        from cobra_ppm.core.screen import ScreenedSimulator
-
-        return ScreenedSimulator(PyBulletSimulator(physics, early_stop=True))
-    raise ValueError(f"unknown mode {mode!r}; expected 'fast' or 'reference'")
+    return ScreenedSimulator(PyBulletSimulator(physics))
 
 
 class Reasoner:
@@ -82,13 +90,30 @@ class Reasoner:
         mode: Mode = "fast",
         simulator: Simulator | None = None,
         prior: Prior | None = None,
+        envelope: Envelope = DEFAULT_ENVELOPE,
+        interrupt: Callable[[], bool] | None = None,
     ) -> None:
+        if mode not in ("fast", "reference"):
+            raise ValueError(f"unknown mode {mode!r}; expected 'fast' or 'reference'")
         torch.set_num_threads(1)
         self.defaults = defaults or Defaults()
         self.physics = physics or PhysicsConfig()
-        self.mode = mode
-        self.simulator = simulator or make_simulator(mode, self.physics)
+        self.mode: Mode = mode
+        self.simulator = simulator or make_simulator(self.physics)
         self.prior = prior or FlatPrior()
+        self.envelope = envelope
+        # checked between rollouts (a worker passes its cancel event's is_set)
+        self.interrupt = interrupt
+
+    def rollout_options(
+        self, mode: Mode | None, noise: Noise, share: Share = WHOLE
+    ) -> RolloutOptions:
+        """What every rollout of a query gets: the envelope of its shortcuts (none in
+        reference mode, or where the physics settings or the noise lie outside every
+        shortcut's domain), its share of the work and the cancel check."""
+        fast = (mode or self.mode) == "fast"
+        envelope = self.envelope.for_query(self.simulator.config, noise) if fast else None
+        return RolloutOptions(envelope, share, self.interrupt)
 
     def close(self) -> None:
         close = getattr(self.simulator, "close", None)
@@ -112,8 +137,10 @@ class Reasoner:
         noise: Noise | dict[str, Any] | None = None,
         threshold: float | None = None,
         return_samples: bool = False,
+        mode: Mode | None = None,
     ) -> StabilityQuery:
         body: dict[str, Any] = {
+            "mode": mode,
             "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
             "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
             "samples": samples,
@@ -134,6 +161,7 @@ class Reasoner:
         noise: Noise | dict[str, Any] | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        mode: Mode | None = None,
     ) -> ActionQuery:
         if isinstance(block, PlacedBlock):
             block_dict: dict[str, Any] | None = {
@@ -153,6 +181,7 @@ class Reasoner:
             "seed": seed,
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
+            "mode": mode,
         }
         return action_query(body, self.defaults)
 
@@ -161,16 +190,19 @@ class Reasoner:
     def stability(self, tower: Tower | dict[str, Any], **options: Any) -> StabilityResult:
         """Φ_stable = P(IsStable(S_{k+1}) | z_k) for the perceived ``tower``.
 
-        Options: ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``.
+        Options: ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``,
+        ``mode``.
         """
         return self.run_stability(self.stability_query(tower, **options))
 
     def run_stability(self, query: StabilityQuery) -> StabilityResult:
         started = time.perf_counter()
-        model = TowerModel(query.tower, query.noise, self.simulator, self.prior)
+        options = self.rollout_options(query.mode, query.noise)
+        model = TowerModel(query.tower, query.noise, self.simulator, self.prior, options=options)
         with seeded(query.seed):
             weighted, trace = importance(model.model, model.guide, query.samples)
         outcome = site_value(trace, "is_stable")
+        routes = Routes.count(site_value(trace, "route").numpy())
         weights = weighted.weights
         p = float(posterior_mean(weights, outcome))
         ess = weighted.ess
@@ -185,7 +217,6 @@ class Reasoner:
                 )
                 for i in range(query.samples)
             )
-        rollouts = query.samples
         return StabilityResult(
             p_stable=p,
             stable=p >= query.threshold,
@@ -196,22 +227,10 @@ class Reasoner:
             seed=query.seed,
             elapsed_ms=(time.perf_counter() - started) * 1e3,
             samples_detail=detail,
-            rollouts=rollouts,
+            routes=routes,
         )
 
     # -- next-best action --------------------------------------------------------
-
-    def candidate_outcomes(
-        self, query: ActionQuery, candidates: np.ndarray
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Per-sample IsStable (C, N) of each candidate under do(A = a), and the weights (N,).
-
-        The same draws serve every candidate (common random numbers), and they depend
-        only on the seed, never on which or how many candidates are asked: any split
-        of the candidates gives the same numbers.
-        """
-        part = self.candidate_part(query, candidates)
-        return torch.as_tensor(part.stable, dtype=torch.float64), torch.as_tensor(part.weights)
 
     def candidate_part(
         self, query: ActionQuery, candidates: np.ndarray, share: Share = WHOLE
@@ -225,35 +244,32 @@ class Reasoner:
         :func:`merge_parts` of all the shares of a deal is the unsplit answer, bit
         for bit.
         """
-        model = TowerModel(query.tower, query.noise, self.simulator, self.prior, query.block)
+        options = self.rollout_options(query.mode, query.noise, share)
+        model = TowerModel(
+            query.tower, query.noise, self.simulator, self.prior, query.block, options=options
+        )
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
-        set_share(self.simulator, share)
-        try:
-            with seeded(query.seed):
-                weighted, trace = importance(
-                    model.model,
-                    model.guide,
-                    query.samples,
-                    actions.shape[0],
-                    intervention={"action": actions},
-                )
-        finally:
-            set_share(self.simulator, WHOLE)
+        with seeded(query.seed):
+            weighted, trace = importance(
+                model.model,
+                model.guide,
+                query.samples,
+                actions.shape[0],
+                intervention={"action": actions},
+            )
         stable = site_value(trace, "is_stable").numpy() > 0.5  # (C, N)
-        rollout = model.last_rollout
-        assert rollout is not None
-        decided = rollout.decided_mask.reshape(stable.shape)
-        screened = rollout.steps.reshape(stable.shape) == 0
+        route = site_value(trace, "route").numpy().astype(np.int8)  # (C, N)
+        decided = route != UNDECIDED
         # a screened verdict is decided by every share: count it once, in the lead share
-        counted = decided if share.lead else decided & ~screened
+        counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
         return CandidatePart(
-            stable & decided, decided, weighted.weights.numpy(), int(counted.sum())
+            stable & decided, decided, weighted.weights.numpy(), Routes.count(counted)
         )
 
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray
-    ) -> tuple[np.ndarray, float, int]:
-        """Φ_a for each candidate (C, 2), the ESS, and the rollouts it took."""
+    ) -> tuple[np.ndarray, float, Routes]:
+        """Φ_a for each candidate (C, 2), the ESS, and the samples each route decided."""
         return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
@@ -262,7 +278,7 @@ class Reasoner:
         """Score every grid candidate and choose the placement (SPEC §3).
 
         Options: ``block``, ``grid``, ``samples``, ``seed``, ``noise``, ``tau_stable``,
-        ``tau_cluster``.
+        ``tau_cluster``, ``mode``.
         """
         return self.run_next_best_action(self.action_query(tower, **options))
 
@@ -279,7 +295,11 @@ class CandidatePart:
     stable: np.ndarray  # (C, N) bool, False where not decided here
     decided: np.ndarray  # (C, N) bool
     weights: np.ndarray  # (N,) normalised importance weights (the same in every share)
-    rollouts: int  # samples decided here (screened ones counted in share 0 only)
+    routes: Routes  # samples decided here, by route (screened ones in the lead share only)
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
 
 
 def covers(parts: Sequence[CandidatePart]) -> bool:
@@ -289,15 +309,15 @@ def covers(parts: Sequence[CandidatePart]) -> bool:
     return bool(np.logical_or.reduce([p.decided for p in parts]).all())
 
 
-def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, int]:
-    """Φ (C,), ESS and rollouts of the shares of one evaluation, merged."""
+def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
+    """Φ (C,), ESS and the routes of the shares of one evaluation, merged."""
     if not covers(parts):
         raise RuntimeError("the shares of a candidate evaluation left samples undecided")
     stable = np.logical_or.reduce([p.stable for p in parts])
     weights = torch.as_tensor(parts[0].weights)
     ess = float(1.0 / torch.sum(weights * weights))
     p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
-    return p, ess, sum(part.rollouts for part in parts)
+    return p, ess, sum((part.routes for part in parts), Routes())
 
 
 def action_points(query: ActionQuery) -> tuple[np.ndarray, np.ndarray]:
@@ -336,18 +356,32 @@ def assemble(
     p_action: float,
     *,
     ess: float,
-    rollouts: int,
+    routes: Routes,
     started: float,
 ) -> NextBestActionResult:
+    """The answer, with SPEC §3's rule and its one edge case settled.
+
+    A stable set in two lobes (cells on both sides of a gap) has its centroid in the
+    gap, where Φ may be below τ_stable. The answer never places a block there while
+    calling the placement feasible: when the centroid's own Φ is below τ_stable, the
+    chosen action is the best cell a* (which is in A_τ, so ``feasible`` stays true) and
+    ``chosen_by`` says ``"best"``; otherwise it is the centroid (``"centroid"``). An
+    infeasible answer falls back to the best cell as before (``"best"``).
+    """
     candidates = tuple(
         ScoredAction(float(x), float(y), float(p))
         for (x, y), p in zip(grid, p_points[:-1], strict=True)
     )
+    best = candidates[selection.best_index]
+    action = ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action)
+    chosen_by = "centroid" if selection.feasible else "best"
+    if selection.feasible and p_action < query.tau_stable:
+        action, chosen_by = best, "best"
     x, y = query.tower.top.position[:2]
     return NextBestActionResult(
-        action=ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action),
+        action=action,
         feasible=selection.feasible,
-        best=candidates[selection.best_index],
+        best=best,
         baseline=ScoredAction(float(x), float(y), float(p_points[-1])),
         candidates=candidates,
         stable_set=selection.stable_set,
@@ -355,7 +389,8 @@ def assemble(
         seed=query.seed,
         elapsed_ms=(time.perf_counter() - started) * 1e3,
         ess=ess,
-        rollouts=rollouts,
+        routes=routes,
+        chosen_by=chosen_by,
     )
 
 
@@ -368,12 +403,12 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
     started = time.perf_counter()
     grid, points = action_points(query)
     unique, inverse = distinct(points)
-    p_unique, ess, rollouts = evaluate(query, unique)
+    p_unique, ess, routes = evaluate(query, unique)
     p_points = p_unique[inverse]
     selection, p_action = choose(query, grid, points, p_points)
     if p_action is None:
         p_extra, _, extra = evaluate(query, np.array([selection.action_xy]))
-        p_action, rollouts = float(p_extra[0]), rollouts + extra
+        p_action, routes = float(p_extra[0]), routes + extra
     return assemble(
-        query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+        query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
     )

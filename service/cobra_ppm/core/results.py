@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
+
+from cobra_ppm.core.physics import Routes
 
 
 @dataclass(frozen=True)
@@ -33,7 +35,11 @@ class StabilityResult:
     seed: int
     elapsed_ms: float = 0.0
     samples_detail: tuple[SampleDetail, ...] | None = None
-    rollouts: int = 0
+    routes: Routes = field(default_factory=Routes)
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -45,6 +51,7 @@ class StabilityResult:
             "interval": list(self.interval),
             "seed": self.seed,
             "elapsed_ms": self.elapsed_ms,
+            "routes": self.routes.to_dict(),
         }
         if self.samples_detail is not None:
             out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
@@ -75,7 +82,12 @@ class NextBestActionResult:
     seed: int
     elapsed_ms: float = 0.0
     ess: float = 0.0
-    rollouts: int = 0
+    routes: Routes = field(default_factory=Routes)
+    chosen_by: str = "centroid"  # or "best": see reasoner.assemble
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -88,4 +100,6 @@ class NextBestActionResult:
             "samples": self.samples,
             "seed": self.seed,
             "elapsed_ms": self.elapsed_ms,
+            "routes": self.routes.to_dict(),
+            "chosen_by": self.chosen_by,
         }

@@ -9,66 +9,34 @@ each sub-stack to the edge of its support polygon, minimised over the contacts.
 * margin >= ``stable_margin`` (``stable_margin_drop`` when a block is released
   above its rest pose): decided stable without simulating;
 * margin < -``unstable_margin``: decided unstable without simulating;
-* otherwise, or when the screen does not apply (a block tilted off flat, very low
-  friction), the start state goes to the wrapped simulator.
+* a released block: three rules on its drop and on which contact is the narrowest
+  (``ScreenThresholds``);
+* otherwise, or outside the screen's domain (``envelope.py``: physics settings,
+  blocks, drop, tilt), the start state goes to the wrapped simulator.
 
-The thresholds are measured, not guessed (``benchmarks/calibrate_screen.py``
-re-measures them). On 1,500 reference rollouts of noisy
-3-block towers and 1,500 of placements (paper noise), no start state with its
-centre of mass outside a support polygon stood, so the unstable side is exact
-(``unstable_margin = 0``). Statically stable towers at rest fell up to 1.9 mm
-inside the edge (contact margins): ``stable_margin`` = 2.5 mm decided all of them
-right. A released block (dropped clearance + |w_z|, up to ~4 cm at the paper's
-sigma) toppled sub-stacks up to 8.5 mm inside; no margin short of 12 mm is
-exact there, and 12 mm sends 36 % of placements to PyBullet. ``stable_margin_drop``
-= 6 mm sends 17 % and decided 99.8 % of those 1,500 placements as the reference
-did: a deliberate approximation, like the rules below and the early stop, inside
-the fidelity budget (>= 99.5 % per-sample agreement) and re-measured against the
-full-horizon reference on the same samples by every ``cobra-ppm bench`` run. ``mode=reference``
-turns the screen off.
-
-A released block needs more than a static argument, and which contact is the
-narrowest matters. ``benchmarks/calibrate_stop.py`` records the states the margins
-above leave ambiguous (two independent recordings: 3,063 and 2,485 states) with
-their full-horizon verdicts; three rules for a released block held on both:
-
-(states decided / of them decided differently, on each recording)
-
-* dropped by >= 1 cm, margin < 1 mm: unstable: 317 / 0 and 233 / 0;
-* its own contact the narrowest, margin < 1 mm: unstable: 392 / 3 and 310 / 0;
-* its own contact the narrowest, margin >= 4.5 mm, dropped < 1.5 cm: stable:
-  271 / 0 and 294 / 8.
-
-Together they decide a quarter of those states (23.7 %, 25.9 %); the 11 that
-differ are 0.2 % of the states they decide and about 0.02 % of all the samples of
-a query. When the sub-stack below is the narrowest contact, the same margins were
-much less predictable and stay with PyBullet; a "small drop, 4 mm margin: stable"
-rule for any contact was rejected (6 of 139 differed on the second recording).
+Static equilibrium is exact physics; the margins are not: PyBullet's contacts let a
+tower at rest stand a little outside the ideal polygon and topple a released block a
+little inside it. The margins and the released-block rules were calibrated against
+the full-horizon reference in the envelope's domain (``docs/calibration.md`` has the
+recorded tables), and outside it the screen steps aside.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from cobra_ppm.core.envelope import ScreenThresholds
 from cobra_ppm.core.geometry import rotation_matrices
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult, Simulator
+from cobra_ppm.core.physics import (
+    REFERENCE,
+    SCREEN,
+    RolloutBatch,
+    RolloutOptions,
+    RolloutResult,
+    Simulator,
+)
 
-
-@dataclass(frozen=True)
-class ScreenThresholds:
-    stable_margin: float = 0.0025  # m inside the support polygon, a tower at rest
-    stable_margin_drop: float = 0.006  # m inside, when a block is released onto it
-    unstable_margin: float = 0.0  # m outside the support polygon
-    fall_margin_drop: float = 0.001  # m inside: still falls when released from ...
-    fall_drop: float = 0.01  # m above its rest pose, or higher
-    # when the released block's own contact is the narrowest one:
-    top_stable_margin: float = 0.0045  # m inside: stays if released from ...
-    top_stable_drop: float = 0.015  # m above its rest pose, or lower
-    top_fall_margin: float = 0.001  # m inside: falls from any height
-    max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
-    min_friction: float = 0.3  # below this a block may slide instead of resting
+__all__ = ["ScreenThresholds", "ScreenedSimulator", "contact_margins", "screen_applies"]
 
 
 def _footprints(positions: np.ndarray, sizes: np.ndarray, orientations: np.ndarray) -> np.ndarray:
@@ -214,28 +182,37 @@ def screen_applies(batch: RolloutBatch, thresholds: ScreenThresholds) -> np.ndar
 
 
 class ScreenedSimulator:
-    """Decides clear-cut start states statically; simulates only the ambiguous ones."""
+    """Decides clear-cut start states statically; simulates only the ambiguous ones.
 
-    def __init__(self, inner: Simulator, thresholds: ScreenThresholds | None = None) -> None:
+    The thresholds and where they apply come with every call (``options.envelope``);
+    with no envelope (the reference) every start state goes to the wrapped simulator.
+    """
+
+    def __init__(self, inner: Simulator) -> None:
         self.inner = inner
         self.config = inner.config
-        self.thresholds = thresholds or ScreenThresholds()
-        self.screened = 0
-        self.simulated = 0
 
     def close(self) -> None:
         close = getattr(self.inner, "close", None)
         if close is not None:
             close()
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
-        t = self.thresholds
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        envelope = options.envelope
+        if envelope is None or batch.count == 0:
+            return self.inner.rollout(batch, options)
+        t = envelope.screen_thresholds
         per_contact = contact_margins(batch)
         margins = per_contact.min(axis=1)
         applies = screen_applies(batch, t)
         lift = batch.positions[..., 2] - batch.rest_positions[..., 2]  # (M, B)
         drop = lift.max(axis=1)
         dropped = drop > 1e-9
+        # the at-rest rules were measured on towers at rest, the others on placements
+        in_domain = np.where(
+            dropped, envelope.where("released", batch), envelope.where("screen", batch)
+        )
+        applies &= in_domain
         needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
         # the top block is the released one, and its own contact is the narrowest
         top = (
@@ -255,14 +232,12 @@ class ScreenedSimulator:
         displacement = np.where(sure_stable, 0.0, np.inf)
         tilt = np.zeros(batch.count)
         steps = np.zeros(batch.count, dtype=np.int64)
-        decided = np.ones(batch.count, dtype=bool)
+        route = np.full(batch.count, SCREEN, dtype=np.int8)
         if ambiguous.size:
-            simulated = self.inner.rollout(batch.subset(ambiguous))
+            simulated = self.inner.rollout(batch.subset(ambiguous), options)
             stable[ambiguous] = simulated.stable
             displacement[ambiguous] = simulated.displacement
             tilt[ambiguous] = simulated.tilt_deg
             steps[ambiguous] = simulated.steps
-            decided[ambiguous] = simulated.decided_mask
-        self.screened += batch.count - ambiguous.size
-        self.simulated += int(decided[ambiguous].sum())
-        return RolloutResult(stable, displacement, tilt, steps, None if decided.all() else decided)
+            route[ambiguous] = simulated.routes
+        return RolloutResult(stable, displacement, tilt, steps, route)

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult, verdict
+from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult, verdict
 from cobra_ppm.core.types import PhysicsConfig
 
 DEFAULT_SUBSTEPS = 2
@@ -129,8 +129,10 @@ class MuJoCoSimulator:
         end = data.qpos.reshape(batch.n_blocks, 7)
         return end[:, :3].copy(), _wxyz_to_xyzw(end[:, 3:])
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
-        """Simulate every start state for the horizon; IsStable verdict of each."""
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        """Simulate every start state for the horizon; IsStable verdict of each.
+
+        The ground truth takes no shortcut and no share: ``options`` is ignored."""
         stable = np.zeros(batch.count, dtype=bool)
         displacement = np.zeros(batch.count)
         tilt = np.zeros(batch.count)

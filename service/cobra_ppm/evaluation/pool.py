@@ -47,7 +47,7 @@ def model_simulator() -> Any:
     if "pybullet" not in _engines:
         from cobra_ppm.core.pybullet_engine import PyBulletSimulator
 
-        _engines["pybullet"] = PyBulletSimulator(PhysicsConfig(), early_stop=False)
+        _engines["pybullet"] = PyBulletSimulator(PhysicsConfig())  # full horizon: no options
     return _engines["pybullet"]
 
 

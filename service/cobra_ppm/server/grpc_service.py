@@ -150,7 +150,7 @@ def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
     body: dict[str, Any] = {"tower": _tower(request)}
     if request.HasField("noise"):
         body["noise"] = _noise(request.noise)
-    for name in ("samples", "seed", "threshold", "return_samples"):
+    for name in ("samples", "seed", "threshold", "return_samples", "mode"):
         if request.HasField(name):
             body[name] = getattr(request, name)
     return body
@@ -164,7 +164,7 @@ def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
         body["noise"] = _noise(request.noise)
     if len(request.grid):
         body["grid"] = list(request.grid)
-    for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+    for name in ("samples", "seed", "tau_stable", "tau_cluster", "mode"):
         if request.HasField(name):
             body[name] = getattr(request, name)
     return body
@@ -190,6 +190,7 @@ def stability_response(answer: dict[str, Any]) -> pb.StabilityResponse:
         seed=answer["seed"],
         elapsed_ms=answer["elapsed_ms"],
         samples_detail=detail,
+        routes=pb.Routes(**answer["routes"]),
     )
 
 
@@ -208,6 +209,8 @@ def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
         samples=answer["samples"],
         seed=answer["seed"],
         elapsed_ms=answer["elapsed_ms"],
+        routes=pb.Routes(**answer["routes"]),
+        chosen_by=answer["chosen_by"],
     )
 
 

@@ -7,7 +7,7 @@ once, in :mod:`cobra_ppm.core.queries`, for every transport alike.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -16,6 +16,12 @@ from cobra_ppm.core.types import Limits
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
 Sigma = float | Vec3
+Mode = Literal["fast", "reference"]
+MODE_HELP = (
+    '"fast" (default): the screen and early stop where the envelope (GET /v1/info) says they '
+    'agree with the reference, the full horizon elsewhere; "reference": every sample simulated '
+    "for the full horizon (slow; refused while another reference query runs)"
+)
 
 
 class _Strict(BaseModel):
@@ -59,6 +65,7 @@ class StabilityRequest(_Strict):
     seed: int | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
     threshold: float | None = Field(None, description="decision threshold on p_stable")
     return_samples: bool | None = None
+    mode: Mode | None = Field(None, description=MODE_HELP)
 
 
 class NextBestActionRequest(_Strict):
@@ -70,6 +77,15 @@ class NextBestActionRequest(_Strict):
     seed: int | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
+    mode: Mode | None = Field(None, description=MODE_HELP)
+
+
+class RoutesModel(BaseModel):
+    """Samples decided by each route of the fast path."""
+
+    screen: int
+    early_stop: int
+    full: int
 
 
 class SampleDetailModel(BaseModel):
@@ -87,6 +103,7 @@ class StabilityResponse(BaseModel):
     interval: list[float]
     seed: int
     elapsed_ms: float
+    routes: RoutesModel
     samples_detail: list[SampleDetailModel] | None = None
 
 
@@ -106,6 +123,11 @@ class NextBestActionResponse(BaseModel):
     samples: int
     seed: int
     elapsed_ms: float
+    routes: RoutesModel
+    chosen_by: Literal["centroid", "best"] = Field(
+        description="centroid of the stable set, or the best cell when the centroid's own "
+        "p_stable is below tau_stable (a stable set in two lobes) or nothing is feasible"
+    )
 
 
 class ErrorDetail(BaseModel):

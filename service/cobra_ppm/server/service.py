@@ -10,17 +10,20 @@ query over the pool, metrics and the one log line per request.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import logging
 import time
 from collections import OrderedDict
-from collections.abc import Awaitable, Callable, Mapping
+from collections.abc import Awaitable, Callable, Iterator, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
 from cobra_ppm import __version__
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
+from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
 from cobra_ppm.core.reasoner import (
     CandidatePart,
@@ -97,6 +100,7 @@ class InferenceService:
         self.defaults = settings.defaults()
         self.draining = False
         self.inflight = 0
+        self.reference_inflight = 0
         self._idle = asyncio.Event()
         self._idle.set()
         self._cache = _Cache(settings.cache_size)
@@ -130,6 +134,8 @@ class InferenceService:
                 "max_timeout_s": self.settings.max_timeout_s,
             },
             "physics": asdict(self.settings.physics()),
+            # where the fast path's shortcuts were measured to agree with the reference
+            "envelope": DEFAULT_ENVELOPE.as_dict(),
             "pool": {
                 "workers": self.pool.size,
                 "alive": self.pool.alive,
@@ -183,7 +189,8 @@ class InferenceService:
                     self.metrics.cache_hits.labels(method).inc()
                     answer = dict(cached)
                 else:
-                    answer = await compute(query, deadline)
+                    with self._reference_slot(query):
+                        answer = await compute(query, deadline)
                     _check_finite(answer)
                     if key:
                         self._cache.put(key, answer)
@@ -237,6 +244,23 @@ class InferenceService:
         self._idle.clear()
         self.metrics.inflight.set(self.inflight)
 
+    @contextlib.contextmanager
+    def _reference_slot(self, query: Any) -> Iterator[None]:
+        """Admit a reference-mode query only while fewer than the limit run."""
+        reference = query.mode == "reference"  # asked for by the request itself
+        if reference and self.reference_inflight >= self.settings.max_reference_inflight:
+            self.metrics.rejected.labels("overloaded").inc()
+            raise Overloaded(
+                f"{self.reference_inflight} reference-mode requests in flight (limit "
+                f"{self.settings.max_reference_inflight}); the fast mode answers without limit",
+                retry_after=self.settings.retry_after_s,
+            )
+        self.reference_inflight += reference
+        try:
+            yield
+        finally:
+            self.reference_inflight -= reference
+
     def _leave(self) -> None:
         self.inflight -= 1
         self.metrics.inflight.set(self.inflight)
@@ -268,7 +292,7 @@ class InferenceService:
 
     async def _evaluate(
         self, query: ActionQuery, points: np.ndarray, deadline: float
-    ) -> tuple[np.ndarray, float, int]:
+    ) -> tuple[np.ndarray, float, Routes]:
         """Φ of every point, the work spread over the pool (same draws in every share).
 
         Every worker draws the same samples and screens all of them (cheap); the start
@@ -312,15 +336,15 @@ class InferenceService:
         started = time.perf_counter()
         grid, points = action_points(query)
         unique, inverse = distinct(points)
-        p_unique, ess, rollouts = await self._evaluate(query, unique, deadline)
+        p_unique, ess, routes = await self._evaluate(query, unique, deadline)
         p_points = p_unique[inverse]
         selection, p_action = choose(query, grid, points, p_points)
         if p_action is None:
             p_extra, _, extra = await self._evaluate(
                 query, np.array([selection.action_xy]), deadline
             )
-            p_action, rollouts = float(p_extra[0]), rollouts + extra
+            p_action, routes = float(p_extra[0]), routes + extra
         result = assemble(
-            query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+            query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
         )
         return result.to_dict()

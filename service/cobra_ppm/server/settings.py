@@ -42,6 +42,12 @@ class Settings(BaseSettings):
     # admission and deadlines
     max_inflight: int = Field(64, ge=1, description="requests admitted at once; more get 429")
     retry_after_s: float = Field(1.0, gt=0)
+    max_reference_inflight: int = Field(
+        1,
+        ge=0,
+        description='requests with "mode": "reference" admitted at once (each simulates every '
+        "sample for the full horizon, ~100x the work); more get 429; 0 refuses them",
+    )
     default_timeout_s: float = Field(30.0, gt=0)
     max_timeout_s: float = Field(120.0, gt=0)
     max_body_bytes: int = Field(1_000_000, ge=1024)
@@ -126,6 +132,7 @@ class Settings(BaseSettings):
             "workers": self.workers,
             "mode": self.mode,
             "max_inflight": self.max_inflight,
+            "max_reference_inflight": self.max_reference_inflight,
             "default_timeout_s": self.default_timeout_s,
             "max_timeout_s": self.max_timeout_s,
             "max_body_bytes": self.max_body_bytes,

@@ -40,15 +40,6 @@ def portable(error: Any) -> PortableError:
     return (type(error).__name__, error.message, error.field, getattr(error, "retry_after", None))
 
 
-def _apply_interrupt(simulator: Any, check: Any) -> None:
-    """Hand the cancel check to the PyBullet simulator, wherever it sits in the wrapping."""
-    from cobra_ppm.core.physics import simulator_chain
-
-    for engine in simulator_chain(simulator):
-        if hasattr(engine, "interrupt"):
-            engine.interrupt = check
-
-
 def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: Any) -> None:
     """Entry point of a worker process."""
     # Own process group: a signal sent to the server's group (Ctrl-C, `timeout`, an init
@@ -66,10 +57,13 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: A
     from cobra_ppm.server.settings import Settings
 
     settings = Settings.model_validate_json(settings_json)
+    # every rollout checks the cancel event between start states
     reasoner = Reasoner(
-        defaults=settings.defaults(), physics=settings.physics(), mode=settings.mode
+        defaults=settings.defaults(),
+        physics=settings.physics(),
+        mode=settings.mode,
+        interrupt=cancel.is_set,
     )
-    _apply_interrupt(reasoner.simulator, cancel.is_set)
     # warm-up: connects PyBullet and runs the model once, so "ready" means answering
     reasoner.stability(Tower((Block((0.0, 0.0, 0.0375)),)), samples=2, seed=0)
     conn.send(("ready", os.getpid()))

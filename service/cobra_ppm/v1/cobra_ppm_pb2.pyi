@@ -41,20 +41,32 @@ class Noise(_message.Message):
     def __init__(self, observation_sigma: _Optional[_Iterable[float]] = ..., observation_mean: _Optional[_Iterable[float]] = ..., action_sigma: _Optional[_Iterable[float]] = ..., action_mean: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class StabilityRequest(_message.Message):
-    __slots__ = ("tower", "noise", "samples", "seed", "threshold", "return_samples")
+    __slots__ = ("tower", "noise", "samples", "seed", "threshold", "return_samples", "mode")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     NOISE_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     THRESHOLD_FIELD_NUMBER: _ClassVar[int]
     RETURN_SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     noise: Noise
     samples: int
     seed: int
     threshold: float
     return_samples: bool
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., threshold: _Optional[float] = ..., return_samples: _Optional[bool] = ...) -> None: ...
+    mode: str
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., threshold: _Optional[float] = ..., return_samples: _Optional[bool] = ..., mode: _Optional[str] = ...) -> None: ...
+
+class Routes(_message.Message):
+    __slots__ = ("screen", "early_stop", "full")
+    SCREEN_FIELD_NUMBER: _ClassVar[int]
+    EARLY_STOP_FIELD_NUMBER: _ClassVar[int]
+    FULL_FIELD_NUMBER: _ClassVar[int]
+    screen: int
+    early_stop: int
+    full: int
+    def __init__(self, screen: _Optional[int] = ..., early_stop: _Optional[int] = ..., full: _Optional[int] = ...) -> None: ...
 
 class SampleDetail(_message.Message):
     __slots__ = ("positions", "weight", "stable")
@@ -67,7 +79,7 @@ class SampleDetail(_message.Message):
     def __init__(self, positions: _Optional[_Iterable[float]] = ..., weight: _Optional[float] = ..., stable: _Optional[bool] = ...) -> None: ...
 
 class StabilityResponse(_message.Message):
-    __slots__ = ("p_stable", "stable", "threshold", "samples", "ess", "interval", "seed", "elapsed_ms", "samples_detail")
+    __slots__ = ("p_stable", "stable", "threshold", "samples", "ess", "interval", "seed", "elapsed_ms", "samples_detail", "routes")
     P_STABLE_FIELD_NUMBER: _ClassVar[int]
     STABLE_FIELD_NUMBER: _ClassVar[int]
     THRESHOLD_FIELD_NUMBER: _ClassVar[int]
@@ -77,6 +89,7 @@ class StabilityResponse(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_DETAIL_FIELD_NUMBER: _ClassVar[int]
+    ROUTES_FIELD_NUMBER: _ClassVar[int]
     p_stable: float
     stable: bool
     threshold: float
@@ -86,10 +99,11 @@ class StabilityResponse(_message.Message):
     seed: int
     elapsed_ms: float
     samples_detail: _containers.RepeatedCompositeFieldContainer[SampleDetail]
-    def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ...) -> None: ...
+    routes: Routes
+    def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ...) -> None: ...
 
 class NextBestActionRequest(_message.Message):
-    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster")
+    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     BLOCK_FIELD_NUMBER: _ClassVar[int]
     NOISE_FIELD_NUMBER: _ClassVar[int]
@@ -98,6 +112,7 @@ class NextBestActionRequest(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     TAU_STABLE_FIELD_NUMBER: _ClassVar[int]
     TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     block: Block
     noise: Noise
@@ -106,7 +121,8 @@ class NextBestActionRequest(_message.Message):
     seed: int
     tau_stable: float
     tau_cluster: float
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ...) -> None: ...
+    mode: str
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ...) -> None: ...
 
 class Action(_message.Message):
     __slots__ = ("x", "y", "p_stable")
@@ -119,7 +135,7 @@ class Action(_message.Message):
     def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ...) -> None: ...
 
 class NextBestActionResponse(_message.Message):
-    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms")
+    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by")
     ACTION_FIELD_NUMBER: _ClassVar[int]
     FEASIBLE_FIELD_NUMBER: _ClassVar[int]
     BEST_FIELD_NUMBER: _ClassVar[int]
@@ -129,6 +145,8 @@ class NextBestActionResponse(_message.Message):
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
+    ROUTES_FIELD_NUMBER: _ClassVar[int]
+    CHOSEN_BY_FIELD_NUMBER: _ClassVar[int]
     action: Action
     feasible: bool
     best: Action
@@ -138,7 +156,9 @@ class NextBestActionResponse(_message.Message):
     samples: int
     seed: int
     elapsed_ms: float
-    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ...) -> None: ...
+    routes: Routes
+    chosen_by: str
+    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ...) -> None: ...
 
 class InfoRequest(_message.Message):
     __slots__ = ()

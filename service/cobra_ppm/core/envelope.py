@@ -1,0 +1,222 @@
+"""Where the fast path's shortcuts were measured to agree with the reference: one place.
+
+The fast path decides every sample by one of three routes (``physics.Routes``):
+
+* **screen**: statically, from the support margins of the start state
+  (``screen.py``): the at-rest rules, and the rules for a block released from above;
+* **early stop**: simulated in PyBullet until its verdict is known
+  (``pybullet_engine.py``);
+* **full**: simulated for the full horizon, which is the reference's own computation.
+
+Each shortcut's thresholds were calibrated against full-horizon rollouts of the same
+start states on a region of towers and physics settings (the recordings and tables
+are in ``docs/calibration.md``; ``benchmarks/calibrate_screen.py``,
+``benchmarks/calibrate_stop.py`` and ``cobra-ppm bench --only envelope`` re-measure
+them). A :class:`Domain` states that region. A sample outside a shortcut's domain does
+not take the shortcut: a sample outside every domain is simulated for the full
+horizon, so its verdict is the reference's, bit for bit.
+
+A domain is checked three ways: the physics settings and the noise model once per
+query, the blocks (sizes, masses, frictions, count) once per batch, and the start
+state (release drop, tilt, relative yaw) per sample.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cobra_ppm.core.geometry import rotation_matrices
+from cobra_ppm.core.types import Noise, PhysicsConfig
+
+
+@dataclass(frozen=True)
+class Span:
+    """A closed interval [low, high]."""
+
+    low: float
+    high: float
+
+    def __contains__(self, value: float) -> bool:
+        return self.low <= value <= self.high
+
+    def holds(self, values: np.ndarray) -> bool:
+        values = np.asarray(values, dtype=float)
+        return bool(np.all((values >= self.low) & (values <= self.high)))
+
+    def to_list(self) -> list[float]:
+        return [self.low, self.high]
+
+
+@dataclass(frozen=True)
+class ScreenThresholds:
+    """The static screen's margins (m inside (+) or outside (-) a support polygon)."""
+
+    stable_margin: float = 0.0025  # a tower at rest stands with this margin or more
+    stable_margin_drop: float = 0.006  # ... when a block is released onto it
+    unstable_margin: float = 0.0  # falls with the centre of mass this far outside
+    fall_margin_drop: float = 0.001  # a released block still falls with less than this ...
+    fall_drop: float = 0.01  # ... when released from this high or higher
+    # when the released block's own contact is the narrowest one:
+    top_stable_margin: float = 0.0045  # stays with this margin or more, if released ...
+    top_stable_drop: float = 0.015  # ... from lower than this
+    top_fall_margin: float = 0.001  # falls with less than this, from any height
+    max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
+    min_friction: float = 0.3  # below this a block may slide instead of resting
+
+
+@dataclass(frozen=True)
+class EarlyStop:
+    """When a rollout may stop before the horizon (SI units)."""
+
+    check_every: int = 4  # physics steps between checks
+    rest_linear: float = 1e-2  # m/s: at most this, every block counts as at rest ...
+    rest_angular: float = 3e-2  # rad/s
+    rest_window: float = 0.015  # s ... for this long (0.015 s: one check)
+    min_time: float = 0.05  # s, never decide before this (plus a drop's fall)
+    fall_tilt: float = 7.0  # degrees: a landed block tilted this far does not come back
+    fall_move: float = 0.008  # m: nor one moved this far from its rest pose
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The region where one shortcut was measured to agree with the reference.
+
+    Physics settings must match the calibration's (the thresholds are in seconds,
+    metres and degrees of that world); the blocks, the noise model and each start
+    state must lie inside the spans.
+    """
+
+    # physics settings (PhysicsConfig), checked once per query
+    rate_hz: Span = Span(240.0, 240.0)
+    gravity: Span = Span(-9.81, -9.81)
+    horizon: Span = Span(2.0, 2.0)
+    move_threshold: Span = Span(0.02, 0.02)
+    tilt_threshold_deg: Span = Span(15.0, 15.0)
+    release_clearance: Span = Span(0.002, 0.002)
+    table_friction: Span = Span(0.6, 0.6)
+    # the noise model of the query: largest σ component, m
+    observation_sigma: Span = Span(0.0, 0.01)
+    action_sigma: Span = Span(0.0, 0.03)
+    # the blocks of a batch, the placed one included
+    blocks: Span = Span(1, 3)  # bodies simulated
+    block_size: Span = Span(0.075, 0.075)  # every edge, m
+    aspect: float = 1.0  # longest / shortest edge of a block
+    mass: Span = Span(0.1, 0.1)  # kg
+    mass_ratio: float = 1.0  # a block's mass / the mass of the block below it
+    friction: Span = Span(0.6, 0.6)
+    # each start state
+    max_drop: float = 0.045  # m a block is released above its rest pose
+    max_tilt_deg: float = 0.5  # of a block's up axis from vertical
+    max_relative_yaw_deg: float = 0.5  # between a block and the one below it
+
+    def physics_holds(self, config: PhysicsConfig) -> bool:
+        return (
+            config.rate_hz in self.rate_hz
+            and config.gravity in self.gravity
+            and config.horizon in self.horizon
+            and config.move_threshold in self.move_threshold
+            and config.tilt_threshold_deg in self.tilt_threshold_deg
+            and config.release_clearance in self.release_clearance
+            and config.table_friction in self.table_friction
+        )
+
+    def noise_holds(self, noise: Noise) -> bool:
+        return max(noise.observation_sigma) in self.observation_sigma and (
+            max(noise.action_sigma) in self.action_sigma
+        )
+
+    def blocks_hold(self, sizes: np.ndarray, masses: np.ndarray, frictions: np.ndarray) -> bool:
+        sizes, masses = np.asarray(sizes, dtype=float), np.asarray(masses, dtype=float)
+        aspect = sizes.max(axis=1) / sizes.min(axis=1)
+        ratio = masses[1:] / masses[:-1]
+        return (
+            len(masses) in self.blocks
+            and self.block_size.holds(sizes)
+            and bool(np.all(aspect <= self.aspect * (1 + 1e-9)))
+            and self.mass.holds(masses)
+            and bool(np.all(ratio <= self.mass_ratio * (1 + 1e-9)))
+            and self.friction.holds(frictions)
+        )
+
+    def samples_hold(
+        self, positions: np.ndarray, rest_positions: np.ndarray, orientations: np.ndarray
+    ) -> np.ndarray:
+        """Which start states (M,) lie inside: arrays (M, B, 3), (M, B, 3), (M, B, 4)."""
+        drop = (positions[..., 2] - rest_positions[..., 2]).max(axis=1)
+        rot = rotation_matrices(orientations)
+        flat = np.all(rot[..., 2, 2] >= math.cos(math.radians(self.max_tilt_deg)), axis=1)
+        yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])  # (M, B)
+        # relative yaw modulo a quarter turn: a box turned by 90° has the same footprint
+        # only when it is square, so compare modulo a half turn for boxes in general
+        turn = np.abs(np.angle(np.exp(2j * np.diff(yaw, axis=1)))) / 2
+        aligned = np.all(np.degrees(turn) <= self.max_relative_yaw_deg, axis=1)
+        return np.asarray((drop <= self.max_drop) & flat & aligned)
+
+    def as_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for name, value in asdict(self).items():
+            out[name] = [value["low"], value["high"]] if isinstance(value, dict) else value
+        return out
+
+
+# The paper's world, where the thresholds were calibrated: 7.5 cm, 0.1 kg, friction-0.6
+# cubes in 2-3 block towers (a placement adds the third), drops up to ~4.5 cm (clearance +
+# |w_z| at the paper's σ), 2 s at 240 Hz. Widened where ``cobra-ppm bench --only envelope``
+# measured the shortcut to agree with the reference (docs/calibration.md).
+PAPER_WORLD = Domain()
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """The fast path's shortcuts, their thresholds, and the domain of each."""
+
+    # None closes a shortcut
+    screen: Domain | None = PAPER_WORLD  # the static at-rest rules (no block released)
+    released: Domain | None = PAPER_WORLD  # the static rules for a block released above
+    early_stop: Domain | None = PAPER_WORLD
+    screen_thresholds: ScreenThresholds = field(default_factory=ScreenThresholds)
+    stop_rule: EarlyStop = field(default_factory=EarlyStop)
+
+    def for_query(self, config: PhysicsConfig, noise: Noise) -> Envelope | None:
+        """This envelope with the domains a query's physics and noise fall outside of
+        closed (None: no shortcut applies, every sample takes the full route)."""
+        open_ = {
+            name: domain
+            for name in ("screen", "released", "early_stop")
+            if (domain := getattr(self, name)) is not None
+            and domain.physics_holds(config)
+            and domain.noise_holds(noise)
+        }
+        if not open_:
+            return None
+        return Envelope(
+            open_.get("screen"),
+            open_.get("released"),
+            open_.get("early_stop"),
+            self.screen_thresholds,
+            self.stop_rule,
+        )
+
+    def where(self, name: str, batch: Any) -> np.ndarray:
+        """Which start states of ``batch`` (M,) lie in shortcut ``name``'s domain."""
+        domain: Domain | None = getattr(self, name)
+        if domain is None or not domain.blocks_hold(batch.sizes, batch.masses, batch.frictions):
+            return np.zeros(batch.count, dtype=bool)
+        return domain.samples_hold(batch.positions, batch.rest_positions, batch.orientations)
+
+    def as_dict(self) -> dict[str, Any]:
+        """What ``/v1/info`` reports."""
+        return {
+            "screen": None if self.screen is None else self.screen.as_dict(),
+            "released": None if self.released is None else self.released.as_dict(),
+            "early_stop": None if self.early_stop is None else self.early_stop.as_dict(),
+            "screen_thresholds": asdict(self.screen_thresholds),
+            "stop_rule": asdict(self.stop_rule),
+        }
+
+
+DEFAULT_ENVELOPE = Envelope()
