@@ -45,6 +45,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 TIMEOUT_MS = 300_000
+DEADLINE = {"x-timeout-ms": "120000"}  # past the default 30 s: the machine may be shared
 
 
 def start_server(workers: int) -> tuple[subprocess.Popen[bytes], str]:
@@ -83,7 +84,7 @@ def run_on_page(page: Page, button: str, result: str) -> tuple[dict[str, Any], d
 def post(base: str, body: dict[str, Any]) -> tuple[float, dict[str, Any]]:
     """One API call: (client round trip ms, the answer)."""
     started = time.perf_counter()
-    response = httpx.post(base + "/v1/next-best-action", json=body, timeout=300)
+    response = httpx.post(base + "/v1/next-best-action", json=body, headers=DEADLINE, timeout=300)
     round_trip = (time.perf_counter() - started) * 1e3
     response.raise_for_status()
     return round_trip, response.json()
@@ -121,10 +122,11 @@ def main() -> None:
             page = browser.new_page(viewport={"width": 1400, "height": 1000})
             page.goto(base + "/ui")
             page.wait_for_selector("body[data-ready=true]", timeout=60_000)
+            page.fill("#timeout_s", str(int(DEADLINE["x-timeout-ms"]) // 1000))
             # warm the server and its worker (the first request after start is slow on
-            # both sides of elapsed_ms), on another tower and seed than anything measured
+            # both sides of elapsed_ms), with a seed nothing measured uses
             warm_tower = json.loads(page.input_value("[data-testid=tower-json]"))
-            post(base, {"tower": warm_tower, "seed": 0})
+            post(base, {"tower": warm_tower, "seed": 0, "grid": [3, 3]})
 
             if args.screenshots:
                 args.screenshots.mkdir(parents=True, exist_ok=True)

@@ -27,6 +27,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 API_KEY = "ui-test-key-0123456789"
+SERVER_ENV = {"COBRA_CACHE_SIZE": "0", "COBRA_DEFAULT_TIMEOUT_S": "120"}
 
 
 @pytest.fixture(scope="session")
@@ -42,14 +43,18 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def ui_server() -> Iterator[LiveServer]:
-    """A one-worker server without the answer cache, so every query is computed."""
-    server = start_server(workers=1, env={"COBRA_CACHE_SIZE": "0"})
+    """A one-worker server without the answer cache, so every query is computed.
+
+    The deadline is longer than the default 30 s: the machine running the tests may be
+    shared, and a next-best action that is slow is still the answer to compare.
+    """
+    server = start_server(workers=1, env=SERVER_ENV)
     yield server
     server.stop()
 
 
 @pytest.fixture(scope="module")
 def keyed_server() -> Iterator[LiveServer]:
-    server = start_server(workers=1, env={"COBRA_CACHE_SIZE": "0", "COBRA_API_KEYS": API_KEY})
+    server = start_server(workers=1, env={**SERVER_ENV, "COBRA_API_KEYS": API_KEY})
     yield server
     server.stop()

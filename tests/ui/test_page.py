@@ -104,6 +104,7 @@ def _set_tower(visit: Visit, tower: dict[str, Any]) -> None:
 def test_page_loads_with_no_console_error_and_no_request_to_another_origin(
     visit: Visit,
 ) -> None:
+    assert visit.page.get_attribute("[data-testid=tower-json]", "data-example") == "offset_2"
     visit.run("run-stability", "stability-result")
     visit.run("run-nba", "nba-result")
     assert visit.console_errors == []
@@ -171,14 +172,21 @@ def test_an_invalid_form_field_is_rejected_by_the_server_by_name(visit: Visit) -
     assert body["samples"] == "many"  # sent as typed: the server is the one validator
     assert visit.page.inner_text("[data-testid=error-field]") == "samples"
     assert visit.page.get_attribute("#samples", "aria-invalid") == "true"
+    visit.page.fill("#samples", "20")
+    visit.page.fill("#timeout_s", "soon")
+    visit.run("run-stability", "stability-result")
+    assert visit.page.inner_text("[data-testid=error-field]") == "x-timeout-ms"
+    assert visit.page.get_attribute("#timeout_s", "aria-invalid") == "true"
 
 
 def test_the_python_code_shown_gives_the_same_answer(visit: Visit, ui_server: LiveServer) -> None:
     visit.page.fill("#samples", "20")
+    visit.page.fill("#timeout_s", "90")
     visit.run("run-stability", "stability-result")
     visit.page.click("[data-tab=python]")
     code = visit.page.inner_text("[data-testid=request]")
-    assert "from cobra_ppm_client import HttpClient" in code
+    assert "from cobra_ppm_client import HttpClient" in code and "timeout=90" in code
+    assert visit.api_headers[-1]["x-timeout-ms"] == "90000"
     printed = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     ).stdout

@@ -17,6 +17,7 @@ const state = {
   stability: null,
   nba: null,
   grid: null, // the grid the shown next-best-action answer was asked with
+  nbaTau: undefined, // and its tau_stable
   request: null, // {kind, body} last sent
   tab: "json",
   running: { stability: false, nba: false },
@@ -209,6 +210,12 @@ function noiseField() {
   return Object.keys(noise).length ? noise : undefined;
 }
 
+/** The deadline field, seconds; undefined when empty (the server's default applies). */
+function timeoutSeconds() {
+  const value = fieldValue("timeout_s");
+  return typeof value === "number" ? value : undefined;
+}
+
 function buildBody(kind, tower) {
   const body = { tower };
   const noise = noiseField();
@@ -255,6 +262,9 @@ async function run(kind) {
   try {
     const headers = { "content-type": "application/json", accept: "application/json" };
     if (state.apiKey) headers.authorization = `Bearer ${state.apiKey}`;
+    const timeout = fieldValue("timeout_s");
+    if (typeof timeout === "number") headers["x-timeout-ms"] = String(Math.round(timeout * 1000));
+    else if (timeout !== undefined) headers["x-timeout-ms"] = timeout; // the server names it
     const response = await fetch(endpoint(kind), { method: "POST", headers, body: JSON.stringify(body) });
     const text = await response.text();
     const arrivedMs = performance.now() - started;
@@ -283,6 +293,7 @@ async function run(kind) {
     } else {
       state.nba = answer;
       state.grid = body.grid || state.config.defaults.grid;
+      state.nbaTau = body.tau_stable;
     }
     redraw();
     renderResults(kind);
@@ -323,12 +334,17 @@ function redraw() {
   };
   if (view3d) view3d.setScene(scene);
   drawTopView($("topview"), scene);
-  const tau = state.request && state.request.kind === "nba" ? state.request.body.tau_stable : undefined;
+  const tau = state.nbaTau;
   drawLegend($("legend"), {
     tauStable: state.nba ? (typeof tau === "number" ? tau : state.config.defaults.tau_stable) : null,
-    nba: Boolean(state.nba),
+    nba: state.nba,
     samples: Boolean(state.stability && state.stability.samples_detail),
   });
+}
+
+/** The samples each route of the server's fast path decided, as a sentence. */
+function routesText(routes) {
+  return `Samples decided by the screen ${routes.screen ?? 0}, by early stop ${routes.early_stop ?? 0}, by full simulation ${routes.full ?? 0}.`;
 }
 
 const fixed = (v, digits) => (typeof v === "number" ? v.toFixed(digits) : String(v));
@@ -349,6 +365,7 @@ function renderResults(kind) {
     $("samples-summary").textContent = detail.length
       ? `${detail.length} posterior samples drawn in the views: ${standing} stand (blue), ${detail.length - standing} fall (orange).`
       : "Tick “draw samples” to see the posterior samples.";
+    if (a.routes) $("samples-summary").textContent += ` ${routesText(a.routes)}`;
     return;
   }
   const a = state.nba;
@@ -374,9 +391,12 @@ function renderResults(kind) {
     }
     body.appendChild(tr);
   }
-  if (a.routes) {
-    $("nba-summary").textContent += ` Routes: ${Object.entries(a.routes).map(([k, v]) => `${k} ${v}`).join(", ")}.`;
+  if (a.chosen_by === "best") {
+    $("nba-summary").textContent += " The chosen action is the best cell" + (a.feasible ? " (the stable set's centroid falls below τ stable)." : ".");
+  } else if (a.chosen_by === "centroid") {
+    $("nba-summary").textContent += " The chosen action is the centroid of the stable set.";
   }
+  if (a.routes) $("nba-summary").textContent += ` ${routesText(a.routes)}`;
 }
 
 function clearResults(kind) {
@@ -400,8 +420,8 @@ function renderRequest() {
   const auth = state.config.auth || Boolean(state.apiKey);
   const text = {
     json: `POST ${endpoint(kind)}\n${pretty(body)}`,
-    curl: curlCommand(kind, body, origin, auth),
-    python: pythonCode(kind, body, origin, auth),
+    curl: curlCommand(kind, body, origin, auth, timeoutSeconds()),
+    python: pythonCode(kind, body, origin, auth, timeoutSeconds()),
   }[state.tab];
   $("request-text").textContent = text;
 }
@@ -421,6 +441,7 @@ function clearError() {
 const FORM_FIELDS = {
   samples: "samples", seed: "seed", threshold: "threshold", tau_stable: "tau_stable", tau_cluster: "tau_cluster",
   "noise.observation_sigma": "observation_sigma", "noise.action_sigma": "action_sigma", grid: "grid_l",
+  "x-timeout-ms": "timeout_s",
 };
 
 function showError(error) {
@@ -550,7 +571,7 @@ async function start() {
     }
     setTimeout(() => { $("copy").textContent = "Copy"; }, 1500);
   });
-  const first = examples.includes("overhang_3") ? "overhang_3" : examples[0];
+  const first = examples.includes("offset_2") ? "offset_2" : examples[0];
   $("example").value = first;
   await loadExample(first);
   document.body.dataset.ready = "true";

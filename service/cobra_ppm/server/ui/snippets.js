@@ -12,11 +12,12 @@ function shellQuote(text) {
   return `'${text.replaceAll("'", "'\\''")}'`;
 }
 
-export function curlCommand(kind, body, origin, auth) {
+export function curlCommand(kind, body, origin, auth, timeout) {
   const lines = [
     `curl -s -X POST ${shellQuote(origin + PATHS[kind])}`,
     `  -H 'content-type: application/json'`,
   ];
+  if (timeout !== undefined) lines.push(`  -H 'x-timeout-ms: ${Math.round(timeout * 1000)}'`);
   if (auth) lines.push(`  -H "authorization: Bearer $COBRA_API_KEY"`);
   lines.push(`  -d ${shellQuote(JSON.stringify(body))}`);
   return lines.join(" \\\n");
@@ -41,13 +42,14 @@ export function pythonLiteral(value, indent = "") {
   return `{\n${entries.map((e) => inner + e).join(",\n")},\n${indent}}`;
 }
 
-export function pythonCode(kind, body, origin, auth) {
+export function pythonCode(kind, body, origin, auth, timeout) {
   const { tower, ...options } = body;
   const args = ["tower"];
   for (const [name, value] of Object.entries(options)) {
     const literal = name === "grid" && Array.isArray(value) && value.length === 2 ? `(${value.map(pythonLiteral).join(", ")})` : pythonLiteral(value, "    ");
     args.push(`${name}=${literal}`);
   }
+  if (timeout !== undefined) args.push(`timeout=${pythonLiteral(timeout)}`);
   const key = auth ? `, api_key=os.environ["COBRA_API_KEY"]` : "";
   const report =
     kind === "stability"

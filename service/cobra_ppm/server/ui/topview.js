@@ -154,11 +154,12 @@ function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
   el("circle", { cx: x, cy: y, r, fill: "none", stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
   el("line", { x1: x - r * 1.6, y1: y, x2: x + r * 1.6, y2: y, stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
   el("line", { x1: x, y1: y - r * 1.6, x2: x, y2: y + r * 1.6, stroke: CHOSEN, "vector-effect": "non-scaling-stroke" }, chosen);
-  el("title", {}, chosen).textContent = `chosen action (centroid of the stable set): Φ = ${nba.action.p_stable}`;
+  const how = nba.chosen_by === "best" ? "the best cell" : "centroid of the stable set";
+  el("title", {}, chosen).textContent = `chosen action (${how}): Φ = ${nba.action.p_stable}`;
 }
 
 /** The legend under the top view: the Φ colour scale with τ_stable, and the marks. */
-export function drawLegend(container, { tauStable = null, nba = false, samples = false } = {}) {
+export function drawLegend(container, { tauStable = null, nba = null, samples = false } = {}) {
   container.replaceChildren();
   if (nba) drawScale(container, tauStable);
   drawKeys(container, nba, samples);
@@ -188,7 +189,8 @@ function drawKeys(container, nba, samples) {
   keys.className = "keys";
   const items = [];
   if (nba) {
-    items.push(["key-chosen", "chosen action (centroid of the stable set)"]);
+    const how = nba.chosen_by === "best" ? "the best cell" : "centroid of the stable set";
+    items.push(["key-chosen", `chosen action (${how})`]);
     items.push(["key-best", "best cell"]);
     items.push(["key-stable", "stable set"]);
     items.push(["key-baseline", "centre baseline"]);
