@@ -176,11 +176,14 @@ def main() -> None:
     print(f"{'':38} {'ms':>9}")
     for name, ms, note in rows:
         print(f"{name:38} {ms:9.1f}   {note}")
-    api_ms = (before_ms + after_ms) / 2
+    api_extra = ((before_ms - before["elapsed_ms"]) + (after_ms - after["elapsed_ms"])) / 2
     print(
-        f"page shown / API round trip (mean of before and after): {times['shown'] / api_ms:.3f};"
-        f" drawing took {times['shown'] - times['answer']:.1f} ms after the answer arrived"
+        f"beyond the server's own elapsed_ms: page +{times['shown'] - times['server']:.1f} ms"
+        f" (transport +{times['answer'] - times['server']:.1f}, drawing"
+        f" +{times['shown'] - times['answer']:.1f}); API round trip +{api_extra:.1f} ms"
     )
+    api_ms = (before_ms + after_ms) / 2
+    print(f"page shown / API round trip (mean of before and after): {times['shown'] / api_ms:.3f}")
 
 
 if __name__ == "__main__":
