@@ -75,7 +75,7 @@ function isDrawable(tower) {
   );
 }
 
-/** Parse the tower text; null (and a note under it) when it is not JSON. */
+/** Parse the tower text: {ok, tower}, or {ok: false, error} and a note under it when it is not JSON. */
 function parseTower() {
   const text = $("tower-json").value;
   try {
@@ -520,10 +520,18 @@ function fillDefaults(defaults) {
   $("seed").value = "1";
 }
 
+function showLimits(limits) {
+  const hint = (id, text) => { $(id).title = text; };
+  if (limits.max_samples) hint("samples", `1 to ${limits.max_samples} on this server`);
+  if (limits.max_grid) for (const id of ["grid_l", "grid_w"]) hint(id, `1 to ${limits.max_grid} on this server`);
+  if (limits.max_blocks) $("add-block").title = `at most ${limits.max_blocks} blocks on this server`;
+}
+
 async function start() {
   view3d = new View3D($("view3d"));
   state.config = await loadJson("/ui/config.json");
   fillDefaults(state.config.defaults);
+  showLimits(state.config.limits);
   if (state.config.auth) {
     showKeyPanel();
     $("api-key").value = state.apiKey;

@@ -82,33 +82,7 @@ export function topHeight(blocks) {
   return top;
 }
 
-/** Each cell's four corners (x-y) of an L x W grid over `block`'s top face, row-major as the server's. */
-export function gridCells(block, grid) {
-  const b = resolved(block);
-  const [length, width] = grid;
-  const yaw = yawOf(b.orientation);
-  const c = Math.cos(yaw);
-  const s = Math.sin(yaw);
-  const du = b.size[0] / length;
-  const dv = b.size[1] / width;
-  const cells = [];
-  for (let i = 0; i < length; i++) {
-    for (let j = 0; j < width; j++) {
-      const u0 = -b.size[0] / 2 + i * du;
-      const v0 = -b.size[1] / 2 + j * dv;
-      const quad = [
-        [u0, v0],
-        [u0 + du, v0],
-        [u0 + du, v0 + dv],
-        [u0, v0 + dv],
-      ].map(([u, v]) => [b.position[0] + c * u - s * v, b.position[1] + s * u + c * v]);
-      cells.push(quad);
-    }
-  }
-  return cells;
-}
-
-/** Footprint (4 corners, x-y) of a block seen from above: its lowest-to-highest projection hull. */
+/** Footprint of a block seen from above: the convex hull (x-y) of its corners. */
 export function footprint(block) {
   const b = resolved(block);
   const pts = corners(b.position, b.orientation, b.size).map((p) => [p[0], p[1]]);
