@@ -57,28 +57,39 @@ def test_with_do_the_action_comes_from_the_intervention():
 
 
 def test_intervention_gives_the_closed_form_success_probability():
+    from math import erf, sqrt
+
     from cobra_ppm.core.queries import Defaults
     from cobra_ppm.core.reasoner import Reasoner
     from cobra_ppm.core.types import Limits
 
-    BIG = Defaults(limits=Limits(max_samples=20_000))
+    from .toys import PlacementBoxSimulator
 
-    half_width, sigma_a = 0.03, 0.0157
-    reasoner = Reasoner(defaults=BIG, simulator=PlacementWindowSimulator(half_width))
-    query = reasoner.action_query(TOWER, samples=20_000, seed=5)
-    targets = np.array([[0.01, 0.0], [0.03, 0.0]])  # on the top block's centre, and 2 cm off
+    n = 40_000
+    big = Defaults(limits=Limits(max_samples=n))
+    half_width, sigma_z, sigma_a = 0.03, 0.012, 0.0157
+    reasoner = Reasoner(defaults=big, simulator=PlacementBoxSimulator(half_width))
+    noise = {"observation_sigma": sigma_z, "action_sigma": sigma_a}
+    query = reasoner.action_query(TOWER, samples=n, seed=5, noise=noise)
+    # on the top block's centre (0.01, -0.02), 2 cm off in x, and 2 cm off in y
+    targets = np.array([[0.01, -0.02], [0.03, -0.02], [0.01, 0.0]])
     p, ess, _ = reasoner.candidate_probabilities(query, targets)
-    # offset = (a - x_top_true) + w_ax, with x_top_true ~ N(0.01, sigma_z), w ~ N(0, sigma_a)
-    from math import erf, sqrt
 
-    sd = sqrt(0.00469**2 + sigma_a**2)
+    def cdf(v: float) -> float:
+        return 0.5 * (1 + erf(v / sqrt(2)))
 
-    def window(mu: float) -> float:
-        def cdf(v: float) -> float:
-            return 0.5 * (1 + erf(v / sqrt(2)))
-
+    def window(mu: float, sd: float) -> float:
         return cdf((half_width - mu) / sd) - cdf((-half_width - mu) / sd)
 
-    assert ess == pytest.approx(20_000)
-    assert p[0] == pytest.approx(window(0.0), abs=0.015)
-    assert p[1] == pytest.approx(window(0.02), abs=0.015)
+    def closed_form(target: np.ndarray, sd: float) -> float:
+        # per axis: offset = (a - top_true) + w_a, top_true ~ N(top_seen, sigma_z)
+        return window(target[0] - 0.01, sd) * window(target[1] + 0.02, sd)
+
+    sd = sqrt(sigma_z**2 + sigma_a**2)
+    assert ess == pytest.approx(n)
+    for target, estimate in zip(targets, p, strict=True):
+        expected = closed_form(target, sd)
+        tolerance = 4 * sqrt(expected * (1 - expected) / n)  # 4 standard errors
+        assert estimate == pytest.approx(expected, abs=tolerance)
+        # a model that dropped the observation noise would be caught
+        assert abs(closed_form(target, sigma_a) - expected) > 2 * tolerance

@@ -79,3 +79,31 @@ def test_grid_lies_in_the_top_blocks_own_frame():
         [[0.1 + k * step * np.cos(yaw), 0.2 + k * step * np.sin(yaw)] for k in (-1, 0, 1)]
     )
     np.testing.assert_allclose(grid, expected, atol=1e-12)
+
+
+def test_a_centroid_below_tau_stable_gives_way_to_the_best_cell():
+    """A stable set in two lobes: its centroid falls in the gap between them."""
+    from cobra_ppm.core.physics import Routes
+    from cobra_ppm.core.queries import action_query
+    from cobra_ppm.core.reasoner import decide_next_best_action
+
+    tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.0, 0.0, 0.1125]}]}
+    query = action_query({"tower": tower, "grid": [5, 1], "samples": 10, "seed": 1})
+
+    def two_lobes(q, points):
+        # high at both ends of the grid along x, low in the middle (the centroid's x = 0)
+        p = np.where(np.abs(points[:, 0]) > 0.01, 0.95, 0.1)
+        p[points[:, 0] > 0.025] = 0.97  # the best cell: the +x end
+        return p, 10.0, Routes(screen=len(points) * 10)
+
+    answer = decide_next_best_action(query, two_lobes)
+    assert answer.feasible and answer.stable_set == (0, 1, 3, 4)
+    assert answer.chosen_by == "best"
+    assert (answer.action.x, answer.action.y) == (answer.best.x, answer.best.y)
+    assert answer.action.p_stable == 0.97 and answer.to_dict()["chosen_by"] == "best"
+
+    def one_lobe(q, points):
+        return np.where(points[:, 0] > 0.0, 0.95, 0.1), 10.0, Routes(screen=len(points) * 10)
+
+    answer = decide_next_best_action(query, one_lobe)
+    assert answer.chosen_by == "centroid" and answer.action.p_stable == 0.95

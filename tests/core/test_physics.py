@@ -58,3 +58,39 @@ def test_early_stop_reports_fewer_steps_and_the_same_verdicts():
     assert f.steps.mean() < 0.3 * r.steps.mean()
     assert (r.steps == 480).all()
     assert (r.routes == FULL).all() and np.mean(f.routes == EARLY_STOP) > 0.9
+
+
+def test_the_kept_world_equals_a_fresh_world_bit_for_bit_across_rebuilds():
+    """1,000 varied rollouts (1-5 blocks, sizes, masses, frictions, yaw, drops): the engine
+    that keeps its table world (rebuilt every 97 rollouts here, so the run crosses ten
+    rebuilds) gives exactly the end state of a world rebuilt for every rollout."""
+    from cobra_ppm.core.physics import RolloutBatch
+    from cobra_ppm.core.types import PhysicsConfig
+
+    rng = np.random.default_rng(2026)
+    config = PhysicsConfig(horizon=0.25)
+    kept = PyBulletSimulator(config, rebuild_every=97)
+    fresh = PyBulletSimulator(config, rebuild_every=1)
+    compared = 0
+    with kept, fresh:
+        while compared < 1000:
+            n_blocks = int(rng.integers(1, 6))
+            sizes = rng.uniform(0.02, 0.2, (n_blocks, 3))
+            masses = rng.uniform(0.05, 5.0, n_blocks)
+            frictions = rng.uniform(0.2, 1.0, n_blocks)
+            m = 10
+            z = np.cumsum(sizes[:, 2]) - sizes[:, 2] / 2
+            positions = np.zeros((m, n_blocks, 3))
+            positions[..., :2] = rng.normal(0, 0.01, (m, n_blocks, 2))
+            positions[..., 2] = z
+            rest = positions.copy()
+            positions[:, -1, 2] += rng.uniform(0, 0.03, m)  # a released top block
+            yaw = rng.uniform(-np.pi, np.pi, (m, n_blocks))
+            orientations = np.zeros((m, n_blocks, 4))
+            orientations[..., 2], orientations[..., 3] = np.sin(yaw / 2), np.cos(yaw / 2)
+            batch = RolloutBatch(sizes, masses, frictions, positions, orientations, rest)
+            a, b = kept.rollout(batch), fresh.rollout(batch)
+            np.testing.assert_array_equal(a.displacement, b.displacement)  # bit for bit
+            np.testing.assert_array_equal(a.tilt_deg, b.tilt_deg)
+            compared += m
+    assert compared == 1000

@@ -37,3 +37,18 @@ class PlacementWindowSimulator:
         stable = np.abs(offset) < self.half_width
         zeros = np.zeros(batch.count)
         return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
+
+
+class PlacementBoxSimulator:
+    """'Stable' iff the placed block lands within ``half_width`` of the top block's centre
+    on both horizontal axes."""
+
+    def __init__(self, half_width: float) -> None:
+        self.half_width = half_width
+        self.config = PhysicsConfig()
+
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        offset = batch.positions[:, -1, :2] - batch.positions[:, -2, :2]
+        stable = np.all(np.abs(offset) < self.half_width, axis=1)
+        zeros = np.zeros(batch.count)
+        return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))

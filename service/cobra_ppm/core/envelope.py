@@ -98,15 +98,16 @@ class Domain:
     tilt_threshold_deg: Span = Span(15.0, 15.0)
     release_clearance: Span = Span(0.002, 0.002)
     table_friction: Span = Span(0.6, 0.6)
-    # the noise model of the query: largest σ component, m
-    observation_sigma: Span = Span(0.0, 0.01)
-    action_sigma: Span = Span(0.0, 0.03)
+    # the noise model of the query: largest σ component, m (the paper's 0.469 and 1.57 cm;
+    # at 1-2 cm and 2-5 cm the shortcuts differed by up to 0.05 in p_stable)
+    observation_sigma: Span = Span(0.0, 0.0047)
+    action_sigma: Span = Span(0.0, 0.0158)
     # the blocks of a batch, the placed one included
-    blocks: Span = Span(1, 3)  # bodies simulated
+    blocks: Span = Span(3, 3)  # bodies simulated (3-block towers; 2 blocks + the placed one)
     block_size: Span = Span(0.075, 0.075)  # every edge, m
     aspect: float = 1.0  # longest / shortest edge of a block
     mass: Span = Span(0.1, 0.1)  # kg
-    mass_ratio: float = 1.0  # a block's mass / the mass of the block below it
+    mass_ratio: Span = Span(1.0, 1.0)  # a block's mass / the mass of the block below it
     friction: Span = Span(0.6, 0.6)
     # each start state
     max_drop: float = 0.045  # m a block is released above its rest pose
@@ -138,7 +139,7 @@ class Domain:
             and self.block_size.holds(sizes)
             and bool(np.all(aspect <= self.aspect * (1 + 1e-9)))
             and self.mass.holds(masses)
-            and bool(np.all(ratio <= self.mass_ratio * (1 + 1e-9)))
+            and self.mass_ratio.holds(ratio)
             and self.friction.holds(frictions)
         )
 

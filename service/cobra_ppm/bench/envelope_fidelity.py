@@ -1,0 +1,328 @@
+"""Fast against reference over the whole input space the API accepts, region by region.
+
+Each region draws random towers (and, where the region is about physics, random
+physics settings) from one part of the accepted input space: block sizes from 1 to
+50 cm, boxes of any aspect, masses from 10 g to 50 kg in any ratio, friction 0.2-1,
+yawed blocks, 1-10 blocks, high releases, short and long horizons, other rates, large
+noise. For each tower it answers a stability query and a next-best-action query in
+both modes on the same samples (same seed) and compares the per-sample verdicts.
+
+    cobra-ppm bench --only envelope [--envelope-towers 8]            # the shipped envelope
+    cobra-ppm bench --only envelope --envelope open                  # shortcuts everywhere
+
+``--envelope open`` runs the shortcuts outside their calibrated domain too: that is how
+the envelope is measured (a region joins it where the shortcuts agree there), and it
+shows what a sample outside the envelope would get without the full route.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+import torch
+
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Domain, Envelope, Span
+from cobra_ppm.core.queries import Defaults
+from cobra_ppm.core.reasoner import Reasoner, merge_parts
+from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
+
+LIMITS = Limits(max_samples=1000)
+INF = math.inf
+# every shortcut in every domain: what the calibration measures the regions with
+OPEN_DOMAIN = Domain(
+    rate_hz=Span(0, INF),
+    gravity=Span(-INF, INF),
+    horizon=Span(0, INF),
+    move_threshold=Span(0, INF),
+    tilt_threshold_deg=Span(0, INF),
+    release_clearance=Span(0, INF),
+    table_friction=Span(0, INF),
+    observation_sigma=Span(0, INF),
+    action_sigma=Span(0, INF),
+    blocks=Span(0, INF),
+    block_size=Span(0, INF),
+    aspect=INF,
+    mass=Span(0, INF),
+    mass_ratio=Span(0, INF),
+    friction=Span(0, INF),
+    max_drop=INF,
+    max_tilt_deg=90.0,
+    max_relative_yaw_deg=90.0,
+)
+OPEN_ENVELOPE = Envelope(OPEN_DOMAIN, OPEN_DOMAIN, OPEN_DOMAIN)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One drawn query: the tower, the block to place, the noise and the physics."""
+
+    tower: Tower
+    placed: PlacedBlock
+    noise: Noise
+    physics: PhysicsConfig
+
+
+def _column(
+    rng: np.random.Generator,
+    sizes: np.ndarray,
+    masses: np.ndarray,
+    frictions: np.ndarray,
+    offset_scale: float,
+    yaws: np.ndarray | None = None,
+) -> Tower:
+    """A single column of boxes (B, 3) resting on each other, offsets ~ N(0, scale·size)."""
+    blocks, z = [], 0.0
+    x = y = 0.0
+    for k in range(len(sizes)):
+        if k:
+            x += rng.normal(0, offset_scale * sizes[k - 1, 0])
+            y += rng.normal(0, offset_scale * sizes[k - 1, 1])
+        z += sizes[k, 2] / 2
+        yaw = 0.0 if yaws is None else float(yaws[k])
+        blocks.append(
+            Block(
+                (float(x), float(y), float(z)),
+                (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)),
+                tuple(float(s) for s in sizes[k]),  # type: ignore[arg-type]
+                float(masses[k]),
+                float(frictions[k]),
+            )
+        )
+        z += sizes[k, 2] / 2
+    return Tower(tuple(blocks))
+
+
+def _scaled_noise(edge: float) -> Noise:
+    """The paper's noise relative to its 7.5 cm cubes, scaled to blocks of ``edge``."""
+    return Noise(
+        observation_sigma=(0.00469 * edge / 0.075,) * 3, action_sigma=(0.0157 * edge / 0.075,) * 3
+    )
+
+
+def _cubes(rng: np.random.Generator, n: int, edge: float) -> np.ndarray:
+    return np.full((n, 3), edge)
+
+
+def draw(region: str, rng: np.random.Generator) -> Case:
+    """One random query of ``region``."""
+    n = int(rng.integers(2, 4))
+    paper = PhysicsConfig()
+    if region == "paper":
+        sizes, masses, frictions = _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6)
+        return Case(_column(rng, sizes, masses, frictions, 0.2), PlacedBlock(), Noise(), paper)
+    if region in ("small", "large"):
+        edge = float(rng.uniform(0.01, 0.03) if region == "small" else rng.uniform(0.15, 0.5))
+        sizes = _cubes(rng, n, edge)
+        masses = np.full(n, 0.1 * (edge / 0.075) ** 3)
+        tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.2)
+        placed = PlacedBlock(size=(edge,) * 3, mass=float(masses[0]))
+        return Case(tower, placed, _scaled_noise(edge), paper)
+    if region == "boxes":
+        sizes = rng.uniform(0.03, 0.15, (n, 3))
+        masses = 0.1 * np.prod(sizes, axis=1) / 0.075**3
+        tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.15)
+        top = tuple(float(s) for s in rng.uniform(0.03, 0.15, 3))
+        return Case(tower, PlacedBlock(size=top, mass=0.1), Noise(), paper)  # type: ignore[arg-type]
+    if region == "masses":
+        masses = np.exp(rng.uniform(math.log(0.01), math.log(50.0), n))
+        sizes = _cubes(rng, n, 0.075)
+        tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.2)
+        placed = PlacedBlock(mass=float(np.exp(rng.uniform(math.log(0.01), math.log(50.0)))))
+        return Case(tower, placed, Noise(), paper)
+    if region == "friction":
+        frictions = rng.uniform(0.2, 1.0, n)
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), frictions, 0.2)
+        return Case(tower, PlacedBlock(friction=float(rng.uniform(0.2, 1.0))), Noise(), paper)
+    if region == "yaw":
+        yaws = rng.uniform(-math.pi / 4, math.pi / 4, n)
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2, yaws)
+        return Case(tower, PlacedBlock(), Noise(), paper)
+    if region == "tall":
+        n = int(rng.integers(4, 10))  # with the placed block: up to 10
+        sizes = _cubes(rng, n, 0.075)
+        tower = _column(rng, sizes, np.full(n, 0.1), np.full(n, 0.6), 0.08)
+        return Case(tower, PlacedBlock(), Noise(), paper)
+    if region == "single":
+        tower = _column(rng, _cubes(rng, 1, 0.075), np.full(1, 0.1), np.full(1, 0.6), 0.0)
+        return Case(tower, PlacedBlock(), Noise(), paper)
+    if region == "drops":
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
+        sz = float(rng.uniform(0.02, 0.06))
+        return Case(tower, PlacedBlock(), Noise(action_sigma=(0.0157, 0.0157, sz)), paper)
+    if region == "noise":
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
+        noise = Noise(
+            observation_sigma=(float(rng.uniform(0.005, 0.02)),) * 3,
+            action_sigma=(float(rng.uniform(0.02, 0.05)),) * 3,
+        )
+        return Case(tower, PlacedBlock(), noise, paper)
+    if region == "horizon":
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
+        physics = replace(paper, horizon=float(rng.choice([0.25, 0.5, 1.0, 4.0])))
+        return Case(tower, PlacedBlock(), Noise(), physics)
+    if region == "rate":
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
+        physics = replace(paper, rate_hz=float(rng.choice([60.0, 120.0, 480.0, 1000.0])))
+        return Case(tower, PlacedBlock(), Noise(), physics)
+    raise ValueError(f"unknown region {region!r}")
+
+
+REGIONS = (
+    "paper",
+    "small",
+    "large",
+    "boxes",
+    "masses",
+    "friction",
+    "yaw",
+    "tall",
+    "single",
+    "drops",
+    "noise",
+    "horizon",
+    "rate",
+)
+
+
+def _verdicts(
+    reasoner: Reasoner, case: Case, samples: int, seed: int, grid: tuple[int, int]
+) -> dict[str, Any]:
+    stab = reasoner.stability(
+        case.tower, samples=samples, seed=seed, noise=case.noise, return_samples=True
+    )
+    verdicts = np.array([d.stable for d in stab.samples_detail or ()])
+    query = reasoner.action_query(
+        case.tower, block=case.placed, samples=samples, seed=seed, grid=grid, noise=case.noise
+    )
+    captured: list[np.ndarray] = []
+
+    def evaluate(q: Any, points: np.ndarray) -> Any:
+        part = reasoner.candidate_part(q, points)
+        captured.append(part.stable)
+        return merge_parts([part])
+
+    answer = reasoner.run_next_best_action(query, evaluate)
+    return {
+        "stability": stab,
+        "stability_verdicts": verdicts,
+        "action": answer,
+        "action_verdicts": captured[0],
+    }
+
+
+@dataclass
+class RegionFidelity:
+    region: str
+    towers: int = 0
+    compared: int = 0
+    agreeing: int = 0
+    max_dp: float = 0.0
+    routes: dict[str, int] | None = None
+
+    @property
+    def agreement(self) -> float:
+        return self.agreeing / self.compared if self.compared else float("nan")
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "region": self.region,
+            "towers": self.towers,
+            "samples_compared": self.compared,
+            "agreement": self.agreement,
+            "max_abs_dp": self.max_dp,
+            "fast_routes": self.routes,
+        }
+
+
+def region_fidelity(
+    region: str,
+    towers: int,
+    *,
+    samples: int = 40,
+    grid: tuple[int, int] = (3, 3),
+    seed: int = 0,
+    envelope: Envelope = DEFAULT_ENVELOPE,
+    progress: Callable[[str], None] | None = None,
+) -> RegionFidelity:
+    """Fast (with ``envelope``) against reference on ``towers`` random queries of ``region``."""
+    rng = np.random.default_rng([seed, REGIONS.index(region)])
+    out = RegionFidelity(region, routes={"screen": 0, "early_stop": 0, "full": 0})
+    defaults = Defaults(limits=LIMITS)
+    reasoners: dict[tuple[str, PhysicsConfig], Reasoner] = {}
+
+    def reasoner(mode: str, physics: PhysicsConfig) -> Reasoner:
+        key = (mode, physics)
+        if key not in reasoners:
+            reasoners[key] = Reasoner(
+                defaults=defaults,
+                physics=physics,
+                mode=mode,
+                envelope=envelope,  # type: ignore[arg-type]
+            )
+        return reasoners[key]
+
+    try:
+        for t in range(towers):
+            case = draw(region, rng)
+            query_seed = int(rng.integers(0, 2**31))
+            fast = _verdicts(reasoner("fast", case.physics), case, samples, query_seed, grid)
+            ref = _verdicts(reasoner("reference", case.physics), case, samples, query_seed, grid)
+            for kind in ("stability_verdicts", "action_verdicts"):
+                out.compared += int(np.size(fast[kind]))
+                out.agreeing += int(np.sum(fast[kind] == ref[kind]))
+            dps = [abs(fast["stability"].p_stable - ref["stability"].p_stable)]
+            dps += [
+                abs(a.p_stable - b.p_stable)
+                for a, b in zip(fast["action"].candidates, ref["action"].candidates, strict=True)
+            ]
+            out.max_dp = max(out.max_dp, *dps)
+            for name, value in fast["stability"].routes.to_dict().items():
+                out.routes[name] += value  # type: ignore[index]
+            for name, value in fast["action"].routes.to_dict().items():
+                out.routes[name] += value  # type: ignore[index]
+            out.towers += 1
+            if progress is not None:
+                progress(
+                    f"{region} tower {t + 1}/{towers}: agreement {out.agreement:.4f}, "
+                    f"max |dp| {out.max_dp:.3f}"
+                )
+    finally:
+        for r in reasoners.values():
+            r.close()
+    return out
+
+
+def envelope_table(results: list[RegionFidelity]) -> str:
+    lines = [
+        "| region | towers | per-sample verdicts compared | agree | max \\|Δp\\| "
+        "| fast routes (screen / early stop / full) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        routes = r.routes or {}
+        lines.append(
+            f"| {r.region} | {r.towers} | {r.compared} | {100 * r.agreement:.2f} % "
+            f"| {r.max_dp:.3f} | {routes.get('screen', 0)} / {routes.get('early_stop', 0)} "
+            f"/ {routes.get('full', 0)} |"
+        )
+    return "\n".join(lines)
+
+
+def run(
+    towers: int,
+    *,
+    regions: tuple[str, ...] = REGIONS,
+    open_envelope: bool = False,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> list[RegionFidelity]:
+    torch.set_num_threads(1)
+    envelope = OPEN_ENVELOPE if open_envelope else DEFAULT_ENVELOPE
+    return [
+        region_fidelity(region, towers, seed=seed, envelope=envelope, progress=progress)
+        for region in regions
+    ]

@@ -1,0 +1,145 @@
+"""The fast path's envelope: shortcuts only where they were measured, the full horizon elsewhere."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cobra_ppm.bench import envelope_fidelity as ef
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, PAPER_WORLD
+from cobra_ppm.core.geometry import placement_batch, stability_batch
+from cobra_ppm.core.queries import Defaults
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
+
+BIG = Defaults(limits=Limits(max_samples=1000))
+
+
+def both(tower: Tower, physics: PhysicsConfig | None = None, **options):
+    """The same stability query in both modes, on the same samples."""
+    answers = {}
+    for mode in ("fast", "reference"):
+        with Reasoner(defaults=BIG, physics=physics, mode=mode) as reasoner:
+            answers[mode] = reasoner.stability(tower, **options)
+    return answers["fast"], answers["reference"]
+
+
+# the three cases an outside check measured (200 samples each): the fast path used to
+# answer 0.185 / 0.490 / 0.30 where the reference said 0.645 / 0.110 / 0.34
+CENTIMETRE_CUBES = Tower(
+    (
+        Block((0.0, 0.0, 0.005), size=(0.01, 0.01, 0.01)),
+        Block((0.003, 0.0, 0.015), size=(0.01, 0.01, 0.01)),
+    )
+)
+HEAVY_ON_LIGHT = Tower((Block((0.0, 0.0, 0.0375), mass=0.1), Block((0.03, 0.0, 0.1125), mass=5.0)))
+PAST_THE_EDGE = Tower((Block((0.0, 0.0, 0.0375)), Block((0.0405, 0.0, 0.1125))))
+
+
+@pytest.mark.parametrize(
+    ("tower", "physics"),
+    [
+        (CENTIMETRE_CUBES, None),
+        (HEAVY_ON_LIGHT, None),
+        (PAST_THE_EDGE, PhysicsConfig(horizon=0.25)),
+    ],
+    ids=["1cm-cubes", "5kg-on-0.1kg", "3mm-past-edge-0.25s"],
+)
+def test_the_measured_cases_outside_the_envelope_take_the_full_route(tower, physics):
+    fast, ref = both(tower, physics, samples=200, seed=11, return_samples=True)
+    assert fast.routes.full == 200 and fast.routes.screen == fast.routes.early_stop == 0
+    assert abs(fast.p_stable - ref.p_stable) <= 0.03
+    # the full route is the reference's own computation: the same verdict for every sample
+    assert [d.stable for d in fast.samples_detail] == [d.stable for d in ref.samples_detail]
+    assert 0.0 < ref.p_stable < 1.0 or tower is HEAVY_ON_LIGHT  # not a trivial case
+
+
+def test_paper_world_queries_take_the_shortcuts():
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.01, 0.0, 0.1125))))
+    three = Tower((*tower.blocks, Block((0.0, 0.0, 0.1875))))
+    with Reasoner() as reasoner:
+        answer = reasoner.stability(three, samples=50, seed=3)
+        action = reasoner.next_best_action(tower, samples=20, seed=3, grid=(3, 3))
+    assert answer.routes.total == 50 and answer.routes.full == 0
+    assert action.routes.screen > 0.5 * action.routes.total and action.routes.full == 0
+
+
+def test_a_query_outside_the_physics_or_noise_domain_gets_no_shortcut():
+    paper = PhysicsConfig()
+    assert DEFAULT_ENVELOPE.for_query(paper, Noise()) is not None
+    assert DEFAULT_ENVELOPE.for_query(replace(paper, horizon=0.25), Noise()) is None
+    assert DEFAULT_ENVELOPE.for_query(replace(paper, rate_hz=480.0), Noise()) is None
+    assert DEFAULT_ENVELOPE.for_query(replace(paper, gravity=-3.7), Noise()) is None
+    assert DEFAULT_ENVELOPE.for_query(paper, Noise.isotropic(observation_sigma=0.05)) is None
+
+
+def _placement(drop: float, *, mass: float = 0.1, yaw_deg: float = 0.0, size: float = 0.075):
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.0, 0.0, 0.1125))))
+    half = np.radians(yaw_deg) / 2
+    placed = PlacedBlock(
+        size=(size,) * 3,
+        mass=mass,
+        orientation=(0.0, 0.0, float(np.sin(half)), float(np.cos(half))),
+    )
+    positions = np.array([[b.position for b in tower.blocks]])
+    return placement_batch(positions, tower, placed, np.array([[0.0, 0.0, drop]]), PhysicsConfig())
+
+
+def test_the_domain_of_each_shortcut_is_checked_per_batch_and_per_sample():
+    inside = _placement(0.01)
+    assert DEFAULT_ENVELOPE.where("released", inside).tolist() == [True]
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.08)).tolist() == [False]  # drop
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.01, mass=5.0)).tolist() == [False]
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.01, yaw_deg=20)).tolist() == [False]
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.01, size=0.02)).tolist() == [False]
+    # a box turned a quarter turn has the same footprint only if square: a cube passes
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.01, yaw_deg=90)).tolist() == [False]
+    tilted = Tower((Block((0.0, 0.0, 0.0375), orientation=(0.0, 0.0175, 0.0, 0.99985)),))
+    batch = stability_batch(np.array([[[0.0, 0.0, 0.0375]]]), tilted)
+    assert DEFAULT_ENVELOPE.where("screen", batch).tolist() == [False]  # 2° off flat
+
+
+def test_info_reports_the_envelope_as_json():
+    document = json.loads(json.dumps(DEFAULT_ENVELOPE.as_dict()))
+    assert document["screen"]["block_size"] == [
+        PAPER_WORLD.block_size.low,
+        PAPER_WORLD.block_size.high,
+    ]
+    assert document["early_stop"]["horizon"] == [2.0, 2.0]
+    assert document["stop_rule"]["rest_window"] == 0.015
+
+
+# regions that lie wholly outside the envelope (sizes, masses, frictions, yaw, block
+# count or physics settings that no shortcut was measured on)
+OUTSIDE = (
+    "small",
+    "large",
+    "boxes",
+    "masses",
+    "friction",
+    "yaw",
+    "tall",
+    "single",
+    "horizon",
+    "rate",
+)
+
+
+@pytest.mark.parametrize("region", OUTSIDE)
+def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
+    """Bounded version of ``cobra-ppm bench --only envelope``: one random query per region."""
+    result = ef.region_fidelity(region, 1, samples=12, grid=(2, 2), seed=5)
+    assert result.compared == 12 + 5 * 12  # stability, and a 2 x 2 grid with its baseline
+    assert result.agreement == 1.0 and result.max_dp == 0.0
+    assert result.routes["screen"] == result.routes["early_stop"] == 0  # no shortcut taken
+
+
+@pytest.mark.parametrize("region", ["paper", "drops", "noise"])
+def test_where_shortcuts_apply_fast_agrees_with_reference(region):
+    result = ef.region_fidelity(region, 1, samples=40, grid=(3, 3), seed=5)
+    assert result.compared == 40 + 9 * 40  # the baseline is the 3 x 3 grid's middle cell
+    assert result.agreement >= 0.995
+    assert result.max_dp <= 0.03
