@@ -6,6 +6,11 @@
 # REST http://localhost:8000 (docs at /docs), gRPC localhost:50051,
 # Prometheus http://localhost:9090, Grafana http://localhost:3000 (anonymous viewer;
 # admin password from GRAFANA_ADMIN_PASSWORD).
+#
+# API keys on, with Prometheus still scraping (it sends COBRA_METRICS_KEY, which must be
+# one of COBRA_API_KEYS; needs Docker Compose 2.23.1 or newer for `configs.content`):
+#   COBRA_API_KEYS=robot-key,scrape-key COBRA_METRICS_KEY=scrape-key \
+#     docker compose -f docker/compose.yaml up --build
 name: cobra-ppm
 
 services:
@@ -19,7 +24,8 @@ services:
       COBRA_MAX_INFLIGHT: "64"
       COBRA_DRAIN_TIMEOUT_S: "30"
       COBRA_LOG_LEVEL: info
-      # COBRA_API_KEYS: "key-one,key-two"   # turns authentication on
+      # empty: no authentication; "key-one,key-two" turns it on
+      COBRA_API_KEYS: ${COBRA_API_KEYS:-}
     ports:
       - "8000:8000"
       - "50051:50051"
@@ -39,6 +45,10 @@ services:
       - --storage.tsdb.retention.time=7d
     volumes:
       - ./prometheus/prometheus.yml:/etc/prometheus/prometheus.yml:ro
+    configs:
+      # the key prometheus.yml's `authorization` sends (credentials_file)
+      - source: cobra-ppm-metrics-key
+        target: /etc/prometheus/cobra-ppm-metrics-key
     ports:
       - "9090:9090"
     depends_on:
@@ -60,3 +70,8 @@ services:
     depends_on:
       - prometheus
     restart: unless-stopped
+
+configs:
+  cobra-ppm-metrics-key:
+    # not empty when unset: a server without keys ignores whatever key it is sent
+    content: ${COBRA_METRICS_KEY:-unset}

@@ -1,11 +1,14 @@
 # Stateless replicas: every pod answers any query on its own (no shared state, no
 # session affinity), so scaling out is adding replicas behind the Service.
+# No `replicas:` here: the autoscaler owns the count (hpa.yaml, or KEDA's in
+# components/keda-inflight). With the field set, every `kubectl apply` would reset the
+# count the autoscaler chose; without it, a new Deployment starts at 1 and the
+# autoscaler raises it to its minimum.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
   name: cobra-ppm
 spec:
-  replicas: 2
   revisionHistoryLimit: 5
   strategy:
     type: RollingUpdate
@@ -67,6 +70,8 @@ spec:
             limits:
               cpu: "2"
               memory: 1536Mi
+          # Probes speak plain HTTP here; components/tls switches them to HTTPS (the kubelet
+          # does not verify the certificate). /healthz and /readyz need no API key.
           startupProbe:
             httpGet:
               path: /readyz

@@ -1,4 +1,6 @@
-# COBRA-PPM on Kubernetes: `kubectl apply -k deploy/base` (or an overlay).
+# COBRA-PPM on Kubernetes: `kubectl apply -k deploy/base` (or an overlay). The base needs
+# nothing but Kubernetes itself: the Prometheus Operator's ServiceMonitor, TLS, API keys
+# and KEDA autoscaling are components (../components) that overlays add.
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 namespace: cobra-ppm
@@ -13,7 +15,6 @@ resources:
   - service.yaml
   - hpa.yaml
   - pdb.yaml
-  - servicemonitor.yaml
 configMapGenerator:
   # The server's COBRA_ settings (see the README's config table). A change rolls the pods.
   - name: cobra-ppm-config

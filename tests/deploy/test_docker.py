@@ -1,34 +1,51 @@
-"""Checks of docker/: the Dockerfile (parsed, linted, its install step and entry command
+"""Checks of docker/: the Dockerfile (parsed, linted, its install steps and entry command
 run on this machine) and the compose stack (services, scrape config, dashboard).
 
-No Docker engine runs here, so what an engine would do is checked piece by piece:
-the install step is the README's, the files it copies build the package, the
-installed entry command serves with the image's COBRA_ environment, and the
-HEALTHCHECK command passes against it.
+No Docker engine runs here, so what an engine would do is checked piece by piece: the
+dependency layer installs from the hash lock alone (tests/deploy/test_lock.py checks the
+lock), the files the image copies build the package, the installed entry command serves
+with the image's COBRA_ environment, and the HEALTHCHECK command passes against it: with
+API keys on, and with TLS on (tests/deploy/test_scrape.py has Prometheus scrape both).
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
-import os
 import re
 import shlex
 import shutil
 import subprocess
 import sys
-import sysconfig
-import venv
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pytest
 import yaml
 
-from tests.client.conftest import start_server, stop_server
+from tests.deploy.conftest import ROBOT_KEY
+from tests.deploy.harness import (
+    COMPOSE,
+    DOCKER,
+    DOCKERFILE,
+    ROOT,
+    Certificates,
+    ImageServer,
+    copies,
+    entry_command,
+    env_of,
+    exec_form,
+    healthcheck_command,
+    instructions,
+    make_certificates,
+    run_healthcheck,
+    stages,
+)
 
-ROOT = Path(__file__).resolve().parents[2]
-DOCKER = ROOT / "docker"
-DOCKERFILE = DOCKER / "Dockerfile"
+LOCK = "docker/requirements-server.lock"
+HEALTHCHECK_SCRIPT = DOCKER / "healthcheck.py"
+
 METRICS = {
     "cobra_requests_total",
     "cobra_request_duration_seconds",
@@ -45,90 +62,20 @@ HISTOGRAM_SUFFIXES = ("_bucket", "_sum", "_count")
 
 
 # ---------------------------------------------------------------------------
-# a small Dockerfile reader
-
-
-def instructions(path: Path = DOCKERFILE) -> list[tuple[str, str]]:
-    """(INSTRUCTION, arguments) pairs, continuation lines joined, comments dropped."""
-    out: list[tuple[str, str]] = []
-    pending = ""
-    for raw in path.read_text().splitlines():
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        if line.endswith("\\"):
-            pending += line[:-1] + " "
-            continue
-        line = pending + line
-        pending = ""
-        keyword, _, rest = line.partition(" ")
-        out.append((keyword.upper(), rest.strip()))
-    return out
-
-
-def stages() -> list[list[tuple[str, str]]]:
-    """Instructions per build stage (the ARGs before the first FROM are dropped)."""
-    result: list[list[tuple[str, str]]] = []
-    for keyword, rest in instructions():
-        if keyword == "FROM":
-            result.append([])
-        if result:
-            result[-1].append((keyword, rest))
-    return result
-
-
-def env_of(stage: list[tuple[str, str]]) -> dict[str, str]:
-    env: dict[str, str] = {}
-    for keyword, rest in stage:
-        if keyword == "ENV":
-            for token in shlex.split(rest):
-                key, _, value = token.partition("=")
-                env[key] = value
-    return env
-
-
-def exec_form(rest: str) -> list[str]:
-    value = json.loads(rest)
-    assert isinstance(value, list), "use the exec (JSON) form"
-    return [str(v) for v in value]
-
-
-FLAGS_WITH_VALUE = {"--index-url", "-i", "--extra-index-url", "-c", "--constraint"}
-
-
-def pip_install_specs(command: str) -> list[list[str]]:
-    """The requirement specs of each ``pip install`` in a shell command, in order."""
-    installs = []
-    for part in command.split("&&"):
-        tokens = shlex.split(part)
-        names = [Path(t).name for t in tokens]
-        if "pip" not in names or "install" not in tokens:
-            continue
-        args = tokens[tokens.index("install") + 1 :]
-        specs, skip = [], False
-        for token in args:
-            if skip:
-                skip = False
-            elif token in FLAGS_WITH_VALUE:
-                skip = True
-            elif token in ("-e", "--editable"):
-                continue  # the next token is the spec itself
-            elif not token.startswith("-"):
-                specs.append(token)
-        installs.append(specs)
-    return installs
-
-
-def readme_service_install() -> list[list[str]]:
-    """The install step of the README's "run the service" command."""
-    for line in (ROOT / "README.md").read_text().splitlines():
-        if "pip install" in line and "[server]" in line and "serve" in line:
-            return pip_install_specs(line.strip())
-    raise AssertionError("the README has no 'pip install ... [server] ... serve' line")
-
-
-# ---------------------------------------------------------------------------
 # Dockerfile
+
+
+def pip_installs(stage: list[tuple[str, str]]) -> list[list[str]]:
+    """The arguments after ``pip install`` of each RUN, in order."""
+    out = []
+    for keyword, rest in stage:
+        if keyword != "RUN":
+            continue
+        for part in rest.split("&&"):
+            tokens = shlex.split(part)
+            if tokens[:2] == ["pip", "install"]:
+                out.append(tokens[2:])
+    return out
 
 
 def test_dockerfile_is_multi_stage_on_python_slim() -> None:
@@ -141,16 +88,27 @@ def test_dockerfile_is_multi_stage_on_python_slim() -> None:
     assert any(k == "COPY" and r.startswith("--from=build /opt/venv") for k, r in runtime)
 
 
-def test_install_step_is_the_readmes() -> None:
-    docker_installs = [
-        specs
-        for keyword, rest in stages()[0]
-        if keyword == "RUN"
-        for specs in pip_install_specs(rest)
-    ]
-    readme = readme_service_install()
-    assert readme == [["torch==2.13.0"], [".[server]"]]
-    assert docker_installs == readme  # same packages, same order: torch first
+def test_dependencies_install_from_the_lock_in_a_layer_before_the_code() -> None:
+    """A layer is rebuilt when a file it copied changed, and so is every layer after it:
+    only the lock may be copied before the dependencies are installed."""
+    build = stages()[0]
+    keywords = [k for k, _ in build]
+    first_install = next(i for i, (k, r) in enumerate(build) if k == "RUN" and "pip install" in r)
+    copied_before = [c for k, r in build[:first_install] if k == "COPY" for c in copies([(k, r)])]
+    assert copied_before == [([LOCK], "./")]
+    deps, project = pip_installs(build)
+    assert "--require-hashes" in deps and "--only-binary=:all:" in deps
+    assert deps[deps.index("-r") + 1] == Path(LOCK).name  # the file just copied
+    assert "--extra-index-url" in deps and "${TORCH_INDEX_URL}" in deps  # torch's +cpu build
+    allowed = (Path(LOCK).name, "${TORCH_INDEX_URL}")
+    assert not [t for t in deps if not t.startswith("-") and t not in allowed]
+    # then the code, installed without resolving anything (the lock has it all)
+    later = [c for k, r in build[first_install:] if k == "COPY" for c in copies([(k, r)])]
+    code = {"pyproject.toml", "README.md", "service", "client"}
+    assert {s for sources, _ in later for s in sources} == code
+    assert project == ["--no-cache-dir", "-q", "--no-deps", "--no-build-isolation", "."]
+    assert "pip check" in build[keywords.index("RUN", first_install + 1)][1]
+    assert len(pip_installs(stages()[-1])) == 0  # the runtime stage installs nothing
 
 
 def test_runtime_runs_as_a_non_root_user() -> None:
@@ -171,32 +129,24 @@ def test_ports_env_and_entrypoint_match_the_server() -> None:
     assert env["COBRA_GRPC_PORT"] == "50051"
     assert int(env["COBRA_WORKERS"]) >= 1
     assert all(key.startswith(("COBRA_", "PYTHON", "PATH")) for key in env)
-    entry = exec_form(next(r for k, r in runtime if k == "ENTRYPOINT"))
-    cmd = exec_form(next(r for k, r in runtime if k == "CMD"))
-    assert entry + cmd == ["cobra-ppm", "serve", "--host", "0.0.0.0"]
+    assert entry_command() == ["cobra-ppm", "serve", "--host", "0.0.0.0"]
 
 
-def healthcheck_command() -> list[str]:
-    rest = next(r for k, r in stages()[-1] if k == "HEALTHCHECK")
-    return exec_form(rest[rest.index("CMD") + 3 :].strip())
-
-
-def test_healthcheck_probes_readyz_with_python_not_curl() -> None:
+def test_healthcheck_runs_the_shipped_script_with_python_not_curl() -> None:
     command = healthcheck_command()
-    assert command[0] == "python"
-    assert "/readyz" in command[-1]
+    assert command == ["python", str(HEALTHCHECK_SCRIPT)]  # the file the image copies
     assert "curl" not in " ".join(command) and "wget" not in " ".join(command)
+    assert "/readyz" in HEALTHCHECK_SCRIPT.read_text()
 
 
 def test_copied_sources_exist_and_pass_the_dockerignore() -> None:
-    copies = [r for k, r in stages()[0] if k == "COPY"]
-    sources = [s for rest in copies for s in shlex.split(rest)[:-1] if not s.startswith("--")]
-    assert sources == ["pyproject.toml", "README.md", "service", "client"]
-    for source in sources:
-        assert (ROOT / source).exists(), source
+    sources = [s for stage in stages() for sources, _ in copies(stage) for s in sources]
+    code = ["pyproject.toml", "README.md", "service", "client"]
+    assert sources == [LOCK, *code, "docker/healthcheck.py"]
     ignore = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
     assert "**" in ignore
     for source in sources:
+        assert (ROOT / source).exists(), source
         assert f"!{source}" in ignore, f"{source} is excluded from the build context"
 
 
@@ -230,65 +180,86 @@ def test_hadolint_finds_nothing() -> None:
     assert out.stdout.strip() == ""
 
 
-@pytest.mark.slow
-def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
-    """Build the package from exactly the files the image copies, install it into a fresh
-    venv (its dependencies come from this venv), start the image's entry command with
-    the image's environment, and run the HEALTHCHECK command against it."""
-    context = tmp_path / "context"
-    context.mkdir()
-    for source in ("pyproject.toml", "README.md", "service", "client"):
-        src = ROOT / source
-        if src.is_dir():
-            shutil.copytree(src, context / source, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copy2(src, context / source)
-    wheels = tmp_path / "wheels"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-         "-w", str(wheels), str(context)],
-        check=True, capture_output=True, timeout=300,
-    )  # fmt: skip
-    (wheel,) = wheels.glob("cobra_ppm-*.whl")
+# ---------------------------------------------------------------------------
+# the HEALTHCHECK script
 
-    image_venv = tmp_path / "venv"
-    venv.create(image_venv, with_pip=False)
-    site = next(image_venv.glob("lib/python*/site-packages"))
-    # dependencies: this venv's packages (the image gets them from the same pyproject)
-    (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    python = image_venv / "bin" / "python"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-         str(wheel)],
-        check=True, capture_output=True, timeout=300,
-    )  # fmt: skip
+
+def healthcheck_module() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("cobra_healthcheck", HEALTHCHECK_SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(
+    ("env", "url"),
+    [
+        ({}, "http://127.0.0.1:8000/readyz"),
+        ({"COBRA_HOST": "0.0.0.0", "COBRA_HTTP_PORT": "9000"}, "http://127.0.0.1:9000/readyz"),
+        ({"COBRA_HOST": "::"}, "http://[::1]:8000/readyz"),
+        ({"COBRA_HOST": "10.1.2.3"}, "http://10.1.2.3:8000/readyz"),
+        ({"COBRA_TLS_CERT": "/etc/tls/tls.crt"}, "https://127.0.0.1:8000/readyz"),
+    ],
+)
+def test_healthcheck_dials_what_the_server_listens_on(env: dict[str, str], url: str) -> None:
+    assert healthcheck_module().target(env) == url
+
+
+def test_image_entry_command_passes_its_healthcheck_with_api_keys(
+    keyed_server: ImageServer,
+) -> None:
+    """compose.yaml's environment with COBRA_API_KEYS set: /readyz needs no key."""
+    import httpx
+
+    assert keyed_server.env["COBRA_API_KEYS"].startswith(ROBOT_KEY)
+    assert httpx.get(f"http://{keyed_server.address}/v1/info", timeout=10).status_code == 401
+    probe = run_healthcheck(keyed_server.python, keyed_server.env, keyed_server.port)
+    assert probe.returncode == 0, probe.stderr
+
+
+def test_image_entry_command_passes_its_healthcheck_with_tls(
+    tls_server: ImageServer, certificates: Certificates
+) -> None:
+    """TLS on, with a certificate a CA signed for the Service's DNS name only: the probe
+    dials 127.0.0.1 over HTTPS and trusts the configured certificate itself."""
+    import httpx
+
+    assert tls_server.env["COBRA_TLS_CERT"] == str(certificates.cert)
+    probe = run_healthcheck(tls_server.python, tls_server.env, tls_server.port)
+    assert probe.returncode == 0, probe.stderr
+    assert probe.stdout.startswith(f"https://127.0.0.1:{tls_server.port}/readyz: 200")
+    # the image's former check, plain HTTP on the TLS port, fails there
+    with pytest.raises(httpx.HTTPError):
+        httpx.get(f"http://{tls_server.address}/readyz", timeout=5)
+
+
+def test_healthcheck_fails_when_it_should(
+    keyed_server: ImageServer, tls_server: ImageServer, tmp_path: Path
+) -> None:
+    # nothing listening
+    nothing = run_healthcheck(keyed_server.python, keyed_server.env, port=1)
+    assert nothing.returncode == 1 and "Connection refused" in nothing.stderr
+    # plain HTTP against the TLS port (COBRA_TLS_CERT not passed to the probe)
+    plain = {k: v for k, v in tls_server.env.items() if k != "COBRA_TLS_CERT"}
+    assert run_healthcheck(tls_server.python, plain, tls_server.port).returncode == 1
+    # a certificate other than the server's: the probe does not trust just anything
+    stranger = make_certificates(tmp_path / "stranger", "stranger.example")
+    wrong = {**tls_server.env, "COBRA_TLS_CERT": str(stranger.cert)}
+    failed = run_healthcheck(tls_server.python, wrong, tls_server.port)
+    assert failed.returncode == 1 and "CERTIFICATE_VERIFY_FAILED" in failed.stderr
+
+
+def test_installed_wheel_is_the_copied_files(image_python: Path) -> None:
+    """The image's venv runs the wheel built from the copied files, not this checkout."""
     installed = subprocess.run(
-        [str(python), "-c", "import cobra_ppm, cobra_ppm_client; print(cobra_ppm.__file__)"],
+        [str(image_python), "-c", "import cobra_ppm, cobra_ppm_client; print(cobra_ppm.__file__)"],
         check=True, capture_output=True, text=True,
     )  # fmt: skip
-    assert str(site) in installed.stdout  # the wheel's copy, not the checkout
+    site = next(image_python.parent.parent.glob("lib/python*/site-packages"))
+    assert str(site) in installed.stdout
     examples = list((site / "cobra_ppm" / "examples").glob("*.json"))
     assert len(examples) >= 4  # shipped as package data
-
-    runtime = stages()[-1]
-    entry = exec_form(next(r for k, r in runtime if k == "ENTRYPOINT"))
-    cmd = exec_form(next(r for k, r in runtime if k == "CMD"))
-    env = env_of(runtime)
-    env.pop("PATH")
-    env["COBRA_WORKERS"] = "1"  # the machine is shared; the image's 2 is for its own CPUs
-    command = [str(image_venv / "bin" / entry[0]), *entry[1:], *cmd]
-    server = start_server(tmp_path, command=command, env=env)
-    try:
-        port = server.http_url.rsplit(":", 1)[1]
-        check = healthcheck_command()
-        check[0] = str(python)
-        probe = subprocess.run(
-            check, env={**os.environ, **env, "COBRA_HTTP_PORT": port}, capture_output=True,
-            text=True, timeout=10,
-        )  # fmt: skip
-        assert probe.returncode == 0, probe.stderr
-    finally:
-        stop_server(server.process)
 
 
 # ---------------------------------------------------------------------------
@@ -300,7 +271,7 @@ def load_yaml(path: Path) -> Any:
 
 
 def test_compose_runs_the_service_with_prometheus_and_grafana() -> None:
-    compose = load_yaml(DOCKER / "compose.yaml")
+    compose = load_yaml(COMPOSE)
     services = compose["services"]
     assert set(services) == {"cobra-ppm", "prometheus", "grafana"}
     app = services["cobra-ppm"]
@@ -312,15 +283,31 @@ def test_compose_runs_the_service_with_prometheus_and_grafana() -> None:
         for volume in service.get("volumes", []):
             source = volume.split(":")[0]
             assert (DOCKER / source).exists(), source
+        for config in service.get("configs", []):
+            assert config["source"] in compose["configs"], config
         image = service.get("image", "")
         assert ":" in image and not image.endswith(":latest"), image
 
 
-def test_prometheus_scrapes_the_service_metrics_port() -> None:
+def test_prometheus_scrapes_the_service_with_the_key_compose_gives_it() -> None:
+    """With COBRA_API_KEYS on, Prometheus sends COBRA_METRICS_KEY as ``Bearer``, the header
+    server/auth.py reads; test_scrape.py runs this very config against a keyed server."""
+    from cobra_ppm.server.auth import bearer_token
+
     config = load_yaml(DOCKER / "prometheus" / "prometheus.yml")
     (job,) = config["scrape_configs"]
     assert job["metrics_path"] == "/metrics"
     assert job["static_configs"][0]["targets"] == ["cobra-ppm:8000"]
+    assert job["authorization"].get("type", "Bearer") == "Bearer"
+    assert bearer_token(f"{job['authorization'].get('type', 'Bearer')} k") == b"k"
+    compose = load_yaml(COMPOSE)
+    (mounted,) = compose["services"]["prometheus"]["configs"]
+    assert mounted["target"] == job["authorization"]["credentials_file"]
+    content = compose["configs"][mounted["source"]]["content"]
+    assert content.startswith("${COBRA_METRICS_KEY")
+    assert compose["services"]["cobra-ppm"]["environment"]["COBRA_API_KEYS"].startswith(
+        "${COBRA_API_KEYS"
+    )
 
 
 def dashboard() -> dict[str, Any]:
@@ -378,7 +365,7 @@ def test_image_and_compose_cobra_variables_are_real_settings() -> None:
     """Settings ignores unknown COBRA_ variables, so a typo would silently do nothing."""
     from cobra_ppm.server.settings import Settings
 
-    compose = load_yaml(DOCKER / "compose.yaml")
+    compose = load_yaml(COMPOSE)
     keys = set(env_of(stages()[-1])) | set(compose["services"]["cobra-ppm"]["environment"])
     cobra_keys = {k for k in keys if k.startswith("COBRA_")}
     assert len(cobra_keys) >= 5

@@ -95,9 +95,7 @@ def project_requirements() -> dict[str, list[Requirement]]:
     project = tomllib.loads(PYPROJECT.read_text())
     return {
         "dependencies": [Requirement(r) for r in project["project"]["dependencies"]],
-        "server": [
-            Requirement(r) for r in project["project"]["optional-dependencies"]["server"]
-        ],
+        "server": [Requirement(r) for r in project["project"]["optional-dependencies"]["server"]],
         "build": [Requirement(r) for r in project["build-system"]["requires"]],
     }
 
@@ -195,9 +193,7 @@ def test_every_entry_is_pinned_with_sha256_hashes(lock: dict[str, Pin]) -> None:
 
 def test_the_lock_covers_pyproject_and_its_server_extra(lock: dict[str, Pin]) -> None:
     assert root_problems(lock) == []
-    roots = {
-        canonicalize_name(r.name) for group in project_requirements().values() for r in group
-    }
+    roots = {canonicalize_name(r.name) for group in project_requirements().values() for r in group}
     declared = {p.name for p in lock.values() if any(PROJECT_VIA.match(v) for v in p.via)}
     assert declared == roots  # the lock was made from this pyproject, not an older one
 

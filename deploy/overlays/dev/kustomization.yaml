@@ -1,5 +1,6 @@
 # A single small replica for a laptop cluster (kind, minikube) with a locally built
 # image: `docker build -f docker/Dockerfile -t cobra-ppm:dev . && kubectl apply -k deploy/overlays/dev`
+# Plain Kubernetes only: no Prometheus Operator, no KEDA (the base's CPU HPA, 1 to 2 pods).
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
 resources:
@@ -17,9 +18,6 @@ patches:
       kind: Deployment
       name: cobra-ppm
     patch: |-
-      - op: replace
-        path: /spec/replicas
-        value: 1
       - op: replace
         path: /spec/template/spec/containers/0/resources
         value:
