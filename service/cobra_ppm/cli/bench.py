@@ -15,6 +15,11 @@ from pathlib import Path
 from typing import Any
 
 
+# "envelope" (fast against reference region by region over the accepted input space) is
+# long: it runs when asked for with --only envelope
+PARTS = ["python", "reference", "fidelity", "server", "scaling", "envelope"]
+
+
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("bench", help="measure the fast path against the reference")
     parser.add_argument("--out", default="results/bench", help="output folder")
@@ -34,7 +39,17 @@ def register(subparsers: Any) -> None:
         "--skip",
         nargs="*",
         default=[],
-        choices=["python", "reference", "fidelity", "server", "scaling"],
+        choices=PARTS,
+    )
+    parser.add_argument("--only", nargs="*", default=None, choices=PARTS, help="run only these")
+    parser.add_argument(
+        "--envelope-towers", type=int, default=4, help="random queries per region (envelope part)"
+    )
+    parser.add_argument(
+        "--envelope",
+        choices=["shipped", "open"],
+        default="shipped",
+        help="envelope part: the shipped envelope, or every shortcut everywhere (calibration)",
     )
     parser.add_argument(
         "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
@@ -79,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.quick:
         _quick(args)
+    if args.only is not None:
+        args.skip = [part for part in PARTS if part not in args.only]
+    elif "envelope" not in args.skip:
+        args.skip = [*args.skip, "envelope"]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n = args.samples
@@ -193,6 +212,19 @@ def run(args: argparse.Namespace) -> int:
         scaling = wl.cost_scaling()
         wl.plot_scaling(scaling, str(out / "scaling.png"))
         report["scaling"] = scaling
+    if "envelope" not in args.skip:
+        from cobra_ppm.bench import envelope_fidelity as ef
+
+        regions = ef.run(
+            args.envelope_towers, open_envelope=args.envelope == "open", progress=print
+        )
+        report["envelope"] = {
+            "envelope": args.envelope,
+            "regions": [r.as_dict() for r in regions],
+        }
+        table = ef.envelope_table(regions)
+        (out / f"envelope-{args.envelope}.md").write_text(table + "\n")
+        print(table)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     print(render(report))
     return 0
