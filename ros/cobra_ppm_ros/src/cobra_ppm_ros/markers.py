@@ -1,0 +1,140 @@
+"""The RViz picture of a next-best-action decision, as plain marker descriptions.
+
+Everything is drawn in the table frame, where the service reasons:
+
+- ``tower``: the perceived blocks (grey, translucent);
+- ``candidates``: one flat tile per grid cell on the top face, coloured by Φ from red
+  (0) through yellow (0.5) to green (1); cells of the stable set are opaque;
+- ``phi``: Φ of each cell as text above its tile;
+- ``chosen``: the placed block at the chosen pose, and ``chosen_label`` its Φ and
+  whether the choice is feasible;
+- ``baseline``: a blue sphere at the centre of the top block (the naive policy).
+
+The node turns each :class:`MarkerSpec` into a ``visualization_msgs/Marker`` (the
+``kind`` numbers are that message's type constants) after a DELETEALL marker, so a
+new decision replaces the old picture.
+"""
+
+from __future__ import annotations
+
+from typing import Any, List, NamedTuple, Sequence, Tuple
+
+from cobra_ppm_ros.frames import Quat, Vec3, yaw_rotation
+from cobra_ppm_ros.wire import DEFAULT_BLOCK_SIZE, Body, Seat, grid_shape
+
+CUBE, SPHERE, TEXT_VIEW_FACING = 1, 2, 9  # visualization_msgs/Marker type constants
+Colour = Tuple[float, float, float, float]
+TILE_THICKNESS = 0.002  # m
+TILE_FILL = 0.9  # a tile covers this fraction of its cell, so the grid lines show
+TEXT_HEIGHT = 0.008  # m
+
+
+class MarkerSpec(NamedTuple):
+    ns: str
+    id: int
+    kind: int
+    position: Vec3
+    orientation: Quat
+    scale: Vec3
+    colour: Colour
+    text: str = ""
+
+
+def phi_colour(p_stable: float, alpha: float = 1.0) -> Colour:
+    """Red at Φ = 0, yellow at 0.5, green at 1."""
+    p = min(max(float(p_stable), 0.0), 1.0)
+    if p < 0.5:
+        return (1.0, 2.0 * p, 0.0, alpha)
+    return (2.0 * (1.0 - p), 1.0, 0.0, alpha)
+
+
+def decision_markers(tower: Body, answer: Any, where: Seat) -> List[MarkerSpec]:
+    """Markers of one answer: ``tower`` the wire tower and ``where`` its seat (table frame)."""
+    specs: List[MarkerSpec] = []
+    for i, block in enumerate(tower["blocks"]):
+        specs.append(
+            MarkerSpec(
+                "tower",
+                i,
+                CUBE,
+                _vec(block["position"]),
+                _quat(block.get("orientation", (0.0, 0.0, 0.0, 1.0))),
+                _vec(block.get("size", DEFAULT_BLOCK_SIZE)),
+                (0.6, 0.6, 0.65, 0.5),
+            )
+        )
+    length, width = grid_shape(answer, where)
+    tile = (
+        where.top_size[0] / length * TILE_FILL,
+        where.top_size[1] / width * TILE_FILL,
+        TILE_THICKNESS,
+    )
+    tile_z = where.top_face_z + TILE_THICKNESS / 2.0
+    heading = yaw_rotation(where.top_yaw)
+    stable = set(answer.stable_set)
+    for i, candidate in enumerate(answer.candidates):
+        centre = (candidate.x, candidate.y, tile_z)
+        alpha = 1.0 if i in stable else 0.6
+        specs.append(
+            MarkerSpec(
+                "candidates", i, CUBE, centre, heading, tile, phi_colour(candidate.p_stable, alpha)
+            )
+        )
+        specs.append(
+            MarkerSpec(
+                "phi",
+                i,
+                TEXT_VIEW_FACING,
+                (candidate.x, candidate.y, tile_z + TEXT_HEIGHT),
+                (0.0, 0.0, 0.0, 1.0),
+                (0.0, 0.0, TEXT_HEIGHT),
+                (1.0, 1.0, 1.0, 1.0),
+                f"{candidate.p_stable:.2f}",
+            )
+        )
+    action = answer.action
+    specs.append(
+        MarkerSpec(
+            "chosen",
+            0,
+            CUBE,
+            (action.x, action.y, where.rest_z),
+            where.placed_orientation,
+            where.placed_size,
+            phi_colour(action.p_stable, 0.5),
+        )
+    )
+    verdict = "feasible" if answer.feasible else "infeasible (best cell)"
+    specs.append(
+        MarkerSpec(
+            "chosen_label",
+            0,
+            TEXT_VIEW_FACING,
+            (action.x, action.y, where.rest_z + where.placed_size[2] / 2.0 + 2 * TEXT_HEIGHT),
+            (0.0, 0.0, 0.0, 1.0),
+            (0.0, 0.0, 1.5 * TEXT_HEIGHT),
+            (1.0, 1.0, 1.0, 1.0),
+            f"Φ {action.p_stable:.2f} {verdict}",
+        )
+    )
+    baseline = answer.baseline
+    specs.append(
+        MarkerSpec(
+            "baseline",
+            0,
+            SPHERE,
+            (baseline.x, baseline.y, where.top_face_z + 0.004),
+            (0.0, 0.0, 0.0, 1.0),
+            (0.008, 0.008, 0.008),
+            (0.1, 0.3, 1.0, 1.0),
+        )
+    )
+    return specs
+
+
+def _vec(values: Sequence[float]) -> Vec3:
+    return (float(values[0]), float(values[1]), float(values[2]))
+
+
+def _quat(values: Sequence[float]) -> Quat:
+    return (float(values[0]), float(values[1]), float(values[2]), float(values[3]))

@@ -1,0 +1,209 @@
+"""ROS-shaped requests to the service's wire form, and answers back into the request's frame.
+
+The readers take anything with the attributes of the package's messages (``Block``,
+``Tower``, ``Noise``, the Stability request, the NextBestAction goal), so they run
+without ROS; the node builds its reply messages from the plain values returned here.
+
+Conventions of the messages (docs/ros.md): a numeric field left at zero takes the
+server's default, and seed 0 lets the server pick one; an all-zero quaternion means
+"not given". Block poses are in the tower header's frame; every position sent to the
+service is in the table frame, and every position answered is in the request's frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+from cobra_ppm_ros.frames import IDENTITY_ROTATION, Quat, Transform, Vec3, rotate, yaw
+
+# The service's default block (SPEC §2: cubes of 7.5 cm); used only to place the answer
+# at the right height when a request leaves sizes to the server.
+DEFAULT_BLOCK_SIZE: Vec3 = (0.075, 0.075, 0.075)
+Body = Dict[str, Any]
+
+
+def _vector(v: Any) -> Vec3:
+    return (float(v.x), float(v.y), float(v.z))
+
+
+def _quaternion(q: Any) -> Optional[Quat]:
+    """The quaternion of a message, or None when it is all zero (not given)."""
+    values = (float(q.x), float(q.y), float(q.z), float(q.w))
+    return None if values == (0.0, 0.0, 0.0, 0.0) else values
+
+
+def block_body(block: Any, to_table: Transform, *, placed: bool = False) -> Body:
+    """A ``Block`` message as a wire Block in the table frame; ``placed``: the block to place."""
+    body: Body = {}
+    if block.id:
+        body["id"] = str(block.id)
+    if not placed:
+        body["position"] = list(to_table.point(_vector(block.pose.position)))
+    orientation = _quaternion(block.pose.orientation)
+    if orientation is not None:
+        body["orientation"] = list(to_table.orientation(orientation))
+    elif not placed and to_table.rotation != IDENTITY_ROTATION:
+        # unrotated in the request's frame is rotated in the table frame
+        body["orientation"] = list(to_table.rotation)
+    size = _vector(block.size)
+    if size != (0.0, 0.0, 0.0):
+        body["size"] = list(size)
+    if block.mass != 0.0:
+        body["mass"] = float(block.mass)
+    if block.friction != 0.0:
+        body["friction"] = float(block.friction)
+    return body
+
+
+def tower_body(tower: Any, to_table: Transform) -> Body:
+    """A ``Tower`` message as the wire Tower in the table frame."""
+    return {"blocks": [block_body(b, to_table) for b in tower.blocks]}
+
+
+def _sigma(values: Sequence[float]) -> Any:
+    return float(values[0]) if len(values) == 1 else [float(v) for v in values]
+
+
+def noise_body(noise: Any) -> Optional[Body]:
+    """A ``Noise`` message as the wire Noise (None when every field is left empty)."""
+    body: Body = {}
+    for name in ("observation_sigma", "action_sigma"):
+        values = list(getattr(noise, name))
+        if values:
+            body[name] = _sigma(values)
+    for name in ("observation_mean", "action_mean"):
+        values = list(getattr(noise, name))
+        if values:
+            body[name] = [float(v) for v in values]
+    return body or None
+
+
+def _optional(value: Any) -> Optional[Any]:
+    return None if value == 0 else value
+
+
+def stability_arguments(request: Any, to_table: Transform) -> Body:
+    """Keyword arguments of ``client.stability`` for a Stability service request."""
+    return {
+        "tower": tower_body(request.tower, to_table),
+        "noise": noise_body(request.noise),
+        "samples": _optional(int(request.samples)),
+        "seed": _optional(int(request.seed)),
+        "threshold": _optional(float(request.threshold)),
+    }
+
+
+def next_best_action_arguments(goal: Any, to_table: Transform) -> Body:
+    """Keyword arguments of ``client.next_best_action`` for a NextBestAction goal."""
+    length, width = int(goal.grid_length), int(goal.grid_width)
+    if (length == 0) != (width == 0):
+        raise ValueError(
+            "grid_length, grid_width: give both, or neither for the server's default grid"
+        )
+    placed = block_body(goal.block, to_table, placed=True)
+    return {
+        "tower": tower_body(goal.tower, to_table),
+        "block": placed or None,
+        "noise": noise_body(goal.noise),
+        "grid": (length, width) if length else None,
+        "samples": _optional(int(goal.samples)),
+        "seed": _optional(int(goal.seed)),
+        "tau_stable": _optional(float(goal.tau_stable)),
+        "tau_cluster": _optional(float(goal.tau_cluster)),
+    }
+
+
+# ---------------------------------------------------------------------------
+# answers
+
+
+@dataclass(frozen=True)
+class Seat:
+    """Where the next block comes to rest on the tower, in the table frame."""
+
+    top_face_z: float  # height of the top block's upper face
+    rest_z: float  # centre height of the placed block resting on it
+    top_yaw: float  # heading of the top block (its candidate grid is yawed with it)
+    top_size: Vec3
+    placed_size: Vec3
+    placed_orientation: Quat  # the placed block's orientation (the top block's by default)
+
+
+def _size(block: Body) -> Vec3:
+    size = block.get("size", DEFAULT_BLOCK_SIZE)
+    return (float(size[0]), float(size[1]), float(size[2]))
+
+
+def seat(tower: Body, placed: Optional[Body]) -> Seat:
+    """The resting place of the next block on the wire ``tower`` (table frame)."""
+    top = tower["blocks"][-1]
+    top_size = _size(top)
+    placed_size = _size(placed or {})
+    top_orientation = tuple(top.get("orientation", IDENTITY_ROTATION))
+    placed_orientation = tuple((placed or {}).get("orientation", top_orientation))
+    top_face_z = float(top["position"][2]) + top_size[2] / 2.0
+    return Seat(
+        top_face_z=top_face_z,
+        rest_z=top_face_z + placed_size[2] / 2.0,
+        top_yaw=yaw(top_orientation),
+        top_size=top_size,
+        placed_size=placed_size,
+        placed_orientation=placed_orientation,  # type: ignore[arg-type]
+    )
+
+
+@dataclass(frozen=True)
+class Placement:
+    position: Vec3
+    p_stable: float
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A next-best-action answer with every position in the request's frame."""
+
+    position: Vec3
+    orientation: Quat
+    p_stable: float
+    feasible: bool
+    best: Placement
+    baseline: Placement
+    candidates: List[Placement]
+    stable_set: List[int]
+    samples: int
+    seed: int
+    elapsed_ms: float
+
+
+def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
+    """A ``NextBestActionResult`` of the client moved into the request's frame."""
+
+    def placement(action: Any) -> Placement:
+        position = from_table.point((action.x, action.y, where.rest_z))
+        return Placement(position, float(action.p_stable))
+
+    return Decision(
+        position=from_table.point((answer.action.x, answer.action.y, where.rest_z)),
+        orientation=from_table.orientation(where.placed_orientation),
+        p_stable=float(answer.action.p_stable),
+        feasible=bool(answer.feasible),
+        best=placement(answer.best),
+        baseline=placement(answer.baseline),
+        candidates=[placement(c) for c in answer.candidates],
+        stable_set=[int(i) for i in answer.stable_set],
+        samples=int(answer.samples),
+        seed=int(answer.seed),
+        elapsed_ms=float(answer.elapsed_ms),
+    )
+
+
+def grid_shape(answer: Any, where: Seat) -> Tuple[int, int]:
+    """(L, W) of the candidate grid, read off the candidates in the top block's frame."""
+    top = answer.baseline
+    unyaw = (0.0, 0.0, -math.sin(where.top_yaw / 2.0), math.cos(where.top_yaw / 2.0))
+    local = [rotate(unyaw, (c.x - top.x, c.y - top.y, 0.0)) for c in answer.candidates]
+    length = len({round(p[0], 6) for p in local})
+    width = len({round(p[1], 6) for p in local})
+    return max(length, 1), max(width, 1)
