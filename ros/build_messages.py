@@ -39,8 +39,9 @@ def _genaction_script():
     import rospkg
 
     share = rospkg.RosPack().get_path("actionlib_msgs")  # <prefix>/share/actionlib_msgs
-    script = os.path.join(os.path.dirname(os.path.dirname(share)), "lib", "actionlib_msgs",
-                          "genaction.py")
+    script = os.path.join(
+        os.path.dirname(os.path.dirname(share)), "lib", "actionlib_msgs", "genaction.py"
+    )
     if not os.path.exists(script):
         raise FileNotFoundError("actionlib_msgs's genaction.py is not at " + script)
     return script

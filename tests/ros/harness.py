@@ -238,4 +238,3 @@ class RosWorld:
 
     def pids(self) -> list[int]:
         return [p.pid for p in self.processes.values() if p.poll() is None]
-

@@ -30,12 +30,11 @@ import genpy
 import rospy
 import tf2_ros
 from actionlib_msgs.msg import GoalStatus
+from cobra_ppm_ros.msg import Block, NextBestActionAction, NextBestActionGoal, Noise, Tower
+from cobra_ppm_ros.srv import Stability, StabilityRequest
 from geometry_msgs.msg import Point, Pose, Quaternion, TransformStamped, Vector3
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
-
-from cobra_ppm_ros.msg import Block, NextBestActionAction, NextBestActionGoal, Noise, Tower
-from cobra_ppm_ros.srv import Stability, StabilityRequest
 
 STATES = {
     getattr(GoalStatus, name): name

@@ -19,7 +19,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import threading
-from typing import Any, Awaitable, Callable, Optional, TypeVar
+from typing import Any, Awaitable, Callable, TypeVar
 
 T = TypeVar("T")
 
@@ -84,15 +84,13 @@ class CallLoop:
             raise RuntimeError("the call loop is closed")
         return PendingCall(self._loop, work)
 
-    def run(self, make: Callable[[], Awaitable[T]], timeout: Optional[float] = None) -> T:
+    def run(self, make: Callable[[], Awaitable[T]], timeout: float | None = None) -> T:
         """Run ``make()`` on the loop and wait for its answer (for set-up and tear-down)."""
 
         async def call() -> T:
             return await make()
 
-        future: concurrent.futures.Future[T] = asyncio.run_coroutine_threadsafe(
-            call(), self._loop
-        )
+        future: concurrent.futures.Future[T] = asyncio.run_coroutine_threadsafe(call(), self._loop)
         return future.result(timeout)
 
     def close(self) -> None:

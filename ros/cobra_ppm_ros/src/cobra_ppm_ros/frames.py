@@ -5,7 +5,7 @@ a source frame into a target frame, ``p_target = R(rotation) p_source + translat
 the convention of ``tf2_ros.Buffer.lookup_transform(target, source, ...)``. Quaternions
 are ``(x, y, z, w)``, as in ROS and on the service's wire.
 
-    >>> quarter_turn = Transform((1.0, 0.0, 0.0), (0.0, 0.0, 0.7071067811865476, 0.7071067811865476))
+    >>> quarter_turn = Transform((1.0, 0.0, 0.0), yaw_rotation(math.pi / 2))
     >>> [round(v, 9) for v in quarter_turn.point((0.1, 0.0, 0.0))]
     [1.0, 0.1, 0.0]
     >>> [round(v, 9) for v in quarter_turn.inverse().point((1.0, 0.1, 0.0))]

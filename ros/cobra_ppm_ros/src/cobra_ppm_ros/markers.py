@@ -17,7 +17,7 @@ new decision replaces the old picture.
 
 from __future__ import annotations
 
-from typing import Any, List, NamedTuple, Sequence, Tuple
+from typing import Any, NamedTuple, Sequence, Tuple
 
 from cobra_ppm_ros.frames import Quat, Vec3, yaw_rotation
 from cobra_ppm_ros.wire import DEFAULT_BLOCK_SIZE, Body, Seat, grid_shape
@@ -48,9 +48,9 @@ def phi_colour(p_stable: float, alpha: float = 1.0) -> Colour:
     return (2.0 * (1.0 - p), 1.0, 0.0, alpha)
 
 
-def decision_markers(tower: Body, answer: Any, where: Seat) -> List[MarkerSpec]:
+def decision_markers(tower: Body, answer: Any, where: Seat) -> list[MarkerSpec]:
     """Markers of one answer: ``tower`` the wire tower and ``where`` its seat (table frame)."""
-    specs: List[MarkerSpec] = []
+    specs: list[MarkerSpec] = []
     for i, block in enumerate(tower["blocks"]):
         specs.append(
             MarkerSpec(

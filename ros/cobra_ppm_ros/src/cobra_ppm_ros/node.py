@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, List, Optional
+from typing import Any
 
 import actionlib
 import rospy
@@ -70,7 +70,9 @@ class Settings:
         """The node's private parameters, each defaulting as above."""
         defaults = cls()
         values = {
-            name: type(getattr(defaults, name))(rospy.get_param("~" + name, getattr(defaults, name)))
+            name: type(getattr(defaults, name))(
+                rospy.get_param("~" + name, getattr(defaults, name))
+            )
             for name in cls.__dataclass_fields__
         }
         settings = cls(**values)
@@ -193,12 +195,14 @@ class Bridge:
             self.action.set_aborted(text=error_text(exc))
             return
         where = wire.seat(arguments["tower"], arguments["block"])
-        self.markers.publish(self._marker_array(decision_markers(arguments["tower"], answer, where)))
+        self.markers.publish(
+            self._marker_array(decision_markers(arguments["tower"], answer, where))
+        )
         decision = wire.decision(answer, where, to_table.inverse())
         self._feedback("answered", started)
         self.action.set_succeeded(self._result(decision, goal.tower.header))
 
-    def _await(self, call: PendingCall, started: float) -> Optional[str]:
+    def _await(self, call: PendingCall, started: float) -> str | None:
         """Wait for ``call`` with feedback; None when it ended, else how the goal ended."""
         period = 1.0 / self.settings.feedback_rate
         give_up = started + self.settings.timeout + DEADLINE_GRACE_S
@@ -230,7 +234,9 @@ class Bridge:
 
         return NextBestActionResult(
             header=Header(stamp=header.stamp, frame_id=self.request_frame(header)),
-            pose=Pose(position=Point(*decision.position), orientation=Quaternion(*decision.orientation)),
+            pose=Pose(
+                position=Point(*decision.position), orientation=Quaternion(*decision.orientation)
+            ),
             p_stable=decision.p_stable,
             feasible=decision.feasible,
             best=placement(decision.best),
@@ -242,7 +248,7 @@ class Bridge:
             elapsed_ms=decision.elapsed_ms,
         )
 
-    def _marker_array(self, specs: List[MarkerSpec]) -> MarkerArray:
+    def _marker_array(self, specs: list[MarkerSpec]) -> MarkerArray:
         header = Header(stamp=rospy.Time.now(), frame_id=self.settings.table_frame)
         markers = [Marker(header=header, action=Marker.DELETEALL)]
         for spec in specs:
@@ -253,7 +259,9 @@ class Bridge:
                     id=spec.id,
                     type=spec.kind,
                     action=Marker.ADD,
-                    pose=Pose(position=Point(*spec.position), orientation=Quaternion(*spec.orientation)),
+                    pose=Pose(
+                        position=Point(*spec.position), orientation=Quaternion(*spec.orientation)
+                    ),
                     scale=Vector3(*spec.scale),
                     color=ColorRGBA(*spec.colour),
                     text=spec.text,

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, Sequence
 
 from cobra_ppm_ros.frames import IDENTITY_ROTATION, Quat, Transform, Vec3, rotate, yaw
 
@@ -28,7 +28,7 @@ def _vector(v: Any) -> Vec3:
     return (float(v.x), float(v.y), float(v.z))
 
 
-def _quaternion(q: Any) -> Optional[Quat]:
+def _quaternion(q: Any) -> Quat | None:
     """The quaternion of a message, or None when it is all zero (not given)."""
     values = (float(q.x), float(q.y), float(q.z), float(q.w))
     return None if values == (0.0, 0.0, 0.0, 0.0) else values
@@ -66,7 +66,7 @@ def _sigma(values: Sequence[float]) -> Any:
     return float(values[0]) if len(values) == 1 else [float(v) for v in values]
 
 
-def noise_body(noise: Any) -> Optional[Body]:
+def noise_body(noise: Any) -> Body | None:
     """A ``Noise`` message as the wire Noise (None when every field is left empty)."""
     body: Body = {}
     for name in ("observation_sigma", "action_sigma"):
@@ -80,7 +80,7 @@ def noise_body(noise: Any) -> Optional[Body]:
     return body or None
 
 
-def _optional(value: Any) -> Optional[Any]:
+def _optional(value: Any) -> Any | None:
     return None if value == 0 else value
 
 
@@ -136,7 +136,7 @@ def _size(block: Body) -> Vec3:
     return (float(size[0]), float(size[1]), float(size[2]))
 
 
-def seat(tower: Body, placed: Optional[Body]) -> Seat:
+def seat(tower: Body, placed: Body | None) -> Seat:
     """The resting place of the next block on the wire ``tower`` (table frame)."""
     top = tower["blocks"][-1]
     top_size = _size(top)
@@ -170,8 +170,8 @@ class Decision:
     feasible: bool
     best: Placement
     baseline: Placement
-    candidates: List[Placement]
-    stable_set: List[int]
+    candidates: list[Placement]
+    stable_set: list[int]
     samples: int
     seed: int
     elapsed_ms: float
@@ -199,7 +199,7 @@ def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
     )
 
 
-def grid_shape(answer: Any, where: Seat) -> Tuple[int, int]:
+def grid_shape(answer: Any, where: Seat) -> tuple[int, int]:
     """(L, W) of the candidate grid, read off the candidates in the top block's frame."""
     top = answer.baseline
     unyaw = (0.0, 0.0, -math.sin(where.top_yaw / 2.0), math.cos(where.top_yaw / 2.0))
