@@ -2,10 +2,13 @@
 
 ROS 1 (Debian's packages) lives in the system Python, ``/usr/bin/python3``, while the
 tests run in the venv, which has no rospy. So every ROS process here is a subprocess
-under the system Python: ``roscore`` on a free port, the bridge started by
-``roslaunch cobra_ppm_ros bridge.launch`` (which also checks the launch file), and
-the rospy client ``tests/ros/ros_client.py``. The venv side talks to the master over
-its XML-RPC API (stdlib ``xmlrpc``) to wait for the bridge.
+under the system Python: the ROS master (``rosmaster --core``, what ``roscore``
+runs, without roscore's rosout logger: that is a roscpp node, and roscpp's XML-RPC
+server binds 0.0.0.0 whatever ``ROS_IP`` says) on a free port; the bridge, started
+from its launch file (``bridge.launch``'s parameters and command line as roslaunch
+reads them, since roslaunch itself would start rosout too); and the rospy client
+``tests/ros/ros_client.py``. The venv side talks to the master over its XML-RPC API
+(stdlib ``xmlrpc``) to set parameters and to wait for the bridge.
 
 Every ROS process sees:
 
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
 import signal
 import socket
@@ -38,6 +42,8 @@ import xmlrpc.client
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import yaml
 
 SYSTEM_PYTHON = "/usr/bin/python3"
 REPO = Path(__file__).resolve().parents[2]
@@ -53,7 +59,7 @@ def missing_ros() -> str | None:
     """Why the ROS tests cannot run here (None when they can)."""
     if not Path(SYSTEM_PYTHON).exists():
         return f"{SYSTEM_PYTHON} is missing (ROS 1 lives in the system Python)"
-    for tool in ("roscore", "roslaunch"):
+    for tool in ("rosmaster", "roslaunch"):
         if shutil.which(tool) is None:
             return f"{tool} is not installed (bash scripts/system_deps.sh installs ROS 1)"
     probe = "import importlib, sys\nfor name in sys.argv[1:]:\n    importlib.import_module(name)\n"
@@ -95,7 +101,7 @@ def build_messages(outdir: Path) -> None:
 
 @dataclass
 class RosWorld:
-    """roscore on a free loopback port, plus the ROS processes started in it."""
+    """A ROS master on a free loopback port, plus the ROS processes started in it."""
 
     folder: Path
     port: int
@@ -133,13 +139,15 @@ class RosWorld:
             "PATH": os.pathsep.join(["/usr/bin", "/bin", os.environ.get("PATH", "")]),
         }
         world = cls(folder, port, env)
-        world.spawn("roscore", ["roscore", "-p", str(port)])
+        # roscore's own command for the master; roscore would also start rosout, a
+        # roscpp node whose XML-RPC server binds 0.0.0.0 whatever ROS_IP says
+        world.spawn("master", ["rosmaster", "--core", "-p", str(port), "-w", "3"])
         deadline = time.monotonic() + timeout
         while not world.master_online():
-            world.check_alive("roscore")
+            world.check_alive("master")
             if time.monotonic() > deadline:
                 world.stop()
-                raise RuntimeError(f"roscore not up in {timeout} s:\n{world.log('roscore')}")
+                raise RuntimeError(f"the master is not up in {timeout} s:\n{world.log('master')}")
             time.sleep(0.1)
         return world
 
@@ -178,10 +186,10 @@ class RosWorld:
                 process.wait(5)
 
     def stop(self) -> None:
-        for name in [n for n in self.processes if n != "roscore"]:
+        for name in [n for n in self.processes if n != "master"]:
             self.stop_process(name)
-        if "roscore" in self.processes:
-            self.stop_process("roscore")
+        if "master" in self.processes:
+            self.stop_process("master")
 
     # -- the master
 
@@ -207,16 +215,35 @@ class RosWorld:
 
     # -- the bridge and the client
 
-    def start_bridge(self, node: str = "bridge", timeout: float = 40.0, **args: Any) -> None:
-        """``roslaunch cobra_ppm_ros bridge.launch node_name:=NODE key:=value...``; wait."""
-        command = ["roslaunch", "--wait", "cobra_ppm_ros", "bridge.launch", f"node_name:={node}"]
-        command += [f"{key}:={value}" for key, value in args.items()]
-        self.spawn(node, command)
-        deadline = time.monotonic() + timeout
+    def roslaunch(self, *options: str, launch_args: dict[str, Any]) -> str:
+        """The output of ``roslaunch OPTIONS cobra_ppm_ros bridge.launch key:=value...``."""
+        command = ["roslaunch", *options, "cobra_ppm_ros", "bridge.launch"]
+        command += [f"{key}:={value}" for key, value in launch_args.items()]
+        done = subprocess.run(
+            command, capture_output=True, text=True, env=self.env, cwd=self.folder, timeout=60
+        )
+        if done.returncode != 0:
+            raise RuntimeError(f"{' '.join(command)} failed:\n{done.stdout}{done.stderr}")
+        return done.stdout
+
+    def start_bridge(self, node: str = "bridge", *, wait: float = 40.0, **args: Any) -> None:
+        """Start the bridge as ``roslaunch cobra_ppm_ros bridge.launch node_name:=NODE ...`` would.
+
+        roslaunch itself would also start rosout (a roscpp node, bound to 0.0.0.0), so
+        this applies the launch file by hand: its parameters (``--dump-params``) set on
+        the master, then the node's command line (``--args``) run.
+        """
+        launch_args = {"node_name": node, **args}
+        params = yaml.safe_load(self.roslaunch("--dump-params", launch_args=launch_args))
+        for name, value in params.items():
+            self.master().setParam("/cobra_test", name, value)
+        command = self.roslaunch("--args", f"/{node}", launch_args=launch_args)
+        self.spawn(node, shlex.split(command.strip()))
+        deadline = time.monotonic() + wait
         while not self.bridge_ready(node):
             self.check_alive(node)
             if time.monotonic() > deadline:
-                raise RuntimeError(f"bridge {node} not up in {timeout} s:\n{self.log(node)}")
+                raise RuntimeError(f"bridge {node} not up in {wait} s:\n{self.log(node)}")
             time.sleep(0.1)
 
     def client(

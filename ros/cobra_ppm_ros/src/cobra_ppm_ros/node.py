@@ -69,12 +69,12 @@ class Settings:
     def from_params(cls) -> Settings:
         """The node's private parameters, each defaulting as above."""
         defaults = cls()
-        values = {
-            name: type(getattr(defaults, name))(
-                rospy.get_param("~" + name, getattr(defaults, name))
-            )
-            for name in cls.__dataclass_fields__
-        }
+        values = {}
+        for name in cls.__dataclass_fields__:
+            default = getattr(defaults, name)
+            value = rospy.get_param("~" + name, default)
+            # an empty value on the command line (_api_key:=) reads as None
+            values[name] = default if value is None else type(default)(value)
         settings = cls(**values)
         if settings.timeout <= 0 or settings.tf_timeout <= 0 or settings.feedback_rate <= 0:
             raise ValueError("~timeout, ~tf_timeout and ~feedback_rate must be positive")
@@ -139,8 +139,8 @@ class Bridge:
             )
         except tf2_ros.TransformException as exc:
             raise BridgeError(
-                f"tower.header.frame_id: no transform from {frame!r} to "
-                f"{self.settings.table_frame!r}: {exc}"
+                f'tower.header.frame_id: no transform from "{frame}" to '
+                f'"{self.settings.table_frame}": {exc}'
             ) from exc
         t, q = stamped.transform.translation, stamped.transform.rotation
         return Transform((t.x, t.y, t.z), (q.x, q.y, q.z, q.w))
@@ -199,13 +199,13 @@ class Bridge:
             self._marker_array(decision_markers(arguments["tower"], answer, where))
         )
         decision = wire.decision(answer, where, to_table.inverse())
-        self._feedback("answered", started)
         self.action.set_succeeded(self._result(decision, goal.tower.header))
 
     def _await(self, call: PendingCall, started: float) -> str | None:
         """Wait for ``call`` with feedback; None when it ended, else how the goal ended."""
         period = 1.0 / self.settings.feedback_rate
         give_up = started + self.settings.timeout + DEADLINE_GRACE_S
+        self._feedback("querying", started)
         while not call.wait(period):
             if self.action.is_preempt_requested() or rospy.is_shutdown():
                 closed = call.cancel(CANCEL_WAIT_S)
