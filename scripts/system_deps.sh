@@ -6,7 +6,8 @@
 set -euo pipefail
 PACKAGES=(
     ros-core python3-rospy python3-actionlib python3-tf2-ros ros-message-generation
-    ros-visualization-msgs ros-geometry-msgs ros-std-msgs ros-actionlib-msgs
+    ros-visualization-msgs python3-visualization-msgs ros-geometry-msgs ros-std-msgs
+    ros-actionlib-msgs
     catkin python3-catkin-pkg python3-genmsg python3-genpy python3-httpx
     chromium prometheus
 )
