@@ -29,6 +29,7 @@ Every ROS process sees:
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import json
 import os
@@ -195,7 +196,8 @@ class RosWorld:
             if process.poll() is not None:
                 return
             # a process started from a background shell ignores SIGINT: hence the others
-            os.killpg(process.pid, sig)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, sig)
             try:
                 process.wait(timeout)
             except subprocess.TimeoutExpired:
