@@ -362,3 +362,20 @@ def test_the_bridge_code_runs_on_python_3_8() -> None:
         timeout=120,
     )
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+@pytest.mark.parametrize(
+    "definition",
+    [
+        "msg/Block.msg",
+        "msg/Tower.msg",
+        "msg/Noise.msg",
+        "msg/Placement.msg",
+        "srv/Stability.srv",
+        "action/NextBestAction.action",
+        "launch/bridge.launch",
+    ],
+)
+def test_docs_show_each_definition_as_it_is(definition: str) -> None:
+    text = (ROS_DIR / "cobra_ppm_ros" / definition).read_text().rstrip()
+    assert text in (ROS_DIR.parent / "docs" / "ros.md").read_text()
