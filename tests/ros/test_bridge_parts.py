@@ -249,6 +249,16 @@ def test_an_answer_moves_into_the_request_frame() -> None:
     assert [c.position[:2] for c in decided.candidates] == [(0.5 - x, 0.25 - y) for x, y in cells]
     assert [c.p_stable for c in decided.candidates] == [0.1 * i for i in range(9)]
     assert decided.stable_set == [4] and decided.seed == 3 and decided.feasible
+    # an answer without the second wave's fields reads as empty, not as an error
+    assert decided.chosen_by == "" and decided.routes == {"screen": 0, "early_stop": 0, "full": 0}
+    routed = NextBestActionResult(
+        **{**result.__dict__, "routes": {"screen": 5, "full": 15}, "chosen_by": "best"}
+    )
+    assert wire.decision(routed, where, table_to_camera).routes == {
+        "screen": 5,
+        "early_stop": 0,
+        "full": 15,
+    }
 
 
 @pytest.mark.parametrize("heading", [0.0, 0.4, -1.1])
@@ -371,6 +381,7 @@ def test_the_bridge_code_runs_on_python_3_8() -> None:
         "msg/Tower.msg",
         "msg/Noise.msg",
         "msg/Placement.msg",
+        "msg/Routes.msg",
         "srv/Stability.srv",
         "action/NextBestAction.action",
         "launch/bridge.launch",

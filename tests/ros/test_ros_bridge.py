@@ -118,7 +118,9 @@ def test_the_action_answers_as_rest_does(decided: list[dict[str, Any]], server: 
     chosen = result["pose"]["position"]
     assert (chosen["x"], chosen["y"], result["p_stable"]) == rest_xy_p(expected["action"])
     assert result["feasible"] == expected["feasible"]
+    assert result["chosen_by"] == expected["chosen_by"]
     assert result["stable_set"] == expected["stable_set"]
+    assert result["routes"] == expected["routes"]
     assert (result["samples"], result["seed"]) == (20, 3)
     # answered in the request's frame (the table frame here), at rest on the top face
     assert result["header"]["frame_id"] == "table"

@@ -40,6 +40,7 @@ from cobra_ppm_ros.msg import (
     NextBestActionFeedback,
     NextBestActionResult,
     Placement,
+    Routes,
 )
 from cobra_ppm_ros.srv import Stability, StabilityResponse
 
@@ -172,6 +173,7 @@ class Bridge:
             interval=list(answer.interval),
             seed=answer.seed,
             elapsed_ms=answer.elapsed_ms,
+            routes=Routes(**wire.routes(answer)),
         )
 
     # -- next-best-action action
@@ -246,6 +248,8 @@ class Bridge:
             samples=decision.samples,
             seed=decision.seed,
             elapsed_ms=decision.elapsed_ms,
+            chosen_by=decision.chosen_by,
+            routes=Routes(**decision.routes),
         )
 
     def _marker_array(self, specs: list[MarkerSpec]) -> MarkerArray:

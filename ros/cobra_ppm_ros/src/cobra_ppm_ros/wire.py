@@ -22,6 +22,8 @@ from cobra_ppm_ros.frames import IDENTITY_ROTATION, Quat, Transform, Vec3, rotat
 # at the right height when a request leaves sizes to the server.
 DEFAULT_BLOCK_SIZE: Vec3 = (0.075, 0.075, 0.075)
 Body = Dict[str, Any]
+ROUTES = ("screen", "early_stop", "full")
+Routes = Dict[str, int]
 
 
 def _vector(v: Any) -> Vec3:
@@ -175,6 +177,14 @@ class Decision:
     samples: int
     seed: int
     elapsed_ms: float
+    chosen_by: str  # "centroid" or "best"; empty when the server does not say
+    routes: Routes
+
+
+def routes(answer: Any) -> Routes:
+    """Samples decided by each route of the server's fast path (zeros when not sent)."""
+    sent = getattr(answer, "routes", None) or {}
+    return {name: int(sent.get(name, 0)) for name in ROUTES}
 
 
 def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
@@ -196,6 +206,8 @@ def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
         samples=int(answer.samples),
         seed=int(answer.seed),
         elapsed_ms=float(answer.elapsed_ms),
+        chosen_by=str(getattr(answer, "chosen_by", None) or ""),
+        routes=routes(answer),
     )
 
 
