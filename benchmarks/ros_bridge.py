@@ -3,8 +3,9 @@
 One run on loopback: a server (answer cache off, so both queries are computed), a ROS
 master and the bridge (tests/ros/harness.py), then the README's next-best-action
 query (two blocks, the top one 3 cm over, seed 1, default 5 × 5 grid and 50 samples)
-once over REST with httpx and once as an actionlib goal from a rospy client. Both are
-timed by their caller, from sending to the answer; the answers must be equal.
+once over REST (httpx, a kept-open connection after a warm-up query, as the bridge's
+client has) and once as an actionlib goal from a rospy client. Both are timed by their
+caller, from sending to the answer; the answers must be equal.
 
     .venv/bin/python benchmarks/ros_bridge.py [--workers 2] [--png docs/ros_markers.png]
 
@@ -34,9 +35,9 @@ WARM_UP = {"tower": README_TOWER, "grid": [2, 2], "samples": 4, "seed": 2}
 EXAMPLES = Path(__file__).resolve().parents[1] / "service" / "cobra_ppm" / "examples"
 
 
-def rest_seconds(url: str, body: dict[str, Any]) -> tuple[float, dict[str, Any]]:
+def rest_seconds(http: httpx.Client, body: dict[str, Any]) -> tuple[float, dict[str, Any]]:
     started = time.perf_counter()
-    response = httpx.post(f"{url}/v1/next-best-action", json=body, timeout=120)
+    response = http.post("/v1/next-best-action", json=body, timeout=120)
     seconds = time.perf_counter() - started
     response.raise_for_status()
     return seconds, dict(response.json())
@@ -137,8 +138,10 @@ def main() -> int:
                 {"op": "action", "goal": {"tower": yawed, "seed": 1}, "timeout": 120.0},
                 {"op": "markers"},
             ]
-        rest_seconds(server.http_url, WARM_UP)
-        rest_s, rest_answer = rest_seconds(server.http_url, query)
+        # one kept-open connection, warmed up, as the bridge's client has
+        with httpx.Client(base_url=server.http_url) as http:
+            rest_seconds(http, WARM_UP)
+            rest_s, rest_answer = rest_seconds(http, query)
         outcomes = world.client(steps, timeout=600.0)
     finally:
         world.stop()
