@@ -1,96 +1,18 @@
-"""Shared fixtures: a real server started as a subprocess on loopback, ephemeral ports."""
+"""Shared fixtures: a real server started as a subprocess on loopback, ephemeral ports.
+
+The launcher is the package's (``cobra_ppm.server.launcher``), shared with the benches.
+"""
 
 from __future__ import annotations
 
-import json
 import os
-import signal
-import subprocess
-import sys
-import tempfile
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 
+from cobra_ppm.server.launcher import LiveServer, start_server
 
-@dataclass
-class LiveServer:
-    process: subprocess.Popen[bytes]
-    http_port: int
-    grpc_port: int
-    log_path: Path
-
-    @property
-    def http_url(self) -> str:
-        return f"http://127.0.0.1:{self.http_port}"
-
-    @property
-    def grpc_target(self) -> str:
-        return f"127.0.0.1:{self.grpc_port}"
-
-    def log(self) -> str:
-        return self.log_path.read_text(errors="replace")
-
-    def stop(self, timeout: float = 30.0) -> int:
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGTERM)
-            try:
-                return self.process.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait(5)
-                raise
-        return int(self.process.returncode)
-
-
-def start_server(
-    workers: int = 1,
-    env: dict[str, str] | None = None,
-    *,
-    http_port: int = 0,
-    wait: bool = True,
-    timeout: float = 90.0,
-) -> LiveServer:
-    """Start ``cobra-ppm serve`` on 127.0.0.1; wait for its ready file unless told not to."""
-    folder = Path(tempfile.mkdtemp(prefix="cobra-test-"))
-    ready = folder / "ready.json"
-    log_path = folder / "server.log"
-    full_env = {**os.environ, "COBRA_LOG_LEVEL": "info", **(env or {})}
-    command = [
-        sys.executable,
-        "-m",
-        "cobra_ppm",
-        "serve",
-        "--host",
-        "127.0.0.1",
-        "--http-port",
-        str(http_port),
-        "--grpc-port",
-        "0",
-        "--workers",
-        str(workers),
-        "--ready-file",
-        str(ready),
-    ]
-    log_file = log_path.open("wb")
-    process = subprocess.Popen(command, stdout=log_file, stderr=subprocess.STDOUT, env=full_env)
-    server = LiveServer(process, http_port, 0, log_path)
-    if not wait:
-        return server
-    deadline = time.monotonic() + timeout
-    while not ready.exists():
-        if process.poll() is not None:
-            raise RuntimeError(f"server exited early:\n{log_path.read_text()}")
-        if time.monotonic() > deadline:
-            process.kill()
-            raise RuntimeError(f"server not ready in {timeout} s:\n{log_path.read_text()}")
-        time.sleep(0.05)
-    ports = json.loads(ready.read_text())
-    server.http_port, server.grpc_port = ports["http_port"], ports["grpc_port"]
-    return server
+__all__ = ["LiveServer", "start_server"]
 
 
 @pytest.fixture(scope="session")

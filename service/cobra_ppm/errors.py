@@ -1,9 +1,8 @@
 """The one exception hierarchy of COBRA-PPM.
 
 Every error the core or the service raises on purpose is a :class:`CobraError`.
-The transports map these classes once each (``server/rest_errors.py`` to HTTP,
-``server/grpc_errors.py`` to gRPC status codes); a test checks that every class
-below has both mappings.
+``server/status.py`` maps each class once to an HTTP status and once to a gRPC
+status code; a test checks that every class below has both mappings.
 
     CobraError
     ├── InvalidInput            422 / INVALID_ARGUMENT   (names the offending field)
@@ -15,11 +14,25 @@ below has both mappings.
     │   └── WorkerCrashed       (a worker died twice on the same job)
     └── DeadlineExceeded        504 / DEADLINE_EXCEEDED
 
+Every class pickles the same way (:meth:`CobraError.__reduce__`), whatever its
+``__init__`` takes: that is how a worker process hands a domain error to the
+server, as the very class it raised.
+
 This module imports nothing but the standard library: the client and the core
 both depend on it being light.
 """
 
 from __future__ import annotations
+
+from typing import Any
+
+
+def _rebuild(cls: type[CobraError], message: str, state: dict[str, Any]) -> CobraError:
+    """The inverse of :meth:`CobraError.__reduce__`: no ``__init__`` call, same fields."""
+    error = cls.__new__(cls)
+    Exception.__init__(error, message)
+    error.__dict__.update(state)
+    return error
 
 
 class CobraError(Exception):
@@ -42,6 +55,12 @@ class CobraError(Exception):
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.message!r}, field={self.field!r})"
 
+    def __reduce__(self) -> tuple[Any, tuple[type[CobraError], str, dict[str, Any]]]:
+        # pickle rebuilds an exception as cls(*args): InvalidInput(message) fails (its
+        # __init__ wants the field first) and Overloaded would lose its retry_after, so
+        # every class travels as its class, message and attributes instead
+        return (_rebuild, (type(self), self.message, dict(self.__dict__)))
+
 
 class InvalidInput(CobraError, ValueError):
     """A request field is missing, malformed or out of range; ``field`` names it."""
@@ -51,10 +70,6 @@ class InvalidInput(CobraError, ValueError):
     def __init__(self, field: str, message: str) -> None:
         super().__init__(f"{field}: {message}", field=field)
         self.reason = message
-
-    def __reduce__(self) -> tuple[type[InvalidInput], tuple[str, str]]:
-        # survives pickling (worker -> server) with its field and message intact
-        return (type(self), (self.field or "", self.reason))
 
 
 class Unauthenticated(CobraError):

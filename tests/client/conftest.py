@@ -1,32 +1,23 @@
 """Fixtures for the client tests: a real local server, started once per session.
 
 ``server`` is the session fixture ``live_server`` of ``tests/conftest.py`` when that
-exists; otherwise this module starts ``cobra-ppm serve`` itself the same way
-(port 0 for both transports, one worker, a ready file that reports the ports).
+exists; otherwise this module starts one itself with the same launcher
+(``cobra_ppm.server.launcher``: port 0 for both transports, one worker).
 """
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
-import sys
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from cobra_ppm.server import launcher
+from cobra_ppm.server.launcher import LiveServer
+
 STARTUP_TIMEOUT_SECONDS = 180.0
-
-
-@dataclass
-class LocalServer:
-    http_url: str
-    grpc_target: str
-    process: subprocess.Popen[bytes]
 
 
 def start_server(
@@ -35,47 +26,16 @@ def start_server(
     extra_args: tuple[str, ...] = (),
     env: dict[str, str] | None = None,
     command: list[str] | None = None,
-) -> LocalServer:
-    """Start ``cobra-ppm serve`` on free ports and wait for its ready file."""
-    ready_file = tmp_dir / "ready.json"
-    log_path = tmp_dir / "server.log"
-    argv = command or [sys.executable, "-m", "cobra_ppm", "serve", "--host", "127.0.0.1"]
-    argv = [
-        *argv,
-        "--http-port",
-        "0",
-        "--grpc-port",
-        "0",
-        "--workers",
-        "1",
-        "--ready-file",
-        str(ready_file),
-        *extra_args,
-    ]
-    with log_path.open("wb") as log:
-        process = subprocess.Popen(
-            argv, stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}
-        )
-    end = time.monotonic() + STARTUP_TIMEOUT_SECONDS
-    while time.monotonic() < end:
-        if process.poll() is not None:
-            raise RuntimeError(
-                f"server exited with {process.returncode}:\n{log_path.read_text()[-4000:]}"
-            )
-        if ready_file.exists():
-            try:
-                ports = json.loads(ready_file.read_text())
-            except json.JSONDecodeError:
-                ports = None  # written but not flushed yet
-            if ports:
-                return LocalServer(
-                    http_url=f"http://127.0.0.1:{ports['http_port']}",
-                    grpc_target=f"127.0.0.1:{ports['grpc_port']}",
-                    process=process,
-                )
-        time.sleep(0.1)
-    stop_server(process)
-    raise RuntimeError(f"server not ready in {STARTUP_TIMEOUT_SECONDS} s:\n{log_path.read_text()}")
+) -> LiveServer:
+    """One worker, free ports, the log in ``tmp_dir``: the shared launcher's call."""
+    return launcher.start_server(
+        1,
+        env,
+        args=extra_args,
+        command=command,
+        folder=tmp_dir,
+        timeout=STARTUP_TIMEOUT_SECONDS,
+    )
 
 
 def stop_server(process: subprocess.Popen[bytes]) -> None:
@@ -89,7 +49,7 @@ def stop_server(process: subprocess.Popen[bytes]) -> None:
 
 
 @pytest.fixture(scope="session")
-def _own_live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalServer]:
+def _own_live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     server = start_server(tmp_path_factory.mktemp("cobra-server"))
     try:
         yield server

@@ -19,6 +19,7 @@ from cobra_ppm.server.pool import WorkerPool
 from cobra_ppm.server.settings import Settings
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info, metric
+from tests.reliability.hanging_worker import hanging_worker_main
 
 # seconds over two workers: each worker holds half the candidates for a while
 ACTION: dict[str, Any] = {
@@ -174,12 +175,12 @@ def test_with_one_worker_a_crash_is_retried_on_the_replacement_never_hangs() -> 
         server.stop()
 
 
-def test_pool_sleep_hook_hang_is_replaced_and_deadline_kills_an_unresponsive_worker() -> None:
-    """In-process pool: the "sleep" job ignores the cancel event, like a hang in PyBullet."""
+def test_pool_hang_is_replaced_and_deadline_kills_an_unresponsive_worker() -> None:
+    """In-process pool of test workers whose "sleep" job ignores the cancel event."""
 
     async def scenario() -> dict[str, Any]:
         settings = Settings(workers=1, job_timeout_s=1.0, cancel_grace_s=0.5, start_timeout_s=90)
-        pool = WorkerPool(settings)
+        pool = WorkerPool(settings, worker_target=hanging_worker_main)
         await pool.start()
         facts: dict[str, Any] = {"pid0": pool.pids()[0]}
         try:

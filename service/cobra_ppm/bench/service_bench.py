@@ -6,17 +6,10 @@ loop is bounded in count and time.
 
 from __future__ import annotations
 
-import json
-import os
-import signal
-import subprocess
-import sys
-import tempfile
 import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -25,74 +18,24 @@ import httpx
 
 from cobra_ppm.bench.workload import percentile
 from cobra_ppm.core.types import Tower
+from cobra_ppm.server import launcher
 from cobra_ppm.server.grpc_service import SERVICE_NAME
+from cobra_ppm.server.launcher import LiveServer as Server
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 
-
-@dataclass
-class Server:
-    process: subprocess.Popen[bytes]
-    http_url: str
-    grpc_target: str
-    start_to_ready_s: float
+# the bench's servers: no cache (every request computes), quiet logs, a high request
+# cap so the figures measure the pool and admission by cost, not the request count
+BENCH_ENV = {"COBRA_CACHE_SIZE": "0", "COBRA_LOG_LEVEL": "warning", "COBRA_MAX_INFLIGHT": "256"}
 
 
 @contextmanager
 def running_server(
     workers: int, mode: str = "fast", cache: int = 0, extra_env: dict[str, str] | None = None
 ) -> Iterator[Server]:
-    folder = Path(tempfile.mkdtemp(prefix="cobra-bench-"))
-    ready = folder / "ready.json"
-    env = {
-        **os.environ,
-        "COBRA_CACHE_SIZE": str(cache),
-        "COBRA_LOG_LEVEL": "warning",
-        "COBRA_MAX_INFLIGHT": "256",
-        **(extra_env or {}),
-    }
-    started = time.monotonic()
-    process = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cobra_ppm",
-            "serve",
-            "--host",
-            "127.0.0.1",
-            "--http-port",
-            "0",
-            "--grpc-port",
-            "0",
-            "--workers",
-            str(workers),
-            "--mode",
-            mode,
-            "--ready-file",
-            str(ready),
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=(folder / "server.log").open("wb"),
-        env=env,
-    )
-    try:
-        while not ready.exists():
-            if process.poll() is not None or time.monotonic() - started > 120:
-                raise RuntimeError((folder / "server.log").read_text())
-            time.sleep(0.02)
-        elapsed = time.monotonic() - started
-        ports = json.loads(ready.read_text())
-        yield Server(
-            process,
-            f"http://127.0.0.1:{ports['http_port']}",
-            f"127.0.0.1:{ports['grpc_port']}",
-            elapsed,
-        )
-    finally:
-        process.send_signal(signal.SIGTERM)
-        try:
-            process.wait(60)
-        except subprocess.TimeoutExpired:
-            process.kill()
+    """The shared launcher's server with the bench's settings."""
+    env = {**BENCH_ENV, "COBRA_CACHE_SIZE": str(cache), **(extra_env or {})}
+    with launcher.running_server(workers, env, args=("--mode", mode)) as server:
+        yield server
 
 
 def stability_body(tower: Tower, seed: int, samples: int = 50) -> dict[str, Any]:

@@ -22,10 +22,11 @@ from pathlib import Path
 
 import grpc
 import uvicorn
-from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_health.v1 import health, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
 from cobra_ppm.server.grpc_service import SERVICE_NAME, ApiKeyInterceptor, CobraServicer
+from cobra_ppm.server.health import ReadinessHealth
 from cobra_ppm.server.logging import configure_logging
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import PoolHooks, WorkerPool
@@ -51,23 +52,15 @@ class Running:
     http: _QuietServer
     http_task: asyncio.Task[None]
     grpc_server: grpc.aio.Server
-    health: health.aio.HealthServicer
+    health: ReadinessHealth
     http_port: int
     grpc_port: int
     started_s: float
 
-    async def set_serving(self, serving: bool) -> None:
-        status = (
-            health_pb2.HealthCheckResponse.SERVING
-            if serving
-            else health_pb2.HealthCheckResponse.NOT_SERVING
-        )
-        for name in ("", SERVICE_NAME):
-            await self.health.set(name, status)
-
     async def shutdown(self, drain_timeout: float) -> bool:
         """Drain and stop everything; True when every admitted request finished."""
-        await self.set_serving(False)
+        self.service.admission.draining = True  # readiness is false from here on
+        await self.health.sync()
         drained = await self.service.drain(drain_timeout)
         await self.grpc_server.stop(grace=1.0)
         self.http.should_exit = True
@@ -100,14 +93,43 @@ def _grpc_credentials(settings: Settings) -> grpc.ServerCredentials | None:
     )
 
 
+def grpc_options(settings: Settings) -> list[tuple[str, int]]:
+    """Channel arguments of the gRPC server: message size, and keepalive for robots.
+
+    The server pings an idle connection every ``grpc_keepalive_time_s`` so a NAT or a
+    Wi-Fi access point does not silently drop it, and closes it when a ping goes
+    unanswered for ``grpc_keepalive_timeout_s``. Clients may ping too (their own
+    keepalive), down to one ping per ``grpc_min_client_ping_interval_s``, also
+    between calls; faster pings get the connection closed (GOAWAY
+    ``too_many_pings``), so a client's keepalive time must not be below that.
+    """
+    return [
+        ("grpc.max_receive_message_length", settings.max_body_bytes),
+        ("grpc.so_reuseport", 0),
+        ("grpc.keepalive_time_ms", int(settings.grpc_keepalive_time_s * 1000)),
+        ("grpc.keepalive_timeout_ms", int(settings.grpc_keepalive_timeout_s * 1000)),
+        ("grpc.keepalive_permit_without_calls", 1),
+        (
+            "grpc.http2.min_ping_interval_without_data_ms",
+            int(settings.grpc_min_client_ping_interval_s * 1000),
+        ),
+        ("grpc.http2.max_pings_without_data", 0),
+        ("grpc.http2.max_ping_strikes", 2),
+    ]
+
+
 async def create_servers(settings: Settings) -> Running:
     """Start the pool, then REST and gRPC; return once everything answers."""
     started = time.monotonic()
     metrics = Metrics()
+    metrics.workers.set(settings.workers)
+    health_servicer: ReadinessHealth | None = None
 
     def on_busy_change(busy: int, total: int) -> None:
         metrics.workers_busy.set(busy)
-        metrics.workers_total.set(total)
+        metrics.workers_alive.set(pool.alive)
+        if health_servicer is not None:
+            health_servicer.changed()  # a worker came or went: readiness may differ
 
     pool = WorkerPool(
         settings, PoolHooks(on_restart=metrics.restarts.inc, on_busy_change=on_busy_change)
@@ -115,14 +137,11 @@ async def create_servers(settings: Settings) -> Running:
     service = InferenceService(settings, pool, metrics)
 
     grpc_server = grpc.aio.server(
-        interceptors=[ApiKeyInterceptor(settings.api_keys)],
-        options=[
-            ("grpc.max_receive_message_length", settings.max_body_bytes),
-            ("grpc.so_reuseport", 0),
-        ],
+        interceptors=[ApiKeyInterceptor(settings.api_keys, metrics)],
+        options=grpc_options(settings),
     )
     grpc_server.add_generic_rpc_handlers((CobraServicer(service).handler(),))
-    health_servicer = health.aio.HealthServicer()
+    health_servicer = ReadinessHealth(lambda: service.readiness()[0], (SERVICE_NAME,))
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, grpc_server)
     reflection.enable_server_reflection(
         (SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), grpc_server
@@ -134,8 +153,7 @@ async def create_servers(settings: Settings) -> Running:
         if credentials
         else grpc_server.add_insecure_port(address)
     )
-    for name in ("", SERVICE_NAME):
-        await health_servicer.set(name, health_pb2.HealthCheckResponse.NOT_SERVING)
+    await health_servicer.sync()  # NOT_SERVING until every worker is up
     await grpc_server.start()
 
     # REST answers /healthz and a 503 /readyz while the pool starts
@@ -168,7 +186,7 @@ async def create_servers(settings: Settings) -> Running:
         grpc_port,
         time.monotonic() - started,
     )
-    await running.set_serving(True)
+    await health_servicer.sync()
     return running
 
 

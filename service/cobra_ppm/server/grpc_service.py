@@ -23,9 +23,12 @@ from google.protobuf import unknown_fields
 from google.protobuf.message import DecodeError, Message
 
 from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, Unauthenticated
+from cobra_ppm.server.admission import retry_after_header
 from cobra_ppm.server.auth import key_matches
+from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import grpc_status
+from cobra_ppm.server.telemetry import count_rejection
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 
 SERVICE_NAME = "cobra_ppm.v1.CobraPPM"
@@ -33,12 +36,19 @@ OPEN_METHOD_PREFIXES = ("/grpc.health.v1.Health/",)
 
 
 def trailing_metadata(error: CobraError) -> tuple[tuple[str, str], ...]:
-    """``cobra-code``, ``cobra-field`` and, when overloaded, ``retry-after`` (seconds)."""
+    """``cobra-code``, ``cobra-field`` and, when overloaded, when to try again.
+
+    ``grpc-retry-pushback-ms`` is the key gRPC's own retry policy reads (gRFC A6) in
+    every language: a client with a retry policy for RESOURCE_EXHAUSTED waits that
+    long before its next attempt. ``retry-after`` (whole seconds) is the same hint
+    as REST's header, for clients that read it themselves.
+    """
     trailing = [("cobra-code", error.code)]
     if error.field is not None:
         trailing.append(("cobra-field", error.field))
     if isinstance(error, Overloaded):
-        trailing.append(("retry-after", str(max(1, math.ceil(error.retry_after)))))
+        trailing.append(("retry-after", retry_after_header(error.retry_after)))
+        trailing.append(("grpc-retry-pushback-ms", str(max(1, math.ceil(error.retry_after * 1e3)))))
     return tuple(trailing)
 
 
@@ -48,11 +58,12 @@ class ApiKeyInterceptor(grpc.aio.ServerInterceptor):
     An interceptor, not a check in the servicer, so reflection is covered too.
     """
 
-    def __init__(self, keys: list[str]) -> None:
+    def __init__(self, keys: list[str], metrics: Metrics) -> None:
         self._keys = [k.encode() for k in keys]
         error = Unauthenticated("missing or wrong API key (metadata authorization: Bearer KEY)")
 
         async def deny(request_iterator: Any, context: grpc.aio.ServicerContext) -> None:
+            count_rejection(metrics, "grpc", error)
             context.set_trailing_metadata(trailing_metadata(error))
             await context.abort(grpc.StatusCode.UNAUTHENTICATED, error.message)
 
@@ -237,6 +248,7 @@ class CobraServicer:
                 return body
             return await run(body, CallContext("grpc", request_id, context.time_remaining()))
         except CobraError as exc:
+            count_rejection(self.service.metrics, "grpc", exc)
             context.set_trailing_metadata(trailing_metadata(exc))
             await context.abort(grpc_status(exc), exc.message)
             raise AssertionError("unreachable") from exc  # abort raises

@@ -1,15 +1,29 @@
 """Prometheus metrics, fed by both transports through the service layer.
 
-Names follow Prometheus conventions (``_total`` counters, ``_seconds`` histograms).
-A private registry per server keeps tests independent of each other.
+Names follow Prometheus conventions (counters end in ``_total``, gauges never do,
+histograms in ``_seconds``), so ``promtool check metrics`` finds nothing to say. A
+private registry per server keeps tests independent of each other; it carries the
+process collector (CPU, memory, file descriptors of the server process) and
+``cobra_build_info``.
 """
 
 from __future__ import annotations
 
+import platform
 from dataclasses import dataclass, field
 
-from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from prometheus_client import (
+    CollectorRegistry,
+    Counter,
+    Gauge,
+    Histogram,
+    PlatformCollector,
+    ProcessCollector,
+    generate_latest,
+)
 from prometheus_client.exposition import CONTENT_TYPE_LATEST
+
+from cobra_ppm import __version__
 
 LATENCY_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0)
 
@@ -53,7 +67,8 @@ class Metrics:
             "cobra_rollouts", "Physics rollouts simulated or screened.", ["method"], registry=r
         )
         self.workers_busy = Gauge("cobra_workers_busy", "Workers computing a job.", registry=r)
-        self.workers_total = Gauge("cobra_workers_total", "Workers in the pool.", registry=r)
+        self.workers = Gauge("cobra_workers", "Workers the pool holds when whole.", registry=r)
+        self.workers_alive = Gauge("cobra_workers_alive", "Workers up and answering.", registry=r)
         self.inflight = Gauge(
             "cobra_inflight_requests", "Requests admitted, not answered.", registry=r
         )
@@ -67,11 +82,28 @@ class Metrics:
             registry=r,
         )
         self.rejected = Counter(
-            "cobra_rejected", "Requests refused before any work, by reason.", ["reason"], registry=r
+            "cobra_rejected",
+            "Requests refused before any work, by reason (the error code).",
+            ["transport", "reason"],
+            registry=r,
+        )
+        self.queued_work = Gauge(
+            "cobra_queued_work_seconds",
+            "Estimated pool-seconds of compute admitted and not yet answered.",
+            registry=r,
         )
         self.cache_hits = Counter(
             "cobra_cache_hits", "Answers served from the cache.", ["method"], registry=r
         )
+
+        ProcessCollector(registry=r)
+        PlatformCollector(registry=r)
+        Gauge(
+            "cobra_build_info",
+            "The running build: always 1, the versions in the labels.",
+            ["version", "python"],
+            registry=r,
+        ).labels(__version__, platform.python_version()).set(1)
 
     def render(self) -> bytes:
         return generate_latest(self.registry)

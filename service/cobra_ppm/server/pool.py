@@ -32,30 +32,16 @@ from cobra_ppm.errors import (
     NotReady,
     Unavailable,
     WorkerCrashed,
-    all_error_classes,
 )
 from cobra_ppm.server.deal import Counters
 from cobra_ppm.server.settings import Settings
-from cobra_ppm.server.worker import PortableError, worker_main
+from cobra_ppm.server.worker import Job, Ready, Reply, worker_main
 
 log = logging.getLogger("cobra_ppm.pool")
 
 
 class WorkerBug(RuntimeError):
     """A worker raised an unexpected exception (a bug): becomes a 500 / INTERNAL."""
-
-
-def rebuild_error(error: PortableError) -> CobraError:
-    """The domain error a worker reported, as its own class (see ``worker.portable``)."""
-    name, message, field_name, retry_after = error
-    classes = {cls.__name__: cls for cls in all_error_classes()}
-    cls = classes.get(name, CobraError)
-    rebuilt = cls.__new__(cls)
-    Exception.__init__(rebuilt, message)
-    rebuilt.message, rebuilt.field = message, field_name
-    if retry_after is not None:
-        rebuilt.retry_after = retry_after  # type: ignore[attr-defined]
-    return rebuilt
 
 
 def _retrieved(future: asyncio.Future[Any]) -> None:
@@ -93,10 +79,16 @@ class PoolHooks:
     on_busy_change: Callable[[int, int], None] = lambda busy, total: None
 
 
+# a worker process's entry point: (conn, cancel event, settings JSON, shared counters)
+WorkerTarget = Callable[[Connection, Event, str, Any], None]
+
+
 @dataclass
 class WorkerPool:
     settings: Settings
     hooks: PoolHooks = field(default_factory=PoolHooks)
+    # tests plug in an entry point with job kinds of their own (a job that hangs)
+    worker_target: WorkerTarget = worker_main
 
     def __post_init__(self) -> None:
         self._ctx = mp.get_context("spawn")
@@ -149,7 +141,7 @@ class WorkerPool:
         parent, child = self._ctx.Pipe(duplex=True)
         cancel = self._ctx.Event()
         process = self._ctx.Process(
-            target=worker_main,
+            target=self.worker_target,
             args=(child, cancel, self._settings_json, self.counters.shared),
             name=f"cobra-worker-{index}",
             daemon=True,
@@ -163,12 +155,12 @@ class WorkerPool:
             message = parent.recv() if ready else None
         except (EOFError, OSError):
             message = None
-        if not message or message[0] != "ready":
+        if not isinstance(message, Ready):
             process.kill()
             raise Unavailable(
                 f"worker {index} did not start within {self.settings.start_timeout_s} s"
             )
-        worker.pid = int(message[1])
+        worker.pid = message.pid
         self._workers[index] = worker
         loop.add_reader(parent.fileno(), self._on_readable, worker)
         assert self._idle is not None
@@ -187,7 +179,7 @@ class WorkerPool:
                 with contextlib.suppress(OSError, ValueError):
                     loop.remove_reader(worker.conn.fileno())
                 with contextlib.suppress(OSError, BrokenPipeError):
-                    worker.conn.send((0, "stop", None))
+                    worker.conn.send(Job(0, "stop"))
         deadline = time.monotonic() + timeout
         for worker in self._workers.values():
             remaining = max(0.0, deadline - time.monotonic())
@@ -213,13 +205,13 @@ class WorkerPool:
                 worker.future.set_exception(WorkerBug(f"unreadable worker reply: {exc!r}"))
             self._release(worker)
             return
-        if message[0] != worker.job_id:
+        if not isinstance(message, Reply) or message.job_id != worker.job_id:
             # a late reply to a job already given up on: the worker is still busy with
             # (or idle after) it; only the reply to the current job frees the worker
             log.warning("stale reply from a worker", extra={"worker": worker.index})
             return
         if worker.future is not None and not worker.future.done():
-            worker.future.set_result(message[1:])
+            worker.future.set_result(message)
         self._release(worker)
 
     def _release(self, worker: _Worker) -> None:
@@ -292,18 +284,23 @@ class WorkerPool:
             if worker.alive and worker.job_id is None:
                 return worker
 
-    async def run(self, kind: str, payload: Any, *, deadline: float) -> JobOutcome:
-        """Run one job on an idle worker; ``deadline`` is a ``time.monotonic()`` instant."""
+    async def run(
+        self, kind: str, payload: Any, *, deadline: float, request_id: str | None = None
+    ) -> JobOutcome:
+        """Run one job on an idle worker; ``deadline`` is a ``time.monotonic()`` instant.
+
+        ``request_id`` goes with the job so the worker's log lines carry it.
+        """
         queued = time.monotonic()
         worker = await self._acquire(deadline)
         waited = time.monotonic() - queued
         loop = asyncio.get_running_loop()
         job_id = next(self._ids)
-        future: asyncio.Future[Any] = loop.create_future()
+        future: asyncio.Future[Reply] = loop.create_future()
         worker.job_id, worker.future = job_id, future
         self._report_busy()
         try:
-            worker.conn.send((job_id, kind, payload))
+            worker.conn.send(Job(job_id, kind, payload, request_id))
         except (BrokenPipeError, OSError):
             self._on_death(worker, "its pipe broke")
         remaining = deadline - time.monotonic()
@@ -321,12 +318,11 @@ class WorkerPool:
         except asyncio.CancelledError:
             self._cancel_soon(worker, job_id, future)  # the caller went away: free the worker
             raise
-        status, result, compute_s, rollouts = reply
-        if status == "error":
-            if isinstance(result, tuple):
-                raise rebuild_error(result)
-            raise WorkerBug(str(result))
-        return JobOutcome(result, compute_s, int(rollouts), waited, worker.pid)
+        if isinstance(reply.error, CobraError):
+            raise reply.error
+        if reply.error is not None:
+            raise WorkerBug(reply.error)
+        return JobOutcome(reply.result, reply.compute_s, reply.rollouts, waited, worker.pid)
 
     def _cancel_soon(self, worker: _Worker, job_id: int, future: asyncio.Future[Any]) -> None:
         """Ask the worker to drop the job now; kill it if it has not within the grace."""

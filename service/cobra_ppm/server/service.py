@@ -2,18 +2,15 @@
 
 REST and gRPC handlers map their wire message to a plain dict, call
 :meth:`InferenceService.stability` or :meth:`InferenceService.next_best_action`,
-and map the answer (a dict of SPEC §6) or the :class:`CobraError` back. Here live
-admission control, deadlines, the answer cache, splitting a next-best-action
-query over the pool, metrics and the one log line per request.
+and map the answer (a dict of SPEC §6) or the :class:`CobraError` back. A request
+is parsed, looked up in the answer cache (``cache.py``), admitted by its estimated
+cost (``admission.py``), run on the pool (``evaluation.py``) and recorded
+(``telemetry.py``); this module only puts those steps in order.
 """
 
 from __future__ import annotations
 
-import asyncio
-import json
-import logging
 import time
-from collections import OrderedDict
 from collections.abc import Awaitable, Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -21,29 +18,17 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm import __version__
-from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
-from cobra_ppm.core.reasoner import (
-    CandidatePart,
-    action_points,
-    assemble,
-    choose,
-    covers,
-    distinct,
-    merge_parts,
-)
-from cobra_ppm.errors import (
-    CobraError,
-    DeadlineExceeded,
-    NotReady,
-    Overloaded,
-    WorkerCrashed,
-)
-from cobra_ppm.server.deal import fixed_deal
+from cobra_ppm.core.queries import action_query, stability_query
+from cobra_ppm.errors import DeadlineExceeded
+from cobra_ppm.server import evaluation
+from cobra_ppm.server.admission import Admission, CostModel
+from cobra_ppm.server.cache import AnswerCache, cache_key
+from cobra_ppm.server.evaluation import PoolCall, Spent
+from cobra_ppm.server.logging import c_output_silenced
 from cobra_ppm.server.metrics import Metrics
-from cobra_ppm.server.pool import JobOutcome, WorkerPool
+from cobra_ppm.server.pool import WorkerPool
 from cobra_ppm.server.settings import Settings
-
-log = logging.getLogger("cobra_ppm.request")
+from cobra_ppm.server.telemetry import recorded
 
 
 @dataclass
@@ -55,32 +40,6 @@ class CallContext:
     timeout_s: float | None = None  # the client's deadline, if it sent one
 
 
-class _Cache:
-    """A small LRU of answers to identical requests (explicit seed only)."""
-
-    def __init__(self, size: int) -> None:
-        self.size = size
-        self._items: OrderedDict[str, dict[str, Any]] = OrderedDict()
-
-    def get(self, key: str) -> dict[str, Any] | None:
-        if self.size == 0 or key not in self._items:
-            return None
-        self._items.move_to_end(key)
-        return self._items[key]
-
-    def put(self, key: str, value: dict[str, Any]) -> None:
-        if self.size == 0:
-            return
-        self._items[key] = value
-        self._items.move_to_end(key)
-        while len(self._items) > self.size:
-            self._items.popitem(last=False)
-
-
-def _cache_key(kind: str, query: StabilityQuery | ActionQuery) -> str:
-    return kind + json.dumps(asdict(query), sort_keys=True, default=str)
-
-
 def _check_finite(answer: Mapping[str, Any]) -> None:
     """A NaN would leave as JSON null in a 200: make it the bug (500 / INTERNAL) it is."""
     numbers = [answer.get("p_stable"), answer.get("ess")]
@@ -89,29 +48,61 @@ def _check_finite(answer: Mapping[str, Any]) -> None:
         raise ArithmeticError("the computation gave a non-finite probability")
 
 
+Compute = Callable[[PoolCall, Any, Spent], Awaitable[dict[str, Any]]]
+METHODS: dict[str, tuple[Callable[..., Any], Compute]] = {
+    "stability": (stability_query, evaluation.stability),
+    "next_best_action": (action_query, evaluation.next_best_action),
+}
+
+
 class InferenceService:
     def __init__(self, settings: Settings, pool: WorkerPool, metrics: Metrics) -> None:
         self.settings = settings
         self.pool = pool
         self.metrics = metrics
         self.defaults = settings.defaults()
-        self.draining = False
-        self.inflight = 0
-        self._idle = asyncio.Event()
-        self._idle.set()
-        self._cache = _Cache(settings.cache_size)
+        self.admission = Admission(
+            max_inflight=settings.max_inflight,
+            retry_after_s=settings.retry_after_s,
+            headroom=settings.admission_headroom,
+            costs=CostModel(
+                {
+                    "stability": settings.stability_prior_s_per_unit,
+                    "next_best_action": settings.action_prior_s_per_unit,
+                }
+            ),
+        )
+        self._cache = AnswerCache(settings.cache_size)
         self.started_at = time.monotonic()
 
     # -- state ---------------------------------------------------------------------
 
     @property
+    def draining(self) -> bool:
+        return self.admission.draining
+
+    @property
+    def inflight(self) -> int:
+        return self.admission.inflight
+
+    @property
     def ready(self) -> bool:
         return self.pool.ready and not self.draining
 
+    def readiness(self) -> tuple[bool, str]:
+        """Ready or not, and why: what ``/readyz`` and gRPC health both report."""
+        if self.draining:
+            return False, "draining"
+        if not self.pool.ready:
+            return False, f"{self.pool.alive} of {self.pool.size} workers up"
+        return True, "ready"
+
     def info(self) -> dict[str, Any]:
-        import pybullet
         import pyro
         import torch
+
+        with c_output_silenced():  # its import prints a banner from C
+            import pybullet
 
         return {
             "service": "cobra-ppm",
@@ -144,183 +135,72 @@ class InferenceService:
 
     async def drain(self, timeout: float) -> bool:
         """Refuse new requests and wait for the admitted ones; True if all finished."""
-        self.draining = True
-        try:
-            await asyncio.wait_for(self._idle.wait(), timeout)
-            return True
-        except TimeoutError:
-            return False
+        return await self.admission.drain(timeout)
 
     # -- the two queries -------------------------------------------------------------
 
     async def stability(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
-        return await self._handle("stability", body, ctx, self._stability)
+        return await self._handle("stability", body, ctx)
 
     async def next_best_action(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
-        return await self._handle("next_best_action", body, ctx, self._next_best_action)
+        return await self._handle("next_best_action", body, ctx)
 
     async def _handle(
+        self, method: str, body: Mapping[str, Any], ctx: CallContext
+    ) -> dict[str, Any]:
+        parse, compute = METHODS[method]
+        started = time.perf_counter()
+        with recorded(self.metrics, ctx.transport, method, ctx.request_id) as record:
+            # pool.serving, not pool.ready: while one worker is being replaced the others
+            # keep answering (readiness says false, so balancers can steer away meanwhile)
+            self.admission.check_ready(serving=self.pool.serving)
+            record.query = query = parse(body, self.defaults)
+            timeout_s = self._timeout(ctx)
+            key = cache_key(method, query, seeded=body.get("seed") is not None)
+            answer = self._cache.get(key)
+            if answer is not None:
+                record.cached = True
+            else:
+                answer = await self._compute(method, query, timeout_s, ctx, record, compute)
+                self._cache.put(key, answer)
+            answer["elapsed_ms"] = (time.perf_counter() - started) * 1e3
+            record.answer = answer
+            return answer
+
+    async def _compute(
         self,
         method: str,
-        body: Mapping[str, Any],
+        query: Any,
+        timeout_s: float,
         ctx: CallContext,
-        compute: Callable[[Any, float], Awaitable[dict[str, Any]]],
+        record: Any,
+        compute: Compute,
     ) -> dict[str, Any]:
-        started = time.perf_counter()
-        status = "ok"
-        answer: dict[str, Any] | None = None
-        query: Any = None
+        ticket = self.admission.admit(
+            method,
+            query,
+            timeout_s=timeout_s,
+            serving=self.pool.serving,
+            workers=self.pool.alive,
+            parallelism=self.pool.size if method == "next_best_action" else 1,
+        )
+        self.metrics.inflight.set(self.admission.inflight)
+        self.metrics.queued_work.set(self.admission.backlog_s)
+        record.spent = spent = Spent()
+        measured: float | None = None
         try:
-            self._admit()
-            try:
-                query = (stability_query if method == "stability" else action_query)(
-                    body, self.defaults
-                )
-                deadline = time.monotonic() + self._timeout(ctx)
-                key = _cache_key(method, query) if body.get("seed") is not None else None
-                cached = self._cache.get(key) if key else None
-                if cached is not None:
-                    self.metrics.cache_hits.labels(method).inc()
-                    answer = dict(cached)
-                else:
-                    answer = await compute(query, deadline)
-                    _check_finite(answer)
-                    if key:
-                        self._cache.put(key, answer)
-                answer["elapsed_ms"] = (time.perf_counter() - started) * 1e3
-                return answer
-            finally:
-                self._leave()
-        except CobraError as exc:
-            status = exc.code
-            raise
-        except asyncio.CancelledError:
-            status = "cancelled"
-            raise
-        except Exception:
-            status = "internal"
-            log.exception("internal error", extra={"request_id": ctx.request_id})
-            raise
+            call = PoolCall(self.pool, time.monotonic() + timeout_s, ctx.request_id)
+            answer = await compute(call, query, spent)
+            _check_finite(answer)
+            measured = spent.compute_s
+            return answer
         finally:
-            elapsed = time.perf_counter() - started
-            self.metrics.requests.labels(ctx.transport, method, status).inc()
-            self.metrics.duration.labels(ctx.transport, method).observe(elapsed)
-            log.info(
-                "request",
-                extra={
-                    "transport": ctx.transport,
-                    "method": method,
-                    "status": status,
-                    "latency_ms": round(elapsed * 1e3, 3),
-                    "request_id": ctx.request_id,
-                    "samples": getattr(query, "samples", None),
-                    "seed": getattr(query, "seed", None),
-                    "p_stable": None if answer is None else answer.get("p_stable"),
-                },
-            )
-
-    def _admit(self) -> None:
-        # pool.serving, not pool.ready: while one worker is being replaced the others
-        # keep answering (readiness says false, so balancers can steer away meanwhile)
-        if self.draining or not self.pool.serving:
-            self.metrics.rejected.labels("not_ready").inc()
-            raise NotReady(
-                "the service is not ready" if not self.draining else "the service is draining"
-            )
-        if self.inflight >= self.settings.max_inflight:
-            self.metrics.rejected.labels("overloaded").inc()
-            raise Overloaded(
-                f"{self.inflight} requests in flight (limit {self.settings.max_inflight})",
-                retry_after=self.settings.retry_after_s,
-            )
-        self.inflight += 1
-        self._idle.clear()
-        self.metrics.inflight.set(self.inflight)
-
-    def _leave(self) -> None:
-        self.inflight -= 1
-        self.metrics.inflight.set(self.inflight)
-        if self.inflight == 0:
-            self._idle.set()
+            self.admission.leave(ticket, measured)
+            self.metrics.inflight.set(self.admission.inflight)
+            self.metrics.queued_work.set(self.admission.backlog_s)
 
     def _timeout(self, ctx: CallContext) -> float:
         timeout = ctx.timeout_s if ctx.timeout_s is not None else self.settings.default_timeout_s
         if timeout <= 0:
             raise DeadlineExceeded("the request's deadline had already passed")
         return min(timeout, self.settings.max_timeout_s)
-
-    async def _run(self, method: str, kind: str, payload: Any, deadline: float) -> JobOutcome:
-        """One pool job; a worker that crashes under it gets the job retried once."""
-        try:
-            outcome = await self.pool.run(kind, payload, deadline=deadline)
-        except WorkerCrashed as exc:
-            self.metrics.retries.labels(method).inc()
-            log.warning("retrying a job after a worker crash", extra={"reason": exc.message})
-            outcome = await self.pool.run(kind, payload, deadline=deadline)
-        self.metrics.queue_wait.labels(method).observe(outcome.queue_wait_s)
-        self.metrics.compute.labels(method).observe(outcome.compute_s)
-        self.metrics.rollouts.labels(method).inc(outcome.rollouts)
-        return outcome
-
-    async def _stability(self, query: StabilityQuery, deadline: float) -> dict[str, Any]:
-        outcome = await self._run("stability", "stability", query, deadline)
-        return outcome.result.to_dict()
-
-    async def _evaluate(
-        self, query: ActionQuery, points: np.ndarray, deadline: float
-    ) -> tuple[np.ndarray, float, int]:
-        """Φ of every point, the work spread over the pool (same draws in every share).
-
-        Every worker draws the same samples and screens all of them (cheap); the start
-        states left to PyBullet go to whichever worker asks next (``deal.py``), so the
-        workers finish together wherever the costly states fall among the points.
-        """
-        parts = self.pool.size
-        with self.pool.counters.deal(parts) as shares:
-            results = await self._run_shares(query, points, shares, deadline)
-        if not covers(results):
-            # a worker crashed under its share and the retry found the deal taken (the
-            # states that worker had taken are lost), or a dead worker left the slot's
-            # lock taken: score the whole evaluation again with a fixed deal
-            log.warning("a share was lost with its worker; scoring again with a fixed deal")
-            results = await self._run_shares(query, points, fixed_deal(parts), deadline)
-        return merge_parts(results)
-
-    async def _run_shares(
-        self, query: ActionQuery, points: np.ndarray, shares: list[Any], deadline: float
-    ) -> list[CandidatePart]:
-        tasks = [
-            asyncio.ensure_future(
-                self._run("next_best_action", "candidates", (query, points, share), deadline)
-            )
-            for share in shares
-        ]
-        try:
-            # the first failure fails the request: cancel the other parts at once, so
-            # their workers are freed instead of computing an answer nobody reads
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
-        finally:
-            for task in tasks:
-                task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-        failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
-        if failed:  # the first real failure, not the CancelledError of a sibling we stopped
-            raise failed[0].exception()  # type: ignore[misc]
-        return [task.result().result for task in tasks]
-
-    async def _next_best_action(self, query: ActionQuery, deadline: float) -> dict[str, Any]:
-        started = time.perf_counter()
-        grid, points = action_points(query)
-        unique, inverse = distinct(points)
-        p_unique, ess, rollouts = await self._evaluate(query, unique, deadline)
-        p_points = p_unique[inverse]
-        selection, p_action = choose(query, grid, points, p_points)
-        if p_action is None:
-            p_extra, _, extra = await self._evaluate(
-                query, np.array([selection.action_xy]), deadline
-            )
-            p_action, rollouts = float(p_extra[0]), rollouts + extra
-        result = assemble(
-            query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
-        )
-        return result.to_dict()

@@ -6,7 +6,9 @@ build ``Settings(...)`` directly, so nothing reads the environment behind their 
 
 from __future__ import annotations
 
+import math
 import os
+from pathlib import Path
 from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
@@ -15,12 +17,47 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.types import Limits, Noise, PhysicsConfig
 
+CGROUP_ROOT = Path("/sys/fs/cgroup")  # inside a container: the container's own cgroup
 
-def _cores() -> int:
+
+def cgroup_cpu_quota(root: Path | None = None) -> float | None:
+    """CPUs the container may use by its CFS quota, or None when there is no quota.
+
+    cgroup v2 writes ``"<quota> <period>"`` (or ``"max <period>"``) to ``cpu.max``;
+    cgroup v1 has ``cpu.cfs_quota_us`` (-1 for none) and ``cpu.cfs_period_us``, under
+    ``cpu/`` or ``cpu,cpuacct/`` depending on the distribution.
+    """
+    root = CGROUP_ROOT if root is None else root
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        quota, period = (root / "cpu.max").read_text().split()[:2]
+        return None if quota == "max" else int(quota) / int(period)
+    except (OSError, ValueError):
+        pass
+    for folder in (root / "cpu", root / "cpu,cpuacct", root):
+        try:
+            quota_us = int((folder / "cpu.cfs_quota_us").read_text())
+            period_us = int((folder / "cpu.cfs_period_us").read_text())
+        except (OSError, ValueError):
+            continue
+        return None if quota_us <= 0 or period_us <= 0 else quota_us / period_us
+    return None
+
+
+def default_workers(root: Path | None = None) -> int:
+    """One worker per CPU the process may use: the CPU quota, else the affinity mask.
+
+    A container limited to 2 CPUs on a 64-core host sees 64 cores in its affinity
+    mask; 64 workers would then share 2 CPUs' worth of time. A fractional quota
+    rounds up (1.5 CPUs -> 2 workers), never below one.
+    """
+    try:
+        cores = max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+        cores = max(1, os.cpu_count() or 1)
+    quota = cgroup_cpu_quota(root)
+    if quota is None:
+        return cores
+    return max(1, min(cores, math.ceil(quota)))
 
 
 class Settings(BaseSettings):
@@ -34,18 +71,29 @@ class Settings(BaseSettings):
     http_port: int = Field(8000, ge=0, le=65535)
     grpc_port: int = Field(50051, ge=0, le=65535)
     # worker pool
-    workers: int = Field(default_factory=_cores, ge=1, le=256)
+    workers: int = Field(default_factory=default_workers, ge=1, le=256)
     mode: Literal["fast", "reference"] = "fast"
     start_timeout_s: float = Field(60.0, gt=0)
     job_timeout_s: float = Field(120.0, gt=0, description="a job running longer is a hung worker")
     cancel_grace_s: float = Field(2.0, gt=0)
     # admission and deadlines
     max_inflight: int = Field(64, ge=1, description="requests admitted at once; more get 429")
-    retry_after_s: float = Field(1.0, gt=0)
+    retry_after_s: float = Field(1.0, gt=0, description="Retry-After when max_inflight is hit")
+    # admission by cost (admission.py): a request whose predicted answer time passes
+    # admission_headroom x its timeout is refused with 429 at once; the priors are the
+    # compute per work unit before any request has been measured (this machine's
+    # figures; the running average replaces them within a few requests)
+    admission_headroom: float = Field(0.8, gt=0, le=1)
+    stability_prior_s_per_unit: float = Field(2e-4, gt=0)
+    action_prior_s_per_unit: float = Field(3e-4, gt=0)
     default_timeout_s: float = Field(30.0, gt=0)
     max_timeout_s: float = Field(120.0, gt=0)
     max_body_bytes: int = Field(1_000_000, ge=1024)
     drain_timeout_s: float = Field(30.0, ge=0)
+    # gRPC keepalive (app.grpc_options): server pings, and how often clients may ping
+    grpc_keepalive_time_s: float = Field(30.0, gt=0)
+    grpc_keepalive_timeout_s: float = Field(10.0, gt=0)
+    grpc_min_client_ping_interval_s: float = Field(10.0, gt=0)
     cache_size: int = Field(256, ge=0, description="answers kept for identical requests")
     # security
     # NoDecode: COBRA_API_KEYS is comma-separated text, not JSON (split below)

@@ -1,0 +1,158 @@
+"""Admission by cost: refuse at once a request that would miss its deadline.
+
+Counting requests does not bound the wait: a next-best-action query keeps every
+worker busy, a small stability query one worker for a moment. So the admitted work
+is counted in estimated pool-seconds (worker compute), and a request is refused
+with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a ``retry_after``) when the
+work ahead of it plus its own would end past its deadline:
+
+    backlog / workers + cost / parallelism  >  headroom x timeout
+
+``parallelism`` is the number of workers the request's jobs run on at once (the
+whole pool for a next-best-action split, one for stability). The cost of a request
+is a running average, per method, of the measured compute per unit of work
+(samples x blocks, times the grid's cells for a next-best-action query), so it
+follows the machine: slower under contention, faster when alone. A request arriving
+on an empty backlog is always admitted, however large, so a heavy query on an idle
+server is answered (or times out) instead of being refused for ever.
+
+``max_inflight`` stays as a hard cap on the number of requests.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from cobra_ppm.core.queries import ActionQuery, StabilityQuery
+from cobra_ppm.errors import NotReady, Overloaded
+
+
+def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
+    """The size of a query in the unit the cost model prices (rollouts, roughly)."""
+    blocks = len(query.tower.blocks)
+    if isinstance(query, ActionQuery):
+        length, width = query.grid
+        return float(query.samples * (blocks + 1) * length * width)
+    return float(query.samples * max(blocks, 1))
+
+
+class CostModel:
+    """Pool-seconds per work unit, per method: a prior, then a running average."""
+
+    def __init__(self, prior_s_per_unit: dict[str, float], smoothing: float = 0.25) -> None:
+        self.s_per_unit = dict(prior_s_per_unit)
+        self.smoothing = smoothing
+
+    def estimate(self, method: str, units: float) -> float:
+        return self.s_per_unit[method] * units
+
+    def observe(self, method: str, units: float, compute_s: float) -> None:
+        if units <= 0 or compute_s <= 0:
+            return
+        measured = compute_s / units
+        old = self.s_per_unit[method]
+        self.s_per_unit[method] = old + self.smoothing * (measured - old)
+
+
+@dataclass
+class Ticket:
+    """An admitted request's place in the backlog, handed back on leaving."""
+
+    method: str
+    units: float
+    cost_s: float
+
+
+class Admission:
+    """The gate every request passes: readiness, the request cap and the cost bound."""
+
+    def __init__(
+        self,
+        *,
+        max_inflight: int,
+        retry_after_s: float,
+        headroom: float,
+        costs: CostModel,
+    ) -> None:
+        self.max_inflight = max_inflight
+        self.retry_after_s = retry_after_s
+        self.headroom = headroom
+        self.costs = costs
+        self.draining = False
+        self.inflight = 0
+        self.backlog_s = 0.0  # estimated pool-seconds admitted and not answered
+        self._idle = asyncio.Event()
+        self._idle.set()
+
+    def predicted_s(self, cost_s: float, workers: int, parallelism: int) -> float:
+        """Seconds until a request of ``cost_s`` admitted now would be answered."""
+        workers = max(1, workers)
+        return self.backlog_s / workers + cost_s / max(1, min(parallelism, workers))
+
+    def check_ready(self, *, serving: bool) -> None:
+        """NotReady while draining or while no worker is up."""
+        if self.draining or not serving:
+            raise NotReady(
+                "the service is draining" if self.draining else "the service is not ready"
+            )
+
+    def admit(
+        self,
+        method: str,
+        query: Any,
+        *,
+        timeout_s: float,
+        serving: bool,
+        workers: int,
+        parallelism: int,
+    ) -> Ticket:
+        """A ticket for the request, or NotReady / Overloaded at once."""
+        self.check_ready(serving=serving)
+        if self.inflight >= self.max_inflight:
+            raise Overloaded(
+                f"{self.inflight} requests in flight (limit {self.max_inflight})",
+                retry_after=self.retry_after_s,
+            )
+        units = work_units(method, query)
+        cost_s = self.costs.estimate(method, units)
+        allowed_s = self.headroom * timeout_s
+        predicted_s = self.predicted_s(cost_s, workers, parallelism)
+        if self.backlog_s > 0 and predicted_s > allowed_s:
+            # by then the backlog ahead of a retry has shrunk enough for it to fit
+            retry_after = max(predicted_s - allowed_s, cost_s / max(1, workers), 0.001)
+            raise Overloaded(
+                f"about {predicted_s:.2f} s of queued work, past the deadline of "
+                f"{timeout_s:.2f} s (x{self.headroom} headroom)",
+                retry_after=retry_after,
+            )
+        self.inflight += 1
+        self.backlog_s += cost_s
+        self._idle.clear()
+        return Ticket(method, units, cost_s)
+
+    def leave(self, ticket: Ticket, compute_s: float | None) -> None:
+        """The request is answered (or failed); ``compute_s`` is what it measured."""
+        self.inflight -= 1
+        self.backlog_s = max(0.0, self.backlog_s - ticket.cost_s)
+        if self.inflight == 0:
+            self.backlog_s = 0.0  # no rounding drift survives an empty queue
+            self._idle.set()
+        if compute_s is not None:
+            self.costs.observe(ticket.method, ticket.units, compute_s)
+
+    async def drain(self, timeout: float) -> bool:
+        """Refuse new requests and wait for the admitted ones; True if all finished."""
+        self.draining = True
+        try:
+            await asyncio.wait_for(self._idle.wait(), timeout)
+            return True
+        except TimeoutError:
+            return False
+
+
+def retry_after_header(seconds: float) -> str:
+    """``Retry-After`` is whole seconds: round up, at least 1."""
+    return str(max(1, math.ceil(seconds)))

@@ -1,0 +1,140 @@
+"""Running a parsed query on the worker pool: one job, or a next-best-action split.
+
+Each function returns the answer (a dict of SPEC §6) with the :class:`Spent` of the
+jobs behind it, so the caller records metrics and feeds the admission cost model
+from what comes back, not from state left on an object.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cobra_ppm.core.queries import ActionQuery, StabilityQuery
+from cobra_ppm.core.reasoner import (
+    CandidatePart,
+    action_points,
+    assemble,
+    choose,
+    covers,
+    distinct,
+    merge_parts,
+)
+from cobra_ppm.errors import WorkerCrashed
+from cobra_ppm.server.deal import fixed_deal
+from cobra_ppm.server.pool import JobOutcome, WorkerPool
+
+log = logging.getLogger("cobra_ppm.evaluation")
+
+
+@dataclass
+class Spent:
+    """What a request's jobs cost: worker compute (pool-seconds), queueing, rollouts."""
+
+    compute_s: float = 0.0
+    queue_wait_s: float = 0.0
+    rollouts: int = 0
+    retries: int = 0
+
+    def add(self, outcome: JobOutcome) -> None:
+        self.compute_s += outcome.compute_s
+        self.queue_wait_s = max(self.queue_wait_s, outcome.queue_wait_s)
+        self.rollouts += outcome.rollouts
+
+
+@dataclass(frozen=True)
+class PoolCall:
+    """Where a request's jobs go and until when, with the request id for the worker's log."""
+
+    pool: WorkerPool
+    deadline: float
+    request_id: str | None = None
+
+
+async def run_job(call: PoolCall, kind: str, payload: Any, spent: Spent) -> JobOutcome:
+    """One pool job; a worker that crashes under it gets the job retried once."""
+    try:
+        outcome = await call.pool.run(
+            kind, payload, deadline=call.deadline, request_id=call.request_id
+        )
+    except WorkerCrashed as exc:
+        spent.retries += 1
+        log.warning(
+            "retrying a job after a worker crash",
+            extra={"reason": exc.message, "request_id": call.request_id},
+        )
+        outcome = await call.pool.run(
+            kind, payload, deadline=call.deadline, request_id=call.request_id
+        )
+    spent.add(outcome)
+    return outcome
+
+
+async def stability(call: PoolCall, query: StabilityQuery, spent: Spent) -> dict[str, Any]:
+    outcome = await run_job(call, "stability", query, spent)
+    answer: dict[str, Any] = outcome.result.to_dict()
+    return answer
+
+
+async def _run_shares(
+    call: PoolCall, query: ActionQuery, points: np.ndarray, shares: list[Any], spent: Spent
+) -> list[CandidatePart]:
+    tasks = [
+        asyncio.ensure_future(run_job(call, "candidates", (query, points, share), spent))
+        for share in shares
+    ]
+    try:
+        # the first failure fails the request: cancel the other parts at once, so
+        # their workers are freed instead of computing an answer nobody reads
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+    failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
+    if failed:  # the first real failure, not the CancelledError of a sibling we stopped
+        raise failed[0].exception()  # type: ignore[misc]
+    return [task.result().result for task in tasks]
+
+
+async def candidates(
+    call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
+) -> tuple[np.ndarray, float, int]:
+    """Φ of every point, the work spread over the pool (same draws in every share).
+
+    Every worker draws the same samples and screens all of them (cheap); the start
+    states left to PyBullet go to whichever worker asks next (``deal.py``), so the
+    workers finish together wherever the costly states fall among the points.
+    """
+    parts = call.pool.size
+    with call.pool.counters.deal(parts) as shares:
+        results = await _run_shares(call, query, points, shares, spent)
+    if not covers(results):
+        # a worker crashed under its share and the retry found the deal taken (the
+        # states that worker had taken are lost), or a dead worker left the slot's
+        # lock taken: score the whole evaluation again with a fixed deal
+        log.warning("a share was lost with its worker; scoring again with a fixed deal")
+        results = await _run_shares(call, query, points, fixed_deal(parts), spent)
+    return merge_parts(results)
+
+
+async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
+    started = time.perf_counter()
+    grid, points = action_points(query)
+    unique, inverse = distinct(points)
+    p_unique, ess, rollouts = await candidates(call, query, unique, spent)
+    p_points = p_unique[inverse]
+    selection, p_action = choose(query, grid, points, p_points)
+    if p_action is None:
+        p_extra, _, extra = await candidates(call, query, np.array([selection.action_xy]), spent)
+        p_action, rollouts = float(p_extra[0]), rollouts + extra
+    result = assemble(
+        query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+    )
+    answer: dict[str, Any] = result.to_dict()
+    return answer

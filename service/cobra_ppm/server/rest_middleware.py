@@ -1,0 +1,100 @@
+"""REST middleware: request ids and API keys, and the body-size limit.
+
+Both refuse before any route runs, so each counts its refusals (401, 413) itself.
+"""
+
+from __future__ import annotations
+
+import uuid
+from collections.abc import Awaitable, Callable
+
+from fastapi import FastAPI, Request
+from fastapi.responses import Response
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from cobra_ppm.errors import PayloadTooLarge, Unauthenticated
+from cobra_ppm.server.auth import key_matches
+from cobra_ppm.server.metrics import Metrics
+from cobra_ppm.server.rest_errors import error_response
+from cobra_ppm.server.telemetry import count_rejection
+
+# open without a key: the probes (kubelet and Docker send no credentials)
+OPEN_PATHS = frozenset({"/healthz", "/readyz"})
+
+
+def install_request_context(app: FastAPI, api_keys: list[str], metrics: Metrics) -> None:
+    """``x-request-id`` in and out (a new one when absent); 401 without a right key."""
+    keys = [k.encode() for k in api_keys]
+
+    @app.middleware("http")
+    async def request_context(
+        request: Request, call_next: Callable[[Request], Awaitable[Response]]
+    ) -> Response:
+        request_id = request.headers.get("x-request-id") or uuid.uuid4().hex
+        request.state.request_id = request_id
+        if (
+            keys
+            and request.url.path not in OPEN_PATHS
+            and not key_matches(request.headers.get("authorization"), keys)
+        ):
+            error = Unauthenticated("missing or wrong API key (Authorization: Bearer KEY)")
+            count_rejection(metrics, "rest", error)
+            response: Response = error_response(error)
+            response.headers["x-request-id"] = request_id
+            return response
+        response = await call_next(request)
+        response.headers["x-request-id"] = request_id
+        return response
+
+
+class BodyLimit:
+    """Pure ASGI middleware: 413 for bodies past ``limit`` bytes, declared or streamed.
+
+    A declared ``content-length`` past the limit is refused before any byte is read;
+    a chunked body is read here, up to the limit, and refused the moment it passes
+    it. The (bounded) body is then replayed to the app, so no handler can read more.
+    """
+
+    def __init__(self, app: ASGIApp, limit: int, metrics: Metrics) -> None:
+        self.app, self.limit, self.metrics = app, limit, metrics
+
+    async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
+        error = PayloadTooLarge(f"request body exceeds {self.limit} bytes")
+        count_rejection(self.metrics, "rest", error)
+        too_large = error_response(error)
+        too_large.headers["connection"] = "close"
+        await too_large(scope, receive, send)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        for name, value in scope.get("headers", []):
+            if name == b"content-length" and value.isdigit() and int(value) > self.limit:
+                await self._refuse(scope, receive, send)
+                return
+        chunks: list[bytes] = []
+        seen = 0
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                return
+            chunk = message.get("body", b"")
+            seen += len(chunk)
+            if seen > self.limit:
+                await self._refuse(scope, receive, send)
+                return
+            chunks.append(chunk)
+            if not message.get("more_body", False):
+                break
+        body = b"".join(chunks)
+        replayed = False
+
+        async def replay() -> Message:
+            nonlocal replayed
+            if not replayed:
+                replayed = True
+                return {"type": "http.request", "body": body, "more_body": False}
+            return await receive()
+
+        await self.app(scope, replay, send)
