@@ -157,7 +157,10 @@ def test_metrics_count_a_request_on_each_transport(live_server, stub):
         "cobra_compute_seconds",
         "cobra_rollouts",
         "cobra_workers_busy",
-        "cobra_workers_total",
+        "cobra_workers",
+        "cobra_workers_alive",
+        "cobra_build_info",
+        "process_cpu_seconds",
         "cobra_inflight_requests",
         "cobra_worker_restarts",
     } <= names

@@ -56,9 +56,21 @@ class Running:
     http_port: int
     grpc_port: int
     started_s: float
+    stopped: asyncio.Future[bool] | None = None
 
     async def shutdown(self, drain_timeout: float) -> bool:
-        """Drain and stop everything; True when every admitted request finished."""
+        """Drain and stop everything; True when every admitted request finished.
+
+        A second call waits for the first one's result.
+        """
+        if self.stopped is not None:
+            return await asyncio.shield(self.stopped)
+        self.stopped = asyncio.get_running_loop().create_future()
+        drained = await self._shutdown(drain_timeout)
+        self.stopped.set_result(drained)
+        return drained
+
+    async def _shutdown(self, drain_timeout: float) -> bool:
         self.service.admission.draining = True  # readiness is false from here on
         await self.health.sync()
         drained = await self.service.drain(drain_timeout)

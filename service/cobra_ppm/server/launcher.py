@@ -8,6 +8,7 @@ call :func:`cobra_ppm.server.app.create_servers` in-process instead.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import json
 import os
@@ -15,12 +16,15 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Coroutine, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -124,3 +128,59 @@ def running_server(
     finally:
         with contextlib.suppress(subprocess.TimeoutExpired):  # stop() killed it
             server.stop(60)
+
+
+@dataclass
+class InProcessServer:
+    """A server running on a loop in a thread of this process (see :func:`in_process`)."""
+
+    running: Any  # cobra_ppm.server.app.Running
+    loop: asyncio.AbstractEventLoop
+
+    @property
+    def service(self) -> Any:
+        return self.running.service
+
+    @property
+    def http_url(self) -> str:
+        return f"http://127.0.0.1:{self.running.http_port}"
+
+    @property
+    def grpc_target(self) -> str:
+        return f"127.0.0.1:{self.running.grpc_port}"
+
+    def run(self, coro: Coroutine[Any, Any, T], timeout: float = 60.0) -> T:
+        """Run ``coro`` on the server's loop and return its result."""
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def call(self, fn: Callable[[], T], timeout: float = 60.0) -> T:
+        """Call ``fn`` on the server's loop (to read state between two of its steps)."""
+
+        async def call() -> T:
+            return fn()
+
+        return self.run(call(), timeout)
+
+
+@contextmanager
+def in_process(settings: Any) -> Iterator[InProcessServer]:
+    """:func:`~cobra_ppm.server.app.create_servers` on a loop in a thread of this process.
+
+    For tests that need a real server but not a separate process: blocking clients
+    (httpx, grpc) call it from the test's thread.
+    """
+    from cobra_ppm.server.app import create_servers
+
+    loop = asyncio.new_event_loop()
+    thread = threading.Thread(target=loop.run_forever, name="cobra-in-process", daemon=True)
+    thread.start()
+    server = InProcessServer(None, loop)
+    try:
+        server.running = server.run(create_servers(settings), 180)
+        yield server
+    finally:
+        if server.running is not None:
+            server.run(server.running.shutdown(10.0))
+        loop.call_soon_threadsafe(loop.stop)
+        thread.join(10)
+        loop.close()

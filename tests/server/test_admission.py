@@ -1,0 +1,192 @@
+"""Admission by cost: a request that would miss its deadline is refused at once.
+
+The outside measurement this reproduces: 40 concurrent next-best-action requests
+with a 3 s deadline on two workers. Counting requests admitted them all, and 33
+waited 3 s for a 504. Counting estimated pool-seconds, every accepted request is
+answered within its deadline and the others get a 429 with Retry-After at once.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import grpc
+import httpx
+import pytest
+
+from cobra_ppm.core.queries import action_query, stability_query
+from cobra_ppm.errors import Overloaded
+from cobra_ppm.server.admission import Admission, CostModel, work_units
+from cobra_ppm.server.grpc_service import SERVICE_NAME
+from cobra_ppm.server.launcher import InProcessServer, in_process
+from cobra_ppm.server.settings import Settings
+from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+
+TOWER = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.02, 0.005, 0.1125]}]}
+ACTION = {"tower": TOWER, "samples": 50, "grid": [5, 5]}
+DEADLINE_S = 3.0
+CLIENTS = 40
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[InProcessServer]:
+    settings = Settings(http_port=0, grpc_port=0, workers=2, cache_size=0, log_level="warning")
+    with in_process(settings) as live:
+        # the cost model learns this machine's speed from a few answered requests
+        for seed in range(3):
+            body = {**ACTION, "seed": seed}
+            httpx.post(f"{live.http_url}/v1/next-best-action", json=body, timeout=60)
+        yield live
+
+
+@dataclass
+class Outcome:
+    status: int
+    seconds: float
+    retry_after: str | None
+
+
+def _burst(url: str, bodies: list[dict[str, Any]], timeout_ms: int) -> list[Outcome]:
+    """Every body posted at the same moment from its own thread."""
+    outcomes: list[Outcome] = []
+    lock = threading.Lock()
+    start = threading.Barrier(len(bodies))
+
+    def one(body: dict[str, Any]) -> None:
+        path = "/v1/next-best-action" if "grid" in body else "/v1/stability"
+        with httpx.Client(base_url=url, timeout=30) as client:
+            start.wait()
+            began = time.perf_counter()
+            response = client.post(path, json=body, headers={"x-timeout-ms": str(timeout_ms)})
+            outcome = Outcome(
+                response.status_code,
+                time.perf_counter() - began,
+                response.headers.get("retry-after"),
+            )
+        with lock:
+            outcomes.append(outcome)
+
+    threads = [threading.Thread(target=one, args=(b,)) for b in bodies]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    return outcomes
+
+
+def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refused_at_once(
+    server: InProcessServer,
+) -> None:
+    bodies = [{**ACTION, "seed": 100 + i} for i in range(CLIENTS)]
+    outcomes = _burst(server.http_url, bodies, int(DEADLINE_S * 1e3))
+    accepted = sorted(o.seconds for o in outcomes if o.status == 200)
+    refused = [o for o in outcomes if o.status == 429]
+    statuses = sorted({o.status for o in outcomes})
+    print(
+        f"\n{CLIENTS} x next-best-action, {DEADLINE_S} s deadline, 2 workers: "
+        f"{len(accepted)} answered (median {accepted[len(accepted) // 2]:.2f} s, "
+        f"max {accepted[-1]:.2f} s), {len(refused)} refused "
+        f"(max {max(o.seconds for o in refused) * 1e3:.0f} ms), statuses {statuses}"
+    )
+    assert len(outcomes) == CLIENTS
+    assert statuses == [200, 429]  # no 504: nothing accepted runs past its deadline
+    assert accepted[-1] < DEADLINE_S
+    assert all(o.retry_after is not None and int(o.retry_after) >= 1 for o in refused)
+    assert max(o.seconds for o in refused) < 0.5  # refused at once, not after queueing
+    assert server.service.admission.inflight == 0
+
+
+def test_grpc_refusal_carries_retry_pushback_ms_for_grpc_retry_policies(
+    server: InProcessServer,
+) -> None:
+    request = pb.NextBestActionRequest(
+        tower=pb.Tower(blocks=[pb.Block(position=b["position"]) for b in TOWER["blocks"]]),
+        samples=50,
+        grid=[5, 5],
+    )
+    codes: list[grpc.StatusCode] = []
+    pushback: list[str] = []
+    lock = threading.Lock()
+
+    def one(seed: int) -> None:
+        with grpc.insecure_channel(server.grpc_target) as channel:
+            call = channel.unary_unary(
+                f"/{SERVICE_NAME}/SelectNextBestAction",
+                request_serializer=lambda m: m.SerializeToString(),
+                response_deserializer=pb.NextBestActionResponse.FromString,
+            )
+            request.seed = seed
+            try:
+                call(request, timeout=DEADLINE_S)
+                code = grpc.StatusCode.OK
+            except grpc.RpcError as exc:
+                code = exc.code()
+                trailing = dict(exc.trailing_metadata() or ())
+                if code == grpc.StatusCode.RESOURCE_EXHAUSTED:
+                    with lock:
+                        pushback.append(str(trailing.get("grpc-retry-pushback-ms")))
+            with lock:
+                codes.append(code)
+
+    threads = [threading.Thread(target=one, args=(500 + i,)) for i in range(24)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(60)
+    assert grpc.StatusCode.DEADLINE_EXCEEDED not in codes
+    assert grpc.StatusCode.OK in codes and pushback
+    assert all(value.isdigit() and int(value) >= 1 for value in pushback)
+
+
+def test_a_refusal_is_counted_and_the_backlog_returns_to_zero(server: InProcessServer) -> None:
+    text = httpx.get(f"{server.http_url}/metrics").text
+    lines = [line for line in text.splitlines() if line.startswith("cobra_rejected_total")]
+    assert any('reason="overloaded"' in line and not line.endswith(" 0.0") for line in lines)
+    assert "cobra_queued_work_seconds 0.0" in text
+
+
+# -- the admission rule on its own, with made-up costs ---------------------------------
+
+
+def _admission(headroom: float = 1.0) -> Admission:
+    costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
+    return Admission(max_inflight=100, retry_after_s=1.0, headroom=headroom, costs=costs)
+
+
+def test_the_first_request_on_an_empty_backlog_is_admitted_however_large() -> None:
+    admission = _admission()
+    query = action_query({"tower": TOWER, "samples": 1000, "grid": [5, 5]})
+    ticket = admission.admit(
+        "next_best_action", query, timeout_s=0.1, serving=True, workers=2, parallelism=2
+    )
+    assert ticket.cost_s == pytest.approx(0.01 * work_units("next_best_action", query))
+    assert ticket.cost_s > 0.1
+
+
+def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -> None:
+    admission = _admission(headroom=0.5)
+    query = stability_query({"tower": TOWER, "samples": 50})  # 100 units: 1 pool-second
+    for _ in range(4):  # 4 pool-seconds on 2 workers: 2 s of backlog
+        admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
+    with pytest.raises(Overloaded) as refused:
+        # predicted 2 s + 1 s > 0.5 x 4 s
+        admission.admit("stability", query, timeout_s=4, serving=True, workers=2, parallelism=1)
+    assert refused.value.retry_after == pytest.approx(1.0)
+    admitted = admission.admit(
+        "stability", query, timeout_s=6, serving=True, workers=2, parallelism=1
+    )  # 3 s <= 0.5 x 6 s
+    assert admitted.cost_s == pytest.approx(1.0)
+
+
+def test_the_cost_model_follows_measured_compute() -> None:
+    costs = CostModel({"stability": 1.0, "next_best_action": 1.0}, smoothing=0.5)
+    costs.observe("stability", 10, 2.0)  # measured 0.2 s per unit
+    assert costs.s_per_unit["stability"] == pytest.approx(0.6)
+    costs.observe("stability", 10, 2.0)
+    assert costs.s_per_unit["stability"] == pytest.approx(0.4)
+    assert math.isclose(costs.s_per_unit["next_best_action"], 1.0)
