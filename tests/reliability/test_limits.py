@@ -43,7 +43,7 @@ def test_info_reports_the_configured_limits(tiny_server: LiveServer) -> None:
         ("stability", {"tower": ONE_BLOCK, "samples": 5}, "samples"),
         ("stability", {"tower": ONE_BLOCK, "samples": True}, "samples"),
         ("stability", {"tower": ONE_BLOCK, "samples": "3"}, "samples"),
-        ("stability", {"tower": ONE_BLOCK, "samples": 2.0}, "samples"),
+        ("stability", {"tower": ONE_BLOCK, "samples": 2.5}, "samples"),
         ("stability", {"tower": ONE_BLOCK, "seed": 2**63}, "seed"),
         ("stability", {"tower": ONE_BLOCK, "seed": -1}, "seed"),
         ("stability", {"tower": ONE_BLOCK, "threshold": 1.5}, "threshold"),

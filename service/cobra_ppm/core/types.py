@@ -107,11 +107,27 @@ def _mean3(value: Any, name: str, limits: Limits) -> Vec3:
     return vec
 
 
+MIN_QUATERNION_COMPONENT = 1e-6  # the largest |component| of an accepted quaternion
+
+
 def normalise_quaternion(value: Any, name: str) -> Quat:
+    """The unit quaternion of ``value``; one whose every component is below 1e-6 is zero.
+
+    The rule is on the largest component, not the norm, because JSON Schema can say
+    it (``contains`` a number outside ±1e-6), so the OpenAPI document states exactly
+    what is accepted. Dividing by the largest component first keeps the squares
+    finite for any finite input.
+    """
     qx, qy, qz, qw = _vector(value, name, 4)
+    largest = max(abs(qx), abs(qy), abs(qz), abs(qw))
+    if largest < MIN_QUATERNION_COMPONENT:
+        raise InvalidInput(
+            name,
+            f"must be a non-zero quaternion [qx, qy, qz, qw] "
+            f"(a component of magnitude at least {MIN_QUATERNION_COMPONENT})",
+        )
+    qx, qy, qz, qw = qx / largest, qy / largest, qz / largest, qw / largest
     norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if norm < 1e-6:
-        raise InvalidInput(name, "must be a non-zero quaternion [qx, qy, qz, qw]")
     return (qx / norm, qy / norm, qz / norm, qw / norm)
 
 

@@ -9,17 +9,30 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from cobra_ppm.core.types import Limits
+from cobra_ppm.core.types import MIN_QUATERNION_COMPONENT, Limits
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
 Sigma = float | Vec3
 
 
+def _integral(value: Any) -> Any:
+    """4.0 is the integer 4: JSON has one number type, and JSON Schema's "integer"
+    accepts any number without a fractional part. Booleans and strings stay refused."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**63:
+        return int(value)
+    return value
+
+
+# an integer field: strict, except that a JSON number with no fractional part counts
+Integer = Annotated[int, BeforeValidator(_integral)]
+
+
 class _Strict(BaseModel):
-    # strict: no silent coercion ("5" -> 5, true -> 1, 2.0 -> 2); JSON ints still fill floats
+    # strict: no silent coercion ("5" -> 5, true -> 1, 2.5 -> 2); JSON ints still fill
+    # floats, and integer fields take 2.0 (see Integer)
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
@@ -55,8 +68,8 @@ class NoiseModel(_Strict):
 class StabilityRequest(_Strict):
     tower: TowerModel
     noise: NoiseModel | None = None
-    samples: int | None = Field(None, description="importance samples (default 50)")
-    seed: int | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
+    samples: Integer | None = Field(None, description="importance samples (default 50)")
+    seed: Integer | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
     threshold: float | None = Field(None, description="decision threshold on p_stable")
     return_samples: bool | None = None
 
@@ -65,9 +78,9 @@ class NextBestActionRequest(_Strict):
     tower: TowerModel
     block: PlacedBlockModel | None = None
     noise: NoiseModel | None = None
-    grid: Annotated[list[int], Field(min_length=2, max_length=2)] | None = None
-    samples: int | None = None
-    seed: int | None = None
+    grid: Annotated[list[Integer], Field(min_length=2, max_length=2)] | None = None
+    samples: Integer | None = None
+    seed: Integer | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
 
@@ -132,6 +145,23 @@ def _constrain(prop: dict[str, Any], **bounds: Any) -> None:
             branch["items"].update(bounds)
 
 
+def _document_quaternion(prop: dict[str, Any]) -> None:
+    """A quaternion needs one component of magnitude >= 1e-6 (zero ones are refused)."""
+    nonzero = {
+        "anyOf": [
+            {"minimum": MIN_QUATERNION_COMPONENT},
+            {"maximum": -MIN_QUATERNION_COMPONENT},
+        ]
+    }
+    for branch in prop.get("anyOf", [prop]):
+        if branch.get("type") == "array":
+            branch["contains"] = nonzero
+            branch["description"] = (
+                "quaternion [qx, qy, qz, qw], normalised by the server; at least one "
+                f"component of magnitude >= {MIN_QUATERNION_COMPONENT} (not zero)"
+            )
+
+
 def document_limits(
     openapi: dict[str, Any], limits: Limits, *, min_sigma: float = 0.0
 ) -> dict[str, Any]:
@@ -160,6 +190,7 @@ def document_limits(
         )
         _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
         _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
+        _document_quaternion(props.get("orientation", {}))
     noise = schemas.get("NoiseModel", {}).get("properties", {})
     for field_name in ("observation_sigma", "action_sigma"):
         bounds = {"minimum": min_sigma} if min_sigma > 0 else {"exclusiveMinimum": 0.0}
