@@ -7,6 +7,7 @@ once, in :mod:`cobra_ppm.core.queries`, for every transport alike.
 
 from __future__ import annotations
 
+import copy
 from typing import Annotated, Any
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
@@ -181,6 +182,18 @@ def document_limits(
         _constrain(props.get("grid", {}), minimum=1, maximum=limits.max_grid)
     blocks = schemas.get("TowerModel", {}).get("properties", {}).get("blocks", {})
     blocks.update(minItems=1, maxItems=limits.max_blocks)
+    if "TowerModel" in schemas and "NextBestActionRequest" in schemas:
+        # the placed block counts towards max_blocks: the query's tower holds one fewer
+        action_tower = copy.deepcopy(schemas["TowerModel"])
+        action_tower["title"] = "ActionTowerModel"
+        action_tower["properties"]["blocks"]["maxItems"] = limits.max_blocks - 1
+        action_tower["properties"]["blocks"]["description"] = (
+            f"bottom block first; at most {limits.max_blocks - 1}: with the placed "
+            f"block the tower holds at most max_blocks = {limits.max_blocks}"
+        )
+        schemas["ActionTowerModel"] = action_tower
+        request = schemas["NextBestActionRequest"]["properties"]
+        request["tower"] = {"$ref": "#/components/schemas/ActionTowerModel"}
     for name in ("BlockModel", "PlacedBlockModel"):
         props = schemas.get(name, {}).get("properties", {})
         reach = limits.max_abs_position

@@ -1,0 +1,81 @@
+"""The OpenAPI document matches the behaviour: a bounded schemathesis run is clean.
+
+Schemathesis 4 with every check (status codes, content types, response schemas,
+schema-valid requests accepted, schema-invalid ones refused) against a live
+loopback server with tiny limits, so each generated query costs milliseconds.
+Bounded: a few examples per operation, a time budget, a fixed seed.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from cobra_ppm.server.launcher import InProcessServer, in_process
+from cobra_ppm.server.settings import Settings
+from tests.reliability.conftest import TINY
+
+ST = shutil.which("st", path=str(Path(sys.executable).parent)) or "st"
+
+
+@pytest.fixture(scope="module")
+def server() -> Iterator[InProcessServer]:
+    tiny = {k.removeprefix("COBRA_").lower(): v for k, v in TINY.items()}
+    settings = Settings(http_port=0, grpc_port=0, workers=1, cache_size=0, **tiny)
+    with in_process(settings) as live:
+        yield live
+
+
+def test_metrics_is_documented_as_prometheus_text(server: InProcessServer) -> None:
+    document = httpx.get(f"{server.http_url}/openapi.json", timeout=10).json()
+    content = document["paths"]["/metrics"]["get"]["responses"]["200"]["content"]
+    assert list(content) == ["text/plain"]
+    served = httpx.get(f"{server.http_url}/metrics", timeout=10)
+    assert served.headers["content-type"].split(";")[0] == "text/plain"
+
+
+def test_a_zero_quaternion_is_outside_the_schema(server: InProcessServer) -> None:
+    document = httpx.get(f"{server.http_url}/openapi.json", timeout=10).json()
+    orientation = document["components"]["schemas"]["BlockModel"]["properties"]["orientation"]
+    array = next(b for b in orientation["anyOf"] if b.get("type") == "array")
+    assert array["contains"] == {"anyOf": [{"minimum": 1e-6}, {"maximum": -1e-6}]}
+    body = {
+        "tower": {"blocks": [{"position": [0, 0, 0.0375], "orientation": [0, 0, 0, 1e-7]}]},
+        "samples": 2.0,  # an integral number is an integer, as JSON Schema says
+    }
+    refused = httpx.post(f"{server.http_url}/v1/stability", json=body, timeout=30)
+    assert refused.status_code == 422
+    assert refused.json()["error"]["field"] == "tower.blocks[0].orientation"
+    body["tower"]["blocks"][0]["orientation"] = [0, 0, 0, 1e-6]
+    assert httpx.post(f"{server.http_url}/v1/stability", json=body, timeout=30).status_code == 200
+
+
+def test_schemathesis_with_every_check_finds_no_mismatch(server: InProcessServer) -> None:
+    command = [
+        ST,
+        "run",
+        f"{server.http_url}/openapi.json",
+        "--checks",
+        "all",
+        "--max-examples",
+        "5",
+        "--max-time",
+        "40",
+        "--seed",
+        "1",
+        "--workers",
+        "1",
+        "--no-shrink",
+        "--request-timeout",
+        "30",
+    ]
+    run = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    print(run.stdout[-3000:])
+    assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]
+    assert "Tested: 6" in run.stdout
