@@ -14,6 +14,8 @@ import json
 from pathlib import Path
 from typing import Any
 
+PHASES = ["python", "reference", "fidelity", "server", "scaling", "overload"]
+
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("bench", help="measure the fast path against the reference")
@@ -34,8 +36,17 @@ def register(subparsers: Any) -> None:
         "--skip",
         nargs="*",
         default=[],
-        choices=["python", "reference", "fidelity", "server", "scaling"],
+        choices=PHASES,
     )
+    parser.add_argument(
+        "--only", nargs="*", default=None, choices=PHASES, help="run these phases only"
+    )
+    parser.add_argument(
+        "--overload-factor", type=float, default=3.0, help="offered load / saturation"
+    )
+    parser.add_argument("--overload-seconds", type=float, default=20.0)
+    parser.add_argument("--overload-deadline", type=float, default=3.0, help="x-timeout-ms, s")
+    parser.add_argument("--overload-share-nba", type=float, default=0.5)
     parser.add_argument(
         "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
     )
@@ -50,6 +61,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
     args.workers = 1
+    args.overload_seconds = 3.0
 
 
 def _stats(times: list[float]) -> dict[str, float]:
@@ -79,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.quick:
         _quick(args)
+    if args.only is not None:
+        args.skip = [phase for phase in PHASES if phase not in args.only]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n = args.samples
@@ -189,6 +203,25 @@ def run(args: argparse.Namespace) -> int:
                 reference["next_best_action"]["p50_ms"]
                 / report["server"]["rest"]["next_best_action"]["p50_ms"]
             )
+    if "overload" not in args.skip:
+        import asyncio
+
+        from cobra_ppm.bench import overload
+
+        with sb.running_server(args.workers) as server:
+            measured = asyncio.run(
+                overload.measure(
+                    server,
+                    args.workers,
+                    factor=args.overload_factor,
+                    deadline_s=args.overload_deadline,
+                    share_nba=args.overload_share_nba,
+                    seconds=args.overload_seconds,
+                    samples=n,
+                )
+            )
+        report["overload"] = measured.as_dict()
+        print(overload.render(measured), flush=True)
     if "scaling" not in args.skip and not args.quick:
         scaling = wl.cost_scaling()
         wl.plot_scaling(scaling, str(out / "scaling.png"))

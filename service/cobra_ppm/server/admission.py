@@ -6,15 +6,20 @@ is counted in estimated pool-seconds (worker compute), and a request is refused
 with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a ``retry_after``) when the
 work ahead of it plus its own would end past its deadline:
 
-    backlog / workers + cost / parallelism  >  headroom x timeout
+    (backlog / workers + cost / parallelism) x slowdown  >  headroom x timeout
 
 ``parallelism`` is the number of workers the request's jobs run on at once (the
 whole pool for a next-best-action split, one for stability). The cost of a request
 is a running average, per method, of the measured compute per unit of work
 (samples x blocks, times the grid's cells for a next-best-action query), so it
-follows the machine: slower under contention, faster when alone. A request arriving
-on an empty backlog is always admitted, however large, so a heavy query on an idle
-server is answered (or times out) instead of being refused for ever.
+follows the machine: slower under contention, faster when alone. ``slowdown`` is a
+running average of answered requests' real latency over their prediction: it covers
+what compute time does not see (pipes, pickling, the event loop, CPU taken by other
+processes), so predictions stay honest when the host is busy. Both averages rise
+fast and fall slowly: a wrong "too slow" costs a few refusals, a wrong "too fast" a
+queue of requests that miss their deadline. A request arriving on an empty backlog
+is always admitted, however large, so a heavy query on an idle server is answered
+(or times out) instead of being refused for ever.
 
 ``max_inflight`` stays as a hard cap on the number of requests.
 """
@@ -23,11 +28,14 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery
 from cobra_ppm.errors import NotReady, Overloaded
+
+MIN_PREDICTION_S = 0.05  # shorter predictions do not update the slowdown
 
 
 def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
@@ -39,12 +47,20 @@ def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
     return float(query.samples * max(blocks, 1))
 
 
+def _follow(old: float, measured: float, up: float, down: float) -> float:
+    """A running average that rises by ``up`` and falls by ``down`` of the difference."""
+    return old + (up if measured > old else down) * (measured - old)
+
+
 class CostModel:
     """Pool-seconds per work unit, per method: a prior, then a running average."""
 
-    def __init__(self, prior_s_per_unit: dict[str, float], smoothing: float = 0.25) -> None:
+    def __init__(
+        self, prior_s_per_unit: dict[str, float], smoothing: float = 0.25, rise: float = 0.5
+    ) -> None:
         self.s_per_unit = dict(prior_s_per_unit)
-        self.smoothing = smoothing
+        self.smoothing = smoothing  # how fast the average falls
+        self.rise = max(rise, smoothing)  # and how fast it rises
 
     def estimate(self, method: str, units: float) -> float:
         return self.s_per_unit[method] * units
@@ -52,9 +68,8 @@ class CostModel:
     def observe(self, method: str, units: float, compute_s: float) -> None:
         if units <= 0 or compute_s <= 0:
             return
-        measured = compute_s / units
         old = self.s_per_unit[method]
-        self.s_per_unit[method] = old + self.smoothing * (measured - old)
+        self.s_per_unit[method] = _follow(old, compute_s / units, self.rise, self.smoothing)
 
 
 @dataclass
@@ -64,6 +79,8 @@ class Ticket:
     method: str
     units: float
     cost_s: float
+    predicted_s: float  # before the slowdown factor
+    admitted_at: float  # time.monotonic()
 
 
 class Admission:
@@ -84,11 +101,12 @@ class Admission:
         self.draining = False
         self.inflight = 0
         self.backlog_s = 0.0  # estimated pool-seconds admitted and not answered
+        self.slowdown = 1.0  # real latency / predicted, a running average
         self._idle = asyncio.Event()
         self._idle.set()
 
     def predicted_s(self, cost_s: float, workers: int, parallelism: int) -> float:
-        """Seconds until a request of ``cost_s`` admitted now would be answered."""
+        """Seconds of compute ahead of and in a request of ``cost_s`` admitted now."""
         workers = max(1, workers)
         return self.backlog_s / workers + cost_s / max(1, min(parallelism, workers))
 
@@ -119,29 +137,36 @@ class Admission:
         units = work_units(method, query)
         cost_s = self.costs.estimate(method, units)
         allowed_s = self.headroom * timeout_s
-        predicted_s = self.predicted_s(cost_s, workers, parallelism)
-        if self.backlog_s > 0 and predicted_s > allowed_s:
+        compute_s = self.predicted_s(cost_s, workers, parallelism)
+        expected_s = compute_s * self.slowdown
+        if self.backlog_s > 0 and expected_s > allowed_s:
             # by then the backlog ahead of a retry has shrunk enough for it to fit
-            retry_after = max(predicted_s - allowed_s, cost_s / max(1, workers), 0.001)
+            retry_after = max(expected_s - allowed_s, cost_s / max(1, workers), 0.001)
             raise Overloaded(
-                f"about {predicted_s:.2f} s of queued work, past the deadline of "
+                f"about {expected_s:.2f} s until an answer, past the deadline of "
                 f"{timeout_s:.2f} s (x{self.headroom} headroom)",
                 retry_after=retry_after,
             )
         self.inflight += 1
         self.backlog_s += cost_s
         self._idle.clear()
-        return Ticket(method, units, cost_s)
+        return Ticket(method, units, cost_s, compute_s, time.monotonic())
 
     def leave(self, ticket: Ticket, compute_s: float | None) -> None:
-        """The request is answered (or failed); ``compute_s`` is what it measured."""
+        """The request is answered (``compute_s`` is what it measured) or failed (None)."""
         self.inflight -= 1
         self.backlog_s = max(0.0, self.backlog_s - ticket.cost_s)
         if self.inflight == 0:
             self.backlog_s = 0.0  # no rounding drift survives an empty queue
             self._idle.set()
-        if compute_s is not None:
-            self.costs.observe(ticket.method, ticket.units, compute_s)
+        if compute_s is None:
+            return
+        self.costs.observe(ticket.method, ticket.units, compute_s)
+        # below ~50 ms fixed costs (HTTP, pipes) dominate and the ratio says little
+        if ticket.predicted_s >= MIN_PREDICTION_S:
+            ratio = (time.monotonic() - ticket.admitted_at) / ticket.predicted_s
+            ratio = min(max(ratio, 0.5), 20.0)
+            self.slowdown = _follow(self.slowdown, ratio, self.costs.rise, self.costs.smoothing)
 
     async def drain(self, timeout: float) -> bool:
         """Refuse new requests and wait for the admitted ones; True if all finished."""
