@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 # module names under cobra_ppm.cli, in the order their commands are listed
-COMMAND_MODULES = ("serve", "query", "evaluate", "bench", "example")
+COMMAND_MODULES = ("serve", "query", "evaluate", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -24,13 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"cobra_ppm.cli.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cobra_ppm.cli.{name}":
-                continue  # command not part of this build
-            raise
-        module.register(subparsers)
+        importlib.import_module(f"cobra_ppm.cli.{name}").register(subparsers)
     return parser
 
 

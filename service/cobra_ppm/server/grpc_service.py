@@ -238,20 +238,25 @@ class CobraServicer:
     ) -> dict[str, Any]:
         metadata = {k: v for k, v in (context.invocation_metadata() or ())}
         request_id = str(metadata.get("x-request-id") or uuid.uuid4().hex)
-        await context.send_initial_metadata((("x-request-id", request_id),))
+        # x-request-id goes back with the answer's headers, or with an error's trailers:
+        # headers sent before a refusal would commit the call, and gRPC's retry policy
+        # does not retry a committed call (gRFC A6), pushback or not
         try:
             if isinstance(request, _Undecodable):
                 raise InvalidInput("body", f"could not decode the protobuf message: {request.why}")
             _check_unknown(request)
             body = to_body(request)
             if run is None:
-                return body
-            return await run(body, CallContext("grpc", request_id, context.time_remaining()))
+                answer = body
+            else:
+                answer = await run(body, CallContext("grpc", request_id, context.time_remaining()))
         except CobraError as exc:
             count_rejection(self.service.metrics, "grpc", exc)
-            context.set_trailing_metadata(trailing_metadata(exc))
+            context.set_trailing_metadata((*trailing_metadata(exc), ("x-request-id", request_id)))
             await context.abort(grpc_status(exc), exc.message)
             raise AssertionError("unreachable") from exc  # abort raises
+        await context.send_initial_metadata((("x-request-id", request_id),))
+        return answer
 
     async def PredictStability(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
         answer = await self._call(request, context, stability_body, self.service.stability)
