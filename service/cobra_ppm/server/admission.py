@@ -21,7 +21,10 @@ queue of requests that miss their deadline. A request arriving on an empty backl
 is always admitted, however large, so a heavy query on an idle server is answered
 (or times out) instead of being refused for ever.
 
-``max_inflight`` stays as a hard cap on the number of requests.
+``max_inflight`` stays as a hard cap on the number of requests, and
+``max_reference_inflight`` on the requests that ask for ``"mode": "reference"``
+(each simulates every sample for the full horizon); a reference query's work units
+are counted ``REFERENCE_WORK`` times, so it does not teach the model fast-path costs.
 """
 
 from __future__ import annotations
@@ -36,15 +39,17 @@ from cobra_ppm.core.queries import ActionQuery, StabilityQuery
 from cobra_ppm.errors import NotReady, Overloaded
 
 MIN_PREDICTION_S = 0.05  # shorter predictions do not update the slowdown
+REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 
 
 def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
     """The size of a query in the unit the cost model prices (rollouts, roughly)."""
     blocks = len(query.tower.blocks)
+    scale = REFERENCE_WORK if getattr(query, "mode", None) == "reference" else 1.0
     if isinstance(query, ActionQuery):
         length, width = query.grid
-        return float(query.samples * (blocks + 1) * length * width)
-    return float(query.samples * max(blocks, 1))
+        return scale * query.samples * (blocks + 1) * length * width
+    return scale * query.samples * max(blocks, 1)
 
 
 def _follow(old: float, measured: float, up: float, down: float) -> float:
@@ -81,6 +86,7 @@ class Ticket:
     cost_s: float
     predicted_s: float  # before the slowdown factor
     admitted_at: float  # time.monotonic()
+    reference: bool = False
 
 
 class Admission:
@@ -90,11 +96,14 @@ class Admission:
         self,
         *,
         max_inflight: int,
+        max_reference_inflight: int = 1,
         retry_after_s: float,
         headroom: float,
         costs: CostModel,
     ) -> None:
         self.max_inflight = max_inflight
+        self.max_reference_inflight = max_reference_inflight
+        self.reference_inflight = 0
         self.retry_after_s = retry_after_s
         self.headroom = headroom
         self.costs = costs
@@ -126,12 +135,19 @@ class Admission:
         serving: bool,
         workers: int,
         parallelism: int,
+        reference: bool = False,
     ) -> Ticket:
         """A ticket for the request, or NotReady / Overloaded at once."""
         self.check_ready(serving=serving)
         if self.inflight >= self.max_inflight:
             raise Overloaded(
                 f"{self.inflight} requests in flight (limit {self.max_inflight})",
+                retry_after=self.retry_after_s,
+            )
+        if reference and self.reference_inflight >= self.max_reference_inflight:
+            raise Overloaded(
+                f"{self.reference_inflight} reference-mode requests in flight (limit "
+                f"{self.max_reference_inflight}); the fast mode answers without limit",
                 retry_after=self.retry_after_s,
             )
         units = work_units(method, query)
@@ -148,13 +164,15 @@ class Admission:
                 retry_after=retry_after,
             )
         self.inflight += 1
+        self.reference_inflight += reference
         self.backlog_s += cost_s
         self._idle.clear()
-        return Ticket(method, units, cost_s, compute_s, time.monotonic())
+        return Ticket(method, units, cost_s, compute_s, time.monotonic(), reference)
 
     def leave(self, ticket: Ticket, compute_s: float | None) -> None:
         """The request is answered (``compute_s`` is what it measured) or failed (None)."""
         self.inflight -= 1
+        self.reference_inflight -= ticket.reference
         self.backlog_s = max(0.0, self.backlog_s - ticket.cost_s)
         if self.inflight == 0:
             self.backlog_s = 0.0  # no rounding drift survives an empty queue

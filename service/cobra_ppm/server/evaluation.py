@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery
 from cobra_ppm.core.reasoner import (
     CandidatePart,
@@ -104,7 +105,7 @@ async def _run_shares(
 
 async def candidates(
     call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
-) -> tuple[np.ndarray, float, int]:
+) -> tuple[np.ndarray, float, Routes]:
     """Φ of every point, the work spread over the pool (same draws in every share).
 
     Every worker draws the same samples and screens all of them (cheap); the start
@@ -127,14 +128,14 @@ async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> 
     started = time.perf_counter()
     grid, points = action_points(query)
     unique, inverse = distinct(points)
-    p_unique, ess, rollouts = await candidates(call, query, unique, spent)
+    p_unique, ess, routes = await candidates(call, query, unique, spent)
     p_points = p_unique[inverse]
     selection, p_action = choose(query, grid, points, p_points)
     if p_action is None:
         p_extra, _, extra = await candidates(call, query, np.array([selection.action_xy]), spent)
-        p_action, rollouts = float(p_extra[0]), rollouts + extra
+        p_action, routes = float(p_extra[0]), routes + extra
     result = assemble(
-        query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+        query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
     )
     answer: dict[str, Any] = result.to_dict()
     return answer

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm import __version__
+from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
 from cobra_ppm.core.queries import action_query, stability_query
 from cobra_ppm.errors import DeadlineExceeded
 from cobra_ppm.server import evaluation
@@ -63,6 +64,7 @@ class InferenceService:
         self.defaults = settings.defaults()
         self.admission = Admission(
             max_inflight=settings.max_inflight,
+            max_reference_inflight=settings.max_reference_inflight,
             retry_after_s=settings.retry_after_s,
             headroom=settings.admission_headroom,
             costs=CostModel(
@@ -121,6 +123,8 @@ class InferenceService:
                 "max_timeout_s": self.settings.max_timeout_s,
             },
             "physics": asdict(self.settings.physics()),
+            # where the fast path's shortcuts were measured to agree with the reference
+            "envelope": DEFAULT_ENVELOPE.as_dict(),
             "pool": {
                 "workers": self.pool.size,
                 "alive": self.pool.alive,
@@ -183,6 +187,7 @@ class InferenceService:
             serving=self.pool.serving,
             workers=self.pool.alive,
             parallelism=self.pool.size if method == "next_best_action" else 1,
+            reference=query.mode == "reference",  # asked for by the request itself
         )
         self.metrics.inflight.set(self.admission.inflight)
         self.metrics.queued_work.set(self.admission.backlog_s)

@@ -86,6 +86,12 @@ class Settings(BaseSettings):
     admission_headroom: float = Field(0.8, gt=0, le=1)
     stability_prior_s_per_unit: float = Field(2e-4, gt=0)
     action_prior_s_per_unit: float = Field(3e-4, gt=0)
+    max_reference_inflight: int = Field(
+        1,
+        ge=0,
+        description='requests with "mode": "reference" admitted at once (each simulates every '
+        "sample for the full horizon, ~100x the work); more get 429; 0 refuses them",
+    )
     default_timeout_s: float = Field(30.0, gt=0)
     max_timeout_s: float = Field(120.0, gt=0)
     max_body_bytes: int = Field(1_000_000, ge=1024)
@@ -174,6 +180,7 @@ class Settings(BaseSettings):
             "workers": self.workers,
             "mode": self.mode,
             "max_inflight": self.max_inflight,
+            "max_reference_inflight": self.max_reference_inflight,
             "default_timeout_s": self.default_timeout_s,
             "max_timeout_s": self.max_timeout_s,
             "max_body_bytes": self.max_body_bytes,

@@ -131,15 +131,6 @@ def serve_jobs(conn: Connection, run: JobRunner) -> None:
             break
 
 
-def _apply_interrupt(simulator: Any, check: Any) -> None:
-    """Hand the cancel check to the PyBullet simulator, wherever it sits in the wrapping."""
-    from cobra_ppm.core.physics import simulator_chain
-
-    for engine in simulator_chain(simulator):
-        if hasattr(engine, "interrupt"):
-            engine.interrupt = check
-
-
 def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: Any) -> None:
     """Entry point of a worker process."""
     from cobra_ppm.server.logging import c_output_silenced
@@ -159,10 +150,13 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: A
     with c_output_silenced():
         import pybullet  # noqa: F401
 
+        # every rollout checks the cancel event between start states
         reasoner = Reasoner(
-            defaults=settings.defaults(), physics=settings.physics(), mode=settings.mode
+            defaults=settings.defaults(),
+            physics=settings.physics(),
+            mode=settings.mode,
+            interrupt=cancel.is_set,
         )
-        _apply_interrupt(reasoner.simulator, cancel.is_set)
         # warm-up: runs the model once, so "ready" means answering
         reasoner.stability(Tower((Block((0.0, 0.0, 0.0375)),)), samples=2, seed=0)
 
