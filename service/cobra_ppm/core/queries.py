@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower
+from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower, reject_unknown
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
@@ -109,14 +109,6 @@ def check_mode(value: Any) -> Mode | None:
     return value
 
 
-def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
-    if not isinstance(data, Mapping):
-        raise InvalidInput("body", "must be a JSON object")
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise InvalidInput(unknown[0], "unknown field")
-
-
 def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
     raw = data.get("tower")
     if raw is None:
@@ -126,7 +118,7 @@ def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
     """Parse and validate a ``POST /v1/stability`` body."""
-    _reject_unknown(
+    reject_unknown(
         data, {"tower", "noise", "samples", "seed", "threshold", "return_samples", "mode"}
     )
     limits = defaults.limits
@@ -150,7 +142,7 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
 
 def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> ActionQuery:
     """Parse and validate a ``POST /v1/next-best-action`` body."""
-    _reject_unknown(
+    reject_unknown(
         data,
         {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode"},
     )

@@ -131,7 +131,8 @@ def normalise_quaternion(value: Any, name: str) -> Quat:
     return (qx / norm, qy / norm, qz / norm, qw / norm)
 
 
-def _reject_unknown(data: Mapping[str, Any], allowed: Iterable[str], prefix: str) -> None:
+def reject_unknown(data: Mapping[str, Any], allowed: Iterable[str], prefix: str = "") -> None:
+    """InvalidInput naming the first field of ``data`` not in ``allowed`` (or a non-object)."""
     if not isinstance(data, Mapping):
         raise InvalidInput(prefix or "body", "must be an object")
     unknown = sorted(set(data) - set(allowed))
@@ -195,7 +196,7 @@ class Block:
         *,
         require_position: bool = True,
     ) -> Block:
-        _reject_unknown(data, ("id", "position", "orientation", "size", "mass", "friction"), name)
+        reject_unknown(data, ("id", "position", "orientation", "size", "mass", "friction"), name)
         position = _get(data, "position")
         if position is None:
             if require_position:
@@ -246,7 +247,7 @@ class Tower:
     def from_dict(
         cls, data: Mapping[str, Any], name: str = "tower", limits: Limits = DEFAULT_LIMITS
     ) -> Tower:
-        _reject_unknown(data, ("blocks",), name)
+        reject_unknown(data, ("blocks",), name)
         raw = _get(data, "blocks")
         if not isinstance(raw, list | tuple):
             raise InvalidInput(f"{name}.blocks", "must be a list of blocks")
@@ -357,7 +358,7 @@ class Noise:
         base = default or cls()
         if data is None:
             return base.validated(name, limits)
-        _reject_unknown(
+        reject_unknown(
             data, ("observation_sigma", "observation_mean", "action_sigma", "action_mean"), name
         )
         updates = {k: v for k, v in data.items() if v is not None}
