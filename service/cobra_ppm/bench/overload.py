@@ -4,9 +4,10 @@ Measures what admission by cost promises: past saturation, every accepted reques
 is answered within its deadline and the rest are refused at once (429 with
 ``Retry-After``), instead of queueing until a 504.
 
-1. Each query type is timed alone (one request at a time, after a warm-up): its
-   cost in pool-seconds is the worker compute the server reports in
-   ``cobra_compute_seconds`` (whole pool for a next-best-action split).
+1. Each query type is timed alone from outside (one request at a time, after a
+   warm-up): its cost in pool-seconds is its median latency times the workers it
+   occupies (the whole pool for a next-best-action split, one for stability), so
+   the HTTP and event-loop overheads count as well as the compute.
 2. Saturation is the arrival rate the pool can just serve:
    ``workers / (share_nba x cost_nba + (1 - share_nba) x cost_stability)``.
 3. Requests then arrive open-loop (Poisson) at ``factor`` x that rate for
@@ -17,12 +18,12 @@ from __future__ import annotations
 
 import asyncio
 import random
+import statistics
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import httpx
-from prometheus_client.parser import text_string_to_metric_families
 
 from cobra_ppm.bench.service_bench import action_body, stability_body
 from cobra_ppm.bench.workload import action_towers, percentile, stability_towers
@@ -54,28 +55,24 @@ class OverloadReport:
         return asdict(self)
 
 
-def _compute_sum(text: str, method: str) -> float:
-    for family in text_string_to_metric_families(text):
-        for sample in family.samples:
-            if sample.name == "cobra_compute_seconds_sum" and sample.labels == {"method": method}:
-                return float(sample.value)
-    return 0.0
-
-
 def _bodies(method: str, count: int, samples: int, seed: int) -> list[dict[str, Any]]:
     if method == "stability":
         return [stability_body(t, seed + i, samples) for i, t in enumerate(stability_towers(count))]
     return [action_body(t, seed + i, samples) for i, t in enumerate(action_towers(count))]
 
 
-async def _cost(client: httpx.AsyncClient, method: str, bodies: list[dict[str, Any]]) -> float:
-    """Mean pool-seconds of one request, from the server's own compute counter."""
+async def _cost(
+    client: httpx.AsyncClient, method: str, bodies: list[dict[str, Any]], workers: int
+) -> float:
+    """Pool-seconds of one request: median latency alone x the workers it occupies."""
     await client.post(PATHS[method], json=bodies[0])  # warm-up
-    before = _compute_sum((await client.get("/metrics")).text, method)
+    latencies = []
     for body in bodies[1:]:
+        began = time.perf_counter()
         (await client.post(PATHS[method], json=body)).raise_for_status()
-    after = _compute_sum((await client.get("/metrics")).text, method)
-    return (after - before) / max(1, len(bodies) - 1)
+        latencies.append(time.perf_counter() - began)
+    occupied = workers if method == "next_best_action" else 1
+    return statistics.median(latencies) * occupied
 
 
 async def measure(
@@ -93,7 +90,7 @@ async def measure(
     limits = httpx.Limits(max_connections=1000, max_keepalive_connections=1000)
     async with httpx.AsyncClient(base_url=server.http_url, timeout=60, limits=limits) as client:
         probes = {m: _bodies(m, 6, samples, 9000 + 100 * i) for i, m in enumerate(PATHS)}
-        cost = {m: await _cost(client, m, probes[m]) for m in PATHS}
+        cost = {m: await _cost(client, m, probes[m], workers) for m in PATHS}
         per_request = share_nba * cost["next_best_action"] + (1 - share_nba) * cost["stability"]
         saturation = workers / per_request
         report = OverloadReport(
