@@ -29,7 +29,7 @@ from cobra_ppm.server.logging import c_output_silenced
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.pool import WorkerPool
 from cobra_ppm.server.settings import Settings
-from cobra_ppm.server.telemetry import recorded
+from cobra_ppm.server.telemetry import Record, recorded
 
 
 @dataclass
@@ -177,7 +177,7 @@ class InferenceService:
         query: Any,
         timeout_s: float,
         ctx: CallContext,
-        record: Any,
+        record: Record,
         compute: Compute,
     ) -> dict[str, Any]:
         ticket = self.admission.admit(
