@@ -14,10 +14,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-
 # "envelope" (fast against reference region by region over the accepted input space) is
 # long: it runs when asked for with --only envelope
-PARTS = ["python", "reference", "fidelity", "server", "scaling", "envelope"]
+PARTS = ["python", "reference", "fidelity", "server", "scaling", "envelope", "overload"]
 
 
 def register(subparsers: Any) -> None:
@@ -52,6 +51,12 @@ def register(subparsers: Any) -> None:
         help="envelope part: the shipped envelope, or every shortcut everywhere (calibration)",
     )
     parser.add_argument(
+        "--overload-factor", type=float, default=3.0, help="offered load / saturation"
+    )
+    parser.add_argument("--overload-seconds", type=float, default=20.0)
+    parser.add_argument("--overload-deadline", type=float, default=3.0, help="x-timeout-ms, s")
+    parser.add_argument("--overload-share-nba", type=float, default=0.5)
+    parser.add_argument(
         "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
     )
     parser.set_defaults(func=run)
@@ -65,6 +70,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
     args.workers = 1
+    args.overload_seconds = 3.0
 
 
 def _stats(times: list[float]) -> dict[str, float]:
@@ -208,6 +214,25 @@ def run(args: argparse.Namespace) -> int:
                 reference["next_best_action"]["p50_ms"]
                 / report["server"]["rest"]["next_best_action"]["p50_ms"]
             )
+    if "overload" not in args.skip:
+        import asyncio
+
+        from cobra_ppm.bench import overload
+
+        with sb.running_server(args.workers) as server:
+            measured = asyncio.run(
+                overload.measure(
+                    server,
+                    args.workers,
+                    factor=args.overload_factor,
+                    deadline_s=args.overload_deadline,
+                    share_nba=args.overload_share_nba,
+                    seconds=args.overload_seconds,
+                    samples=n,
+                )
+            )
+        report["overload"] = measured.as_dict()
+        print(overload.render(measured), flush=True)
     if "scaling" not in args.skip and not args.quick:
         scaling = wl.cost_scaling()
         wl.plot_scaling(scaling, str(out / "scaling.png"))

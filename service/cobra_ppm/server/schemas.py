@@ -7,11 +7,12 @@ once, in :mod:`cobra_ppm.core.queries`, for every transport alike.
 
 from __future__ import annotations
 
+import copy
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
-from cobra_ppm.core.types import Limits
+from cobra_ppm.core.types import MIN_QUATERNION_COMPONENT, Limits
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Quat = Annotated[list[float], Field(min_length=4, max_length=4)]
@@ -24,8 +25,21 @@ MODE_HELP = (
 )
 
 
+def _integral(value: Any) -> Any:
+    """4.0 is the integer 4: JSON has one number type, and JSON Schema's "integer"
+    accepts any number without a fractional part. Booleans and strings stay refused."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2**63:
+        return int(value)
+    return value
+
+
+# an integer field: strict, except that a JSON number with no fractional part counts
+Integer = Annotated[int, BeforeValidator(_integral)]
+
+
 class _Strict(BaseModel):
-    # strict: no silent coercion ("5" -> 5, true -> 1, 2.0 -> 2); JSON ints still fill floats
+    # strict: no silent coercion ("5" -> 5, true -> 1, 2.5 -> 2); JSON ints still fill
+    # floats, and integer fields take 2.0 (see Integer)
     model_config = ConfigDict(extra="forbid", strict=True)
 
 
@@ -61,8 +75,8 @@ class NoiseModel(_Strict):
 class StabilityRequest(_Strict):
     tower: TowerModel
     noise: NoiseModel | None = None
-    samples: int | None = Field(None, description="importance samples (default 50)")
-    seed: int | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
+    samples: Integer | None = Field(None, description="importance samples (default 50)")
+    seed: Integer | None = Field(None, description="0 <= seed < 2^63; omitted: server picks")
     threshold: float | None = Field(None, description="decision threshold on p_stable")
     return_samples: bool | None = None
     mode: Mode | None = Field(None, description=MODE_HELP)
@@ -72,9 +86,9 @@ class NextBestActionRequest(_Strict):
     tower: TowerModel
     block: PlacedBlockModel | None = None
     noise: NoiseModel | None = None
-    grid: Annotated[list[int], Field(min_length=2, max_length=2)] | None = None
-    samples: int | None = None
-    seed: int | None = None
+    grid: Annotated[list[Integer], Field(min_length=2, max_length=2)] | None = None
+    samples: Integer | None = None
+    seed: Integer | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
     mode: Mode | None = Field(None, description=MODE_HELP)
@@ -154,6 +168,23 @@ def _constrain(prop: dict[str, Any], **bounds: Any) -> None:
             branch["items"].update(bounds)
 
 
+def _document_quaternion(prop: dict[str, Any]) -> None:
+    """A quaternion needs one component of magnitude >= 1e-6 (zero ones are refused)."""
+    nonzero = {
+        "anyOf": [
+            {"minimum": MIN_QUATERNION_COMPONENT},
+            {"maximum": -MIN_QUATERNION_COMPONENT},
+        ]
+    }
+    for branch in prop.get("anyOf", [prop]):
+        if branch.get("type") == "array":
+            branch["contains"] = nonzero
+            branch["description"] = (
+                "quaternion [qx, qy, qz, qw], normalised by the server; at least one "
+                f"component of magnitude >= {MIN_QUATERNION_COMPONENT} (not zero)"
+            )
+
+
 def document_limits(
     openapi: dict[str, Any], limits: Limits, *, min_sigma: float = 0.0
 ) -> dict[str, Any]:
@@ -173,6 +204,18 @@ def document_limits(
         _constrain(props.get("grid", {}), minimum=1, maximum=limits.max_grid)
     blocks = schemas.get("TowerModel", {}).get("properties", {}).get("blocks", {})
     blocks.update(minItems=1, maxItems=limits.max_blocks)
+    if "TowerModel" in schemas and "NextBestActionRequest" in schemas:
+        # the placed block counts towards max_blocks: the query's tower holds one fewer
+        action_tower = copy.deepcopy(schemas["TowerModel"])
+        action_tower["title"] = "ActionTowerModel"
+        action_tower["properties"]["blocks"]["maxItems"] = limits.max_blocks - 1
+        action_tower["properties"]["blocks"]["description"] = (
+            f"bottom block first; at most {limits.max_blocks - 1}: with the placed "
+            f"block the tower holds at most max_blocks = {limits.max_blocks}"
+        )
+        schemas["ActionTowerModel"] = action_tower
+        request = schemas["NextBestActionRequest"]["properties"]
+        request["tower"] = {"$ref": "#/components/schemas/ActionTowerModel"}
     for name in ("BlockModel", "PlacedBlockModel"):
         props = schemas.get(name, {}).get("properties", {})
         reach = limits.max_abs_position
@@ -182,6 +225,7 @@ def document_limits(
         )
         _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
         _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
+        _document_quaternion(props.get("orientation", {}))
     noise = schemas.get("NoiseModel", {}).get("properties", {})
     for field_name in ("observation_sigma", "action_sigma"):
         bounds = {"minimum": min_sigma} if min_sigma > 0 else {"exclusiveMinimum": 0.0}
