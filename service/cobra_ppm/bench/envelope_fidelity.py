@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Domain, Envelope, Span
-from cobra_ppm.core.queries import Defaults
+from cobra_ppm.core.queries import Defaults, Mode
 from cobra_ppm.core.reasoner import Reasoner, merge_parts
 from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
 
@@ -252,16 +252,16 @@ def region_fidelity(
     rng = np.random.default_rng([seed, REGIONS.index(region)])
     out = RegionFidelity(region, routes={"screen": 0, "early_stop": 0, "full": 0})
     defaults = Defaults(limits=LIMITS)
-    reasoners: dict[tuple[str, PhysicsConfig], Reasoner] = {}
+    reasoners: dict[tuple[Mode, PhysicsConfig], Reasoner] = {}
 
-    def reasoner(mode: str, physics: PhysicsConfig) -> Reasoner:
+    def reasoner(mode: Mode, physics: PhysicsConfig) -> Reasoner:
         key = (mode, physics)
         if key not in reasoners:
             reasoners[key] = Reasoner(
                 defaults=defaults,
                 physics=physics,
                 mode=mode,
-                envelope=envelope,  # type: ignore[arg-type]
+                envelope=envelope,
             )
         return reasoners[key]
 
