@@ -176,7 +176,14 @@ class GrpcClient(_GrpcBase):
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``PredictStability``."""
         request = StabilityRequest(
-            tower, noise, samples, seed, threshold, return_samples, observations, prior
+            tower,
+            noise,
+            samples,
+            seed,
+            threshold,
+            return_samples,
+            observations=observations,
+            prior=prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -206,8 +213,8 @@ class GrpcClient(_GrpcBase):
             seed,
             tau_stable,
             tau_cluster,
-            observations,
-            prior,
+            observations=observations,
+            prior=prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -310,7 +317,14 @@ class AsyncGrpcClient(_GrpcBase):
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``PredictStability``."""
         request = StabilityRequest(
-            tower, noise, samples, seed, threshold, return_samples, observations, prior
+            tower,
+            noise,
+            samples,
+            seed,
+            threshold,
+            return_samples,
+            observations=observations,
+            prior=prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -340,8 +354,8 @@ class AsyncGrpcClient(_GrpcBase):
             seed,
             tau_stable,
             tau_cluster,
-            observations,
-            prior,
+            observations=observations,
+            prior=prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

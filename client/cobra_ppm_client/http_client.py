@@ -195,7 +195,14 @@ class HttpClient(_HttpBase):
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``POST /v1/stability``."""
         request = StabilityRequest(
-            tower, noise, samples, seed, threshold, return_samples, observations, prior
+            tower,
+            noise,
+            samples,
+            seed,
+            threshold,
+            return_samples,
+            observations=observations,
+            prior=prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -225,8 +232,8 @@ class HttpClient(_HttpBase):
             seed,
             tau_stable,
             tau_cluster,
-            observations,
-            prior,
+            observations=observations,
+            prior=prior,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -361,7 +368,14 @@ class AsyncHttpClient(_HttpBase):
     ) -> StabilityResult:
         """P(tower really stands | perceived tower): ``POST /v1/stability``."""
         request = StabilityRequest(
-            tower, noise, samples, seed, threshold, return_samples, observations, prior
+            tower,
+            noise,
+            samples,
+            seed,
+            threshold,
+            return_samples,
+            observations=observations,
+            prior=prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -391,8 +405,8 @@ class AsyncHttpClient(_HttpBase):
             seed,
             tau_stable,
             tau_cluster,
-            observations,
-            prior,
+            observations=observations,
+            prior=prior,
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

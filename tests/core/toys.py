@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch, RolloutResult
+from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult
 from cobra_ppm.core.types import PhysicsConfig
 
 
@@ -16,7 +16,7 @@ class ThresholdSimulator:
         self.config = PhysicsConfig()
         self.batches: list[RolloutBatch] = []
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         self.batches.append(batch)
         stable = batch.positions[:, 0, 0] > self.cut
         zeros = np.zeros(batch.count)
@@ -31,9 +31,24 @@ class PlacementWindowSimulator:
         self.config = PhysicsConfig()
         self.batches: list[RolloutBatch] = []
 
-    def rollout(self, batch: RolloutBatch) -> RolloutResult:
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         self.batches.append(batch)
         offset = batch.positions[:, -1, 0] - batch.positions[:, -2, 0]
         stable = np.abs(offset) < self.half_width
+        zeros = np.zeros(batch.count)
+        return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
+
+
+class PlacementBoxSimulator:
+    """'Stable' iff the placed block lands within ``half_width`` of the top block's centre
+    on both horizontal axes."""
+
+    def __init__(self, half_width: float) -> None:
+        self.half_width = half_width
+        self.config = PhysicsConfig()
+
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        offset = batch.positions[:, -1, :2] - batch.positions[:, -2, :2]
+        stable = np.all(np.abs(offset) < self.half_width, axis=1)
         zeros = np.zeros(batch.count)
         return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))

@@ -55,7 +55,12 @@ def stability_dict(r: pb.StabilityResponse) -> dict:
         "ess": r.ess,
         "interval": list(r.interval),
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
     }
+
+
+def routes_dict(r: pb.Routes) -> dict:
+    return {"screen": r.screen, "early_stop": r.early_stop, "full": r.full}
 
 
 def action_dict(r: pb.NextBestActionResponse) -> dict:
@@ -71,6 +76,8 @@ def action_dict(r: pb.NextBestActionResponse) -> dict:
         "stable_set": list(r.stable_set),
         "samples": r.samples,
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
+        "chosen_by": r.chosen_by,
     }
 
 
@@ -157,7 +164,10 @@ def test_metrics_count_a_request_on_each_transport(live_server, stub):
         "cobra_compute_seconds",
         "cobra_rollouts",
         "cobra_workers_busy",
-        "cobra_workers_total",
+        "cobra_workers",
+        "cobra_workers_alive",
+        "cobra_build_info",
+        "process_cpu_seconds",
         "cobra_inflight_requests",
         "cobra_worker_restarts",
     } <= names

@@ -17,7 +17,7 @@ import math
 import secrets
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from cobra_ppm.core.types import (
     DEFAULT_LIMITS,
@@ -28,10 +28,13 @@ from cobra_ppm.core.types import (
     PositionPrior,
     Tower,
     fuse_looks,
+    reject_unknown,
 )
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
+Mode = Literal["fast", "reference"]
+MODES: tuple[str, ...] = ("fast", "reference")
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,7 @@ class StabilityQuery:
     seed: int
     threshold: float
     return_samples: bool = False
+    mode: Mode | None = None  # None: the reasoner's own (the server's setting)
     observations: tuple[Tower, ...] = ()
     prior: tuple[PositionPrior, ...] = ()
 
@@ -84,6 +88,7 @@ class ActionQuery:
     seed: int
     tau_stable: float
     tau_cluster: float
+    mode: Mode | None = None
     observations: tuple[Tower, ...] = ()
     prior: tuple[PositionPrior, ...] = ()
 
@@ -126,12 +131,12 @@ def check_grid(value: Any, limits: Limits) -> tuple[int, int]:
     return (length, width)
 
 
-def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
-    if not isinstance(data, Mapping):
-        raise InvalidInput("body", "must be a JSON object")
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise InvalidInput(unknown[0], "unknown field")
+def check_mode(value: Any) -> Mode | None:
+    if value is None:
+        return None
+    if value not in MODES:
+        raise InvalidInput("mode", f"must be one of {', '.join(repr(m) for m in MODES)}")
+    return value
 
 
 def _looks(data: Mapping[str, Any], limits: Limits) -> tuple[Tower, ...]:
@@ -181,10 +186,10 @@ def _prior(data: Mapping[str, Any], n_blocks: int, limits: Limits) -> tuple[Posi
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
     """Parse and validate a ``POST /v1/stability`` body."""
-    _reject_unknown(
+    reject_unknown(
         data,
         {"tower", "observations", "prior", "noise", "samples", "seed", "threshold"}
-        | {"return_samples"},
+        | {"return_samples", "mode"},
     )
     limits = defaults.limits
     looks = _looks(data, limits)
@@ -204,15 +209,16 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
         return_samples=return_samples,
         observations=looks,
         prior=_prior(data, len(looks[0]), limits),
+        mode=check_mode(data.get("mode")),
     )
 
 
 def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> ActionQuery:
     """Parse and validate a ``POST /v1/next-best-action`` body."""
-    _reject_unknown(
+    reject_unknown(
         data,
         {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
-        | {"tau_stable", "tau_cluster"},
+        | {"tau_stable", "tau_cluster", "mode"},
     )
     limits = defaults.limits
     looks = _looks(data, limits)
@@ -243,4 +249,5 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         else check_unit(tau_cluster, "tau_cluster"),
         observations=looks,
         prior=_prior(data, len(tower), limits),
+        mode=check_mode(data.get("mode")),
     )

@@ -23,9 +23,12 @@ from google.protobuf import unknown_fields
 from google.protobuf.message import DecodeError, Message
 
 from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, Unauthenticated
+from cobra_ppm.server.admission import retry_after_header
 from cobra_ppm.server.auth import key_matches
+from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import grpc_status
+from cobra_ppm.server.telemetry import count_rejection
 from cobra_ppm.v1 import cobra_ppm_pb2 as pb
 
 SERVICE_NAME = "cobra_ppm.v1.CobraPPM"
@@ -33,12 +36,19 @@ OPEN_METHOD_PREFIXES = ("/grpc.health.v1.Health/",)
 
 
 def trailing_metadata(error: CobraError) -> tuple[tuple[str, str], ...]:
-    """``cobra-code``, ``cobra-field`` and, when overloaded, ``retry-after`` (seconds)."""
+    """``cobra-code``, ``cobra-field`` and, when overloaded, when to try again.
+
+    ``grpc-retry-pushback-ms`` is the key gRPC's own retry policy reads (gRFC A6) in
+    every language: a client with a retry policy for RESOURCE_EXHAUSTED waits that
+    long before its next attempt. ``retry-after`` (whole seconds) is the same hint
+    as REST's header, for clients that read it themselves.
+    """
     trailing = [("cobra-code", error.code)]
     if error.field is not None:
         trailing.append(("cobra-field", error.field))
     if isinstance(error, Overloaded):
-        trailing.append(("retry-after", str(max(1, math.ceil(error.retry_after)))))
+        trailing.append(("retry-after", retry_after_header(error.retry_after)))
+        trailing.append(("grpc-retry-pushback-ms", str(max(1, math.ceil(error.retry_after * 1e3)))))
     return tuple(trailing)
 
 
@@ -48,11 +58,12 @@ class ApiKeyInterceptor(grpc.aio.ServerInterceptor):
     An interceptor, not a check in the servicer, so reflection is covered too.
     """
 
-    def __init__(self, keys: list[str]) -> None:
+    def __init__(self, keys: list[str], metrics: Metrics) -> None:
         self._keys = [k.encode() for k in keys]
         error = Unauthenticated("missing or wrong API key (metadata authorization: Bearer KEY)")
 
         async def deny(request_iterator: Any, context: grpc.aio.ServicerContext) -> None:
+            count_rejection(metrics, "grpc", error)
             context.set_trailing_metadata(trailing_metadata(error))
             await context.abort(grpc.StatusCode.UNAUTHENTICATED, error.message)
 
@@ -166,7 +177,7 @@ def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
     body = _perceived(request)
     if request.HasField("noise"):
         body["noise"] = _noise(request.noise)
-    for name in ("samples", "seed", "threshold", "return_samples"):
+    for name in ("samples", "seed", "threshold", "return_samples", "mode"):
         if request.HasField(name):
             body[name] = getattr(request, name)
     return body
@@ -180,7 +191,7 @@ def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
         body["noise"] = _noise(request.noise)
     if len(request.grid):
         body["grid"] = list(request.grid)
-    for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+    for name in ("samples", "seed", "tau_stable", "tau_cluster", "mode"):
         if request.HasField(name):
             body[name] = getattr(request, name)
     return body
@@ -206,6 +217,7 @@ def stability_response(answer: dict[str, Any]) -> pb.StabilityResponse:
         seed=answer["seed"],
         elapsed_ms=answer["elapsed_ms"],
         samples_detail=detail,
+        routes=pb.Routes(**answer["routes"]),
     )
 
 
@@ -224,6 +236,8 @@ def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
         samples=answer["samples"],
         seed=answer["seed"],
         elapsed_ms=answer["elapsed_ms"],
+        routes=pb.Routes(**answer["routes"]),
+        chosen_by=answer["chosen_by"],
     )
 
 
@@ -243,19 +257,25 @@ class CobraServicer:
     ) -> dict[str, Any]:
         metadata = {k: v for k, v in (context.invocation_metadata() or ())}
         request_id = str(metadata.get("x-request-id") or uuid.uuid4().hex)
-        await context.send_initial_metadata((("x-request-id", request_id),))
+        # x-request-id goes back with the answer's headers, or with an error's trailers:
+        # headers sent before a refusal would commit the call, and gRPC's retry policy
+        # does not retry a committed call (gRFC A6), pushback or not
         try:
             if isinstance(request, _Undecodable):
                 raise InvalidInput("body", f"could not decode the protobuf message: {request.why}")
             _check_unknown(request)
             body = to_body(request)
             if run is None:
-                return body
-            return await run(body, CallContext("grpc", request_id, context.time_remaining()))
+                answer = body
+            else:
+                answer = await run(body, CallContext("grpc", request_id, context.time_remaining()))
         except CobraError as exc:
-            context.set_trailing_metadata(trailing_metadata(exc))
+            count_rejection(self.service.metrics, "grpc", exc)
+            context.set_trailing_metadata((*trailing_metadata(exc), ("x-request-id", request_id)))
             await context.abort(grpc_status(exc), exc.message)
             raise AssertionError("unreachable") from exc  # abort raises
+        await context.send_initial_metadata((("x-request-id", request_id),))
+        return answer
 
     async def PredictStability(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
         answer = await self._call(request, context, stability_body, self.service.stability)
