@@ -9,8 +9,8 @@ caller, from sending to the answer; the answers must be equal.
 
     .venv/bin/python benchmarks/ros_bridge.py [--workers 2] [--png docs/ros_markers.png]
 
-``--png`` also sends the yawed three-block example tower as a goal and renders the
-MarkerArray the bridge published for it (the picture in docs/ros.md).
+``--png`` also sends the yawed three-block example tower as a goal (20 samples) and
+renders the MarkerArray the bridge published for it (the picture in docs/ros.md).
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ def render(markers: list[dict[str, Any]], path: Path, title: str) -> None:
             ring = Circle((p["x"], p["y"]), m["scale"]["x"], fill=False, color=rgba[:3], lw=2)
             ax.add_patch(ring)
         elif m["ns"] == "chosen_label":
-            ax.set_title(f"{title}\nchosen placement: {m['text']} (dashed); baseline: blue ring")
+            ax.set_title(f"{title}\nchosen: {m['text']} (dashed); baseline: blue ring", fontsize=10)
     ax.set_aspect("equal")
     ax.set_xlim(-0.07, 0.09)
     ax.set_ylim(-0.07, 0.07)
@@ -135,7 +135,12 @@ def main() -> int:
         if args.png:
             yawed = json.loads((EXAMPLES / "yawed_3.json").read_text())
             steps += [
-                {"op": "action", "goal": {"tower": yawed, "seed": 1}, "timeout": 120.0},
+                # 20 samples: yawed towers are outside the fast path's envelope
+                {
+                    "op": "action",
+                    "goal": {"tower": yawed, "seed": 1, "samples": 20},
+                    "timeout": 150.0,
+                },
                 {"op": "markers"},
             ]
         # one kept-open connection, warmed up, as the bridge's client has
@@ -162,7 +167,13 @@ def main() -> int:
     equal = same_answer(result, rest_answer)
     print(f"  same answer             {'yes' if equal else 'NO'}")
     if args.png:
-        render(outcomes[3]["markers"], args.png, "bridge markers: yawed_3 example, seed 1")
+        pictured = outcomes[2]
+        if pictured["state"] != "SUCCEEDED":
+            print(f"the yawed goal ended {pictured['state']}: {pictured.get('text')}")
+            return 1
+        render(
+            outcomes[3]["markers"], args.png, "bridge markers: yawed_3 example, seed 1, 20 samples"
+        )
         print(f"  markers rendered to {args.png}")
     return 0 if equal else 1
 
