@@ -146,6 +146,10 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         sizes = _cubes(rng, n, 0.075)
         tower = _column(rng, sizes, np.full(n, 0.1), np.full(n, 0.6), 0.08)
         return Case(tower, PlacedBlock(), Noise(), paper)
+    if region == "four":  # four bodies: a 4-block tower, or 3 blocks and the placed one
+        n = int(rng.integers(3, 5))
+        sizes, masses, frictions = _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6)
+        return Case(_column(rng, sizes, masses, frictions, 0.15), PlacedBlock(), Noise(), paper)
     if region == "single":
         tower = _column(rng, _cubes(rng, 1, 0.075), np.full(1, 0.1), np.full(1, 0.6), 0.0)
         return Case(tower, PlacedBlock(), Noise(), paper)
@@ -179,6 +183,7 @@ REGIONS = (
     "masses",
     "friction",
     "yaw",
+    "four",
     "tall",
     "single",
     "drops",

@@ -146,7 +146,17 @@ def _heatmap(args: argparse.Namespace) -> int:
 
 
 def _simgap(args: argparse.Namespace) -> int:
-    from cobra_ppm.evaluation.simgap import SimGapSettings, run_simgap
+    from cobra_ppm.evaluation.simgap import SimGapSettings, run_region_simgap, run_simgap
+
+    if args.regions:
+        report = run_region_simgap(
+            args.towers,
+            args.out,
+            seed=args.seed,
+            workers=args.workers,
+            progress=not args.no_progress,
+        )
+        return _print_summary({k: report[k] for k in ("by_region", "elapsed_s")}, args.out)
 
     report = run_simgap(
         SimGapSettings(towers=args.towers, seed=args.seed),
@@ -260,5 +270,10 @@ def register(subparsers: Any) -> None:
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")
+    simgap.add_argument(
+        "--regions",
+        action="store_true",
+        help="per region of the accepted input space (--towers states each, half placements)",
+    )
     _common(simgap, "results/simgap")
     simgap.set_defaults(func=_simgap)

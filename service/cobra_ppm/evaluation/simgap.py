@@ -139,3 +139,75 @@ def run_simgap(
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "simgap.json", report)
     return report
+
+
+# -- per region of the accepted input space -------------------------------------------
+
+
+def region_states(region: str, index: int, seed: int) -> tuple[RolloutBatch, PhysicsConfig]:
+    """A noise-free start state of ``region`` (``bench/envelope_fidelity.py``'s regions):
+    the drawn tower at rest on even indices, the drawn block released on a random point
+    of its top face on odd ones."""
+    from cobra_ppm.bench.envelope_fidelity import REGIONS, draw
+
+    rng = np.random.default_rng([seed, index, 100 + REGIONS.index(region)])
+    case = draw(region, rng)
+    positions = _positions(case.tower)
+    if index % 2 == 0:
+        return stability_batch(positions, case.tower), case.physics
+    top = case.tower.top
+    xy = np.array(top.position[:2]) + rng.uniform(-0.5, 0.5, 2) * np.array(top.size[:2])
+    batch = placement_batch(
+        positions, case.tower, case.placed, np.array([[*xy, 0.0]]), case.physics
+    )
+    return batch, case.physics
+
+
+def region_gap_case(job: tuple[str, int, int]) -> dict[str, Any]:
+    from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+    from cobra_ppm.evaluation.mujoco_engine import MuJoCoSimulator
+
+    region, index, seed = job
+    batch, physics = region_states(region, index, seed)
+    with PyBulletSimulator(physics) as engine:
+        pybullet = engine.rollout(batch)
+    mujoco = MuJoCoSimulator(config=physics).rollout(batch)
+    return {
+        "region": region,
+        "index": index,
+        "kind": "stacked" if index % 2 == 0 else "placement",
+        "pybullet": bool(pybullet.stable[0]),
+        "mujoco": bool(mujoco.stable[0]),
+    }
+
+
+def run_region_simgap(
+    states: int, out: Path, *, seed: int = 0, workers: int = 1, progress: bool = True
+) -> dict[str, Any]:
+    """PyBullet against MuJoCo on ``states`` noise-free states of every region."""
+    from cobra_ppm.bench.envelope_fidelity import REGIONS
+
+    started = time.perf_counter()
+    jobs = [(region, i, seed) for region in REGIONS for i in range(states)]
+    records = list(
+        run_cases(
+            region_gap_case,
+            jobs,
+            workers=workers,
+            total=len(jobs),
+            description="sim gap by region",
+            progress=progress,
+        )
+    )
+    report: dict[str, Any] = {
+        "task": "simgap_regions",
+        "settings": {"states": states, "seed": seed},
+        "by_region": {
+            region: agreement([r for r in records if r["region"] == region]) for region in REGIONS
+        },
+        "elapsed_s": time.perf_counter() - started,
+        "provenance": provenance(),
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "simgap_regions.json", report)
+    return report
