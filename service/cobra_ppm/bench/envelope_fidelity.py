@@ -142,7 +142,7 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2, yaws)
         return Case(tower, PlacedBlock(), Noise(), paper)
     if region == "tall":
-        n = int(rng.integers(4, 10))  # with the placed block: up to 10
+        n = int(rng.integers(5, 10))  # 5-9 blocks; with the placed block up to 10
         sizes = _cubes(rng, n, 0.075)
         tower = _column(rng, sizes, np.full(n, 0.1), np.full(n, 0.6), 0.08)
         return Case(tower, PlacedBlock(), Noise(), paper)

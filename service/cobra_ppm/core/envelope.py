@@ -103,7 +103,9 @@ class Domain:
     observation_sigma: Span = Span(0.0, 0.0047)
     action_sigma: Span = Span(0.0, 0.0158)
     # the blocks of a batch, the placed one included
-    blocks: Span = Span(3, 3)  # bodies simulated (3-block towers; 2 blocks + the placed one)
+    # bodies simulated: calibrated on 3 (3-block towers; 2 blocks + the placed one),
+    # measured to agree on 4 as well (cobra-ppm bench --only envelope --envelope open)
+    blocks: Span = Span(3, 4)
     block_size: Span = Span(0.075, 0.075)  # every edge, m
     aspect: float = 1.0  # longest / shortest edge of a block
     mass: Span = Span(0.1, 0.1)  # kg
@@ -165,8 +167,8 @@ class Domain:
 
 
 # The paper's world, where the thresholds were calibrated: 7.5 cm, 0.1 kg, friction-0.6
-# cubes in 2-3 block towers (a placement adds the third), drops up to ~4.5 cm (clearance +
-# |w_z| at the paper's σ), 2 s at 240 Hz. Widened where ``cobra-ppm bench --only envelope``
+# cubes in towers of 3 bodies (a placement adds the third), drops up to ~4.5 cm
+# (clearance + |w_z| at the paper's σ), 2 s at 240 Hz; 4 bodies measured since. Widened where ``cobra-ppm bench --only envelope``
 # measured the shortcut to agree with the reference (docs/calibration.md).
 PAPER_WORLD = Domain()
 
