@@ -142,3 +142,51 @@ def test_invalid_input_survives_pickling_between_processes():
     error = InvalidInput("tower.blocks[0].mass", "must be positive")
     copy = pickle.loads(pickle.dumps(error))
     assert (copy.field, copy.message) == (error.field, error.message)
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        (
+            {
+                "tower": {
+                    "blocks": [
+                        {"position": [0, 0, 0.0375], "mass": 0.01},
+                        {"position": [0, 0, 0.1125], "mass": 5.0},
+                    ]
+                }
+            },
+            "tower.blocks[1].mass",
+        ),
+        (
+            {
+                "tower": {
+                    "blocks": [
+                        {"position": [0, 0, 0.0375], "mass": 50.0},
+                        {"position": [0, 0, 0.1125], "mass": 0.1},
+                    ]
+                }
+            },
+            "tower.blocks[1].mass",
+        ),
+    ],
+)
+def test_a_mass_ratio_beyond_what_pybullet_answers_is_refused(body, field):
+    from cobra_ppm.core.queries import action_query, stability_query
+    from cobra_ppm.errors import InvalidInput
+
+    for parse in (stability_query, action_query):
+        with pytest.raises(InvalidInput) as error:
+            parse(body)
+        assert error.value.field == field and "mass" in error.value.message
+
+
+def test_the_placed_block_mass_ratio_is_checked_too():
+    from cobra_ppm.core.queries import action_query
+    from cobra_ppm.errors import InvalidInput
+
+    tower = {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0, 0, 0.1125]}]}
+    with pytest.raises(InvalidInput) as error:
+        action_query({"tower": tower, "block": {"mass": 20.0}})
+    assert error.value.field == "block.mass"
+    assert action_query({"tower": tower, "block": {"mass": 5.0}}).block.mass == 5.0  # 50x

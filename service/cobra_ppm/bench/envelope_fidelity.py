@@ -127,12 +127,15 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.15)
         top = tuple(float(s) for s in rng.uniform(0.03, 0.15, 3))
         return Case(tower, PlacedBlock(size=top, mass=0.1), Noise(), paper)  # type: ignore[arg-type]
-    if region == "masses":
-        masses = np.exp(rng.uniform(math.log(0.01), math.log(50.0), n))
+    if region == "masses":  # 10 g to 50 kg, neighbours up to the accepted 100x apart
+        masses = np.empty(n + 1)
+        masses[0] = np.exp(rng.uniform(math.log(0.01), math.log(50.0)))
+        for k in range(1, n + 1):
+            step = np.exp(rng.uniform(-math.log(100.0), math.log(100.0)))
+            masses[k] = np.clip(masses[k - 1] * step, 0.01, 50.0)
         sizes = _cubes(rng, n, 0.075)
-        tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.2)
-        placed = PlacedBlock(mass=float(np.exp(rng.uniform(math.log(0.01), math.log(50.0)))))
-        return Case(tower, placed, Noise(), paper)
+        tower = _column(rng, sizes, masses[:n], np.full(n, 0.6), 0.2)
+        return Case(tower, PlacedBlock(mass=float(masses[n])), Noise(), paper)
     if region == "friction":
         frictions = rng.uniform(0.2, 1.0, n)
         tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), frictions, 0.2)

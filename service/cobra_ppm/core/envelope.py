@@ -168,8 +168,9 @@ class Domain:
 
 # The paper's world, where the thresholds were calibrated: 7.5 cm, 0.1 kg, friction-0.6
 # cubes in towers of 3 bodies (a placement adds the third), drops up to ~4.5 cm
-# (clearance + |w_z| at the paper's σ), 2 s at 240 Hz; 4 bodies measured since. Widened where ``cobra-ppm bench --only envelope``
-# measured the shortcut to agree with the reference (docs/calibration.md).
+# (clearance + |w_z| at the paper's σ), 2 s at 240 Hz. Widened only where
+# ``cobra-ppm bench --only envelope --envelope open`` measured the shortcuts to agree with
+# the reference (4 bodies; docs/calibration.md).
 PAPER_WORLD = Domain()
 
 

@@ -13,7 +13,15 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower, reject_unknown
+from cobra_ppm.core.types import (
+    DEFAULT_LIMITS,
+    Limits,
+    Noise,
+    PlacedBlock,
+    Tower,
+    check_mass_ratio,
+    reject_unknown,
+)
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
@@ -157,9 +165,11 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     grid = data.get("grid")
     tau_stable = data.get("tau_stable")
     tau_cluster = data.get("tau_cluster")
+    block = PlacedBlock.from_dict(data.get("block"), "block", limits)
+    check_mass_ratio(block.mass, tower.top.mass, "block.mass", limits)
     return ActionQuery(
         tower=tower,
-        block=PlacedBlock.from_dict(data.get("block"), "block", limits),
+        block=block,
         noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
         grid=defaults.grid if grid is None else check_grid(grid, limits),
         samples=defaults.samples

@@ -46,6 +46,10 @@ class Limits:
     min_sigma: float = 1e-6  # below ~1e-150 m the importance weights underflow to NaN
     max_sigma: float = 0.5
     max_abs_mean: float = 0.5
+    # heavier / lighter of two touching blocks: PyBullet at 240 Hz agrees with MuJoCo on
+    # 24 of 24 noise-free towers up to 10x, 21-22 of 24 at 30-100x, 18 of 24 at 1000x
+    # (docs/calibration.md), so larger ratios are refused rather than answered
+    max_mass_ratio: float = 100.0
 
     def as_dict(self) -> dict[str, float | int]:
         return dict(self.__dict__)
@@ -56,6 +60,18 @@ DEFAULT_LIMITS = Limits()
 
 # ---------------------------------------------------------------------------
 # small validators; each names the field it checks
+
+
+def check_mass_ratio(mass: float, below: float, name: str, limits: Limits) -> None:
+    """Refuse a block ``limits.max_mass_ratio`` times heavier or lighter than its support."""
+    ratio = max(mass / below, below / mass)
+    if ratio > limits.max_mass_ratio:
+        raise InvalidInput(
+            name,
+            f"is {ratio:.0f}x the mass of the block it rests on (limit "
+            f"{limits.max_mass_ratio:g}x: beyond it PyBullet's contacts disagree with "
+            "another engine too often to answer)",
+        )
 
 
 def _finite(value: Any, name: str) -> float:
@@ -257,9 +273,10 @@ class Tower:
             raise InvalidInput(
                 f"{name}.blocks", f"holds {len(raw)} blocks; the limit is {limits.max_blocks}"
             )
-        return cls(
-            tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
-        )
+        blocks = tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
+        for i in range(1, len(blocks)):
+            check_mass_ratio(blocks[i].mass, blocks[i - 1].mass, f"{name}.blocks[{i}].mass", limits)
+        return cls(blocks)
 
     @property
     def top(self) -> Block:
