@@ -27,6 +27,7 @@ from cobra_ppm.core.types import (
     PlacedBlock,
     PositionPrior,
     Tower,
+    check_mass_ratio,
     fuse_looks,
     reject_unknown,
 )
@@ -232,9 +233,11 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     grid = data.get("grid")
     tau_stable = data.get("tau_stable")
     tau_cluster = data.get("tau_cluster")
+    block = PlacedBlock.from_dict(data.get("block"), "block", limits)
+    check_mass_ratio(block.mass, tower.top.mass, "block.mass", limits)
     return ActionQuery(
         tower=tower,
-        block=PlacedBlock.from_dict(data.get("block"), "block", limits),
+        block=block,
         noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
         grid=defaults.grid if grid is None else check_grid(grid, limits),
         samples=defaults.samples
