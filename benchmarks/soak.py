@@ -32,7 +32,7 @@ from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS
 from tests.reliability.load import percentile, stability_message
 
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
 
 SMALL = {"tower": ONE_BLOCK, "samples": 8, "seed": 1}
 MEDIUM = {"tower": THREE_BLOCKS, "samples": 50, "seed": 2}

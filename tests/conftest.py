@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import filecmp
 import json
 import os
 import signal
@@ -111,3 +112,31 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         report.outcome = "failed"
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
         report.longrepr = f"skipped under CI=true (a missing install step?): {reason}"
+
+
+# The server distribution installs the client distribution from ./client as a copy
+# (pip installs a path dependency non-editable); a copy older than ./client would make
+# the tests, and the servers they start, run yesterday's client. Refuse to run then.
+def _stale_client_files() -> list[str]:
+    import cobra_ppm_client
+
+    installed = Path(cobra_ppm_client.__file__).resolve().parent
+    source = Path(__file__).resolve().parents[1] / "client" / "cobra_ppm_client"
+    if installed == source.resolve() or not source.is_dir():
+        return []
+    names = sorted(
+        str(p.relative_to(source)) for p in source.rglob("*.py*") if "__pycache__" not in p.parts
+    )
+    _, mismatch, missing = filecmp.cmpfiles(source, installed, names, shallow=False)
+    return mismatch + missing
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    stale = _stale_client_files()
+    if stale:
+        pytest.exit(
+            "the installed cobra_ppm_client differs from ./client "
+            f"({', '.join(stale[:5])}): run .venv/bin/pip install -e ./client "
+            "(editable, once) or the README's install command again",
+            returncode=4,
+        )

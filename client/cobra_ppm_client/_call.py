@@ -1,8 +1,8 @@
-"""What the four clients share: per-call deadlines, request ids, headers and the retry loop.
+"""What every call shares: its deadline, its request id and the retry loop around attempts.
 
-The transports differ only in how one attempt is made; the loop around attempts
-(deadline bookkeeping, which errors to retry, how long to wait) lives here once,
-in a synchronous and an asynchronous flavour.
+A transport makes one attempt; the loop around attempts (deadline bookkeeping,
+which errors to retry, how long to wait) lives here once, in a synchronous and an
+asynchronous flavour.
 """
 
 from __future__ import annotations
@@ -12,8 +12,7 @@ import logging
 import math
 import time
 import uuid
-from collections.abc import Awaitable, Callable
-from typing import TypeVar
+from typing import Awaitable, Callable, Optional, TypeVar
 
 from cobra_ppm_client.errors import CobraClientError, DeadlineExceeded
 from cobra_ppm_client.retry import RetryPolicy
@@ -23,8 +22,9 @@ log = logging.getLogger("cobra_ppm_client")
 T = TypeVar("T")
 
 # An attempt: (seconds left of the call's deadline or None, request id) -> answer.
-Attempt = Callable[[float | None, str], T]
-AsyncAttempt = Callable[[float | None, str], Awaitable[T]]
+# (Optional, not "Optional[X]": these aliases are evaluated at run time, on Python 3.8 too.)
+Attempt = Callable[[Optional[float], str], T]
+AsyncAttempt = Callable[[Optional[float], str], Awaitable[T]]
 
 
 def new_request_id() -> str:
@@ -43,13 +43,13 @@ def auth_value(api_key: str) -> str:
 class Deadline:
     """The absolute end of one call, from a timeout in seconds (None: no deadline)."""
 
-    def __init__(self, timeout: float | None) -> None:
+    def __init__(self, timeout: Optional[float]) -> None:
         if timeout is not None and timeout <= 0:
             raise ValueError("timeout must be positive (or None for no deadline)")
         self.timeout = timeout
         self._end = None if timeout is None else time.monotonic() + timeout
 
-    def remaining(self) -> float | None:
+    def remaining(self) -> Optional[float]:
         return None if self._end is None else self._end - time.monotonic()
 
     def expired_error(self, request_id: str) -> DeadlineExceeded:
@@ -61,9 +61,9 @@ class Deadline:
 def call_with_retries(
     attempt: Attempt[T],
     *,
-    timeout: float | None,
+    timeout: Optional[float],
     retry: RetryPolicy,
-    request_id: str | None = None,
+    request_id: Optional[str] = None,
     sleep: Callable[[float], None] = time.sleep,
 ) -> T:
     """Run ``attempt`` until it answers, retrying as ``retry`` allows within ``timeout``."""
@@ -88,9 +88,9 @@ def call_with_retries(
 async def async_call_with_retries(
     attempt: AsyncAttempt[T],
     *,
-    timeout: float | None,
+    timeout: Optional[float],
     retry: RetryPolicy,
-    request_id: str | None = None,
+    request_id: Optional[str] = None,
 ) -> T:
     """The asynchronous twin of :func:`call_with_retries`."""
     deadline = Deadline(timeout)

@@ -25,14 +25,13 @@ This module imports only the standard library.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from typing import Any, Dict, Mapping, Optional, Type, Union
 
 
 class CobraClientError(Exception):
     """Base class of every error raised by ``cobra_ppm_client``."""
 
-    def __init__(self, message: str, *, request_id: str | None = None) -> None:
+    def __init__(self, message: str, *, request_id: Optional[str] = None) -> None:
         super().__init__(message)
         self.message = message
         self.request_id = request_id
@@ -46,7 +45,7 @@ class TransportError(CobraClientError):
     """
 
     def __init__(
-        self, message: str, *, connect: bool = False, request_id: str | None = None
+        self, message: str, *, connect: bool = False, request_id: Optional[str] = None
     ) -> None:
         super().__init__(message, request_id=request_id)
         self.connect = connect
@@ -66,10 +65,10 @@ class ApiError(CobraClientError):
         self,
         message: str,
         *,
-        code: str | None = None,
-        field: str | None = None,
-        status: int | str | None = None,
-        request_id: str | None = None,
+        code: Optional[str] = None,
+        field: Optional[str] = None,
+        status: Optional[Union[int, str]] = None,
+        request_id: Optional[str] = None,
     ) -> None:
         super().__init__(message, request_id=request_id)
         self.code = code or self.default_code
@@ -109,7 +108,7 @@ class Overloaded(ApiError):
 
     default_code = "overloaded"
 
-    def __init__(self, message: str, *, retry_after: float | None = None, **kwargs: Any) -> None:
+    def __init__(self, message: str, *, retry_after: Optional[float] = None, **kwargs: Any) -> None:
         super().__init__(message, **kwargs)
         self.retry_after = retry_after
 
@@ -119,7 +118,7 @@ class Unavailable(ApiError):
 
     default_code = "unavailable"
 
-    def __init__(self, message: str, *, retry_after: float | None = None, **kwargs: Any) -> None:
+    def __init__(self, message: str, *, retry_after: Optional[float] = None, **kwargs: Any) -> None:
         super().__init__(message, **kwargs)
         self.retry_after = retry_after
 
@@ -139,7 +138,7 @@ class ServerError(ApiError):
 # ---------------------------------------------------------------------------
 # mapping from the wire
 
-HTTP_STATUS_ERRORS: dict[int, type[ApiError]] = {
+HTTP_STATUS_ERRORS: Dict[int, Type[ApiError]] = {
     400: InvalidArgument,
     401: Unauthenticated,
     413: PayloadTooLarge,
@@ -149,7 +148,7 @@ HTTP_STATUS_ERRORS: dict[int, type[ApiError]] = {
     504: DeadlineExceeded,
 }
 
-GRPC_STATUS_ERRORS: dict[str, type[ApiError]] = {
+GRPC_STATUS_ERRORS: Dict[str, Type[ApiError]] = {
     "INVALID_ARGUMENT": InvalidArgument,
     "UNAUTHENTICATED": Unauthenticated,
     "RESOURCE_EXHAUSTED": Overloaded,  # PayloadTooLarge when cobra-code says so
@@ -158,13 +157,13 @@ GRPC_STATUS_ERRORS: dict[str, type[ApiError]] = {
 }
 
 # error-body codes that pick a class more precisely than the status alone
-_CODE_ERRORS: dict[str, type[ApiError]] = {
+_CODE_ERRORS: Dict[str, Type[ApiError]] = {
     "payload_too_large": PayloadTooLarge,
     "overloaded": Overloaded,
 }
 
 
-def parse_retry_after(value: str | None) -> float | None:
+def parse_retry_after(value: Optional[str]) -> Optional[float]:
     """Seconds from a ``Retry-After`` value (delta-seconds form); None if absent or not a number."""
     if value is None:
         return None
@@ -180,12 +179,12 @@ def error_from_http(
     body: Any,
     *,
     text: str = "",
-    retry_after: str | None = None,
-    request_id: str | None = None,
+    retry_after: Optional[str] = None,
+    request_id: Optional[str] = None,
 ) -> ApiError:
     """The exception for an HTTP error response with the SPEC §6 body (or any other body)."""
-    code: str | None = None
-    field: str | None = None
+    code: Optional[str] = None
+    field: Optional[str] = None
     message = text.strip() or f"HTTP {status}"
     error = body.get("error") if isinstance(body, Mapping) else None
     if isinstance(error, Mapping):
@@ -195,7 +194,7 @@ def error_from_http(
     cls = HTTP_STATUS_ERRORS.get(status, ServerError)
     if cls is Overloaded and code in _CODE_ERRORS:
         cls = _CODE_ERRORS[code]
-    kwargs: dict[str, Any] = {
+    kwargs: Dict[str, Any] = {
         "code": code,
         "field": field,
         "status": status,
@@ -208,10 +207,10 @@ def error_from_http(
 
 def error_from_grpc(
     status_name: str,
-    details: str | None,
-    metadata: Mapping[str, str] | None = None,
+    details: Optional[str],
+    metadata: Optional[Mapping[str, str]] = None,
     *,
-    request_id: str | None = None,
+    request_id: Optional[str] = None,
 ) -> ApiError:
     """The exception for a gRPC status, using trailing metadata ``cobra-code``/``cobra-field``."""
     metadata = metadata or {}
@@ -220,7 +219,7 @@ def error_from_grpc(
     cls = GRPC_STATUS_ERRORS.get(status_name, ServerError)
     if code in _CODE_ERRORS and status_name == "RESOURCE_EXHAUSTED":
         cls = _CODE_ERRORS[code]
-    kwargs: dict[str, Any] = {
+    kwargs: Dict[str, Any] = {
         "code": code,
         "field": field,
         "status": status_name,

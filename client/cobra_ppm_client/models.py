@@ -22,22 +22,21 @@ Example::
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, TypeAlias
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from cobra_ppm_client.errors import InvalidArgument
 
-Vec3: TypeAlias = tuple[float, float, float]
-JSONDict: TypeAlias = dict[str, Any]
+Vec3 = Tuple[float, float, float]
+JSONDict = Dict[str, Any]
 
 
-def _floats(values: Sequence[float]) -> list[float]:
+def _floats(values: Sequence[float]) -> List[float]:
     return [float(v) for v in values]
 
 
-def _sigma(value: float | Sequence[float]) -> float | list[float]:
-    if isinstance(value, int | float):
+def _sigma(value: Union[float, Sequence[float]]) -> Union[float, List[float]]:
+    if isinstance(value, (int, float)):
         return float(value)
     return _floats(value)
 
@@ -54,12 +53,12 @@ class Block:
     may be None.
     """
 
-    position: Sequence[float] | None
-    orientation: Sequence[float] | None = None  # [qx, qy, qz, qw]
-    size: Sequence[float] | None = None  # full edge lengths [sx, sy, sz], m
-    mass: float | None = None  # kg
-    friction: float | None = None
-    id: str | None = None
+    position: Optional[Sequence[float]]
+    orientation: Optional[Sequence[float]] = None  # [qx, qy, qz, qw]
+    size: Optional[Sequence[float]] = None  # full edge lengths [sx, sy, sz], m
+    mass: Optional[float] = None  # kg
+    friction: Optional[float] = None
+    id: Optional[str] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {}
@@ -82,7 +81,7 @@ class Block:
 class Tower:
     """An ordered single-column stack, bottom block first."""
 
-    blocks: Sequence[Block | Mapping[str, Any]]
+    blocks: Sequence[Union[Block, Mapping[str, Any]]]
 
     def to_dict(self) -> JSONDict:
         return {"blocks": [block_dict(b) for b in self.blocks]}
@@ -92,10 +91,10 @@ class Tower:
 class Noise:
     """Gaussian noise: a sigma is one number (isotropic) or three (x, y, z), in metres."""
 
-    observation_sigma: float | Sequence[float] | None = None
-    observation_mean: Sequence[float] | None = None
-    action_sigma: float | Sequence[float] | None = None
-    action_mean: Sequence[float] | None = None
+    observation_sigma: Optional[Union[float, Sequence[float]]] = None
+    observation_mean: Optional[Sequence[float]] = None
+    action_sigma: Optional[Union[float, Sequence[float]]] = None
+    action_mean: Optional[Sequence[float]] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {}
@@ -110,9 +109,9 @@ class Noise:
         return out
 
 
-TowerLike: TypeAlias = Tower | Mapping[str, Any]
-BlockLike: TypeAlias = Block | Mapping[str, Any]
-NoiseLike: TypeAlias = Noise | Mapping[str, Any]
+TowerLike = Union[Tower, Mapping[str, Any]]
+BlockLike = Union[Block, Mapping[str, Any]]
+NoiseLike = Union[Noise, Mapping[str, Any]]
 
 
 def block_dict(block: BlockLike) -> JSONDict:
@@ -144,11 +143,11 @@ class StabilityRequest:
     """Body of ``POST /v1/stability`` / ``PredictStability``."""
 
     tower: TowerLike
-    noise: NoiseLike | None = None
-    samples: int | None = None
-    seed: int | None = None
-    threshold: float | None = None
-    return_samples: bool | None = None
+    noise: Optional[NoiseLike] = None
+    samples: Optional[int] = None
+    seed: Optional[int] = None
+    threshold: Optional[float] = None
+    return_samples: Optional[bool] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"tower": tower_dict(self.tower)}
@@ -172,13 +171,13 @@ class NextBestActionRequest:
     """Body of ``POST /v1/next-best-action`` / ``SelectNextBestAction``."""
 
     tower: TowerLike
-    block: BlockLike | None = None
-    noise: NoiseLike | None = None
-    grid: Sequence[int] | None = None  # [L, W]
-    samples: int | None = None
-    seed: int | None = None
-    tau_stable: float | None = None
-    tau_cluster: float | None = None
+    block: Optional[BlockLike] = None
+    noise: Optional[NoiseLike] = None
+    grid: Optional[Sequence[int]] = None  # [L, W]
+    samples: Optional[int] = None
+    seed: Optional[int] = None
+    tau_stable: Optional[float] = None
+    tau_cluster: Optional[float] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"tower": tower_dict(self.tower)}
@@ -228,7 +227,7 @@ class SampleDetail:
     ``positions`` holds [x, y, z] per block of the sampled true state, bottom first.
     """
 
-    positions: tuple[Vec3, ...]
+    positions: Tuple[Vec3, ...]
     weight: float
     stable: bool
 
@@ -244,10 +243,10 @@ class SampleDetail:
         }
 
 
-def _positions(raw: Sequence[Any]) -> tuple[Vec3, ...]:
+def _positions(raw: Sequence[Any]) -> Tuple[Vec3, ...]:
     """Per-block [x, y, z] from either nested triples or one flat list (the proto form)."""
     items = list(raw)
-    if items and not isinstance(items[0], int | float):
+    if items and not isinstance(items[0], (int, float)):
         return tuple((float(p[0]), float(p[1]), float(p[2])) for p in items)
     flat = [float(v) for v in items]
     return tuple((flat[i], flat[i + 1], flat[i + 2]) for i in range(0, len(flat) - 2, 3))
@@ -267,10 +266,10 @@ class StabilityResult:
     threshold: float
     samples: int
     ess: float
-    interval: tuple[float, float]
+    interval: Tuple[float, float]
     seed: int
     elapsed_ms: float
-    samples_detail: tuple[SampleDetail, ...] | None = field(default=None, compare=True)
+    samples_detail: Optional[Tuple[SampleDetail, ...]] = field(default=None, compare=True)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StabilityResult:
@@ -321,8 +320,8 @@ class NextBestActionResult:
     feasible: bool
     best: Action
     baseline: Action
-    candidates: tuple[Action, ...]
-    stable_set: tuple[int, ...]
+    candidates: Tuple[Action, ...]
+    stable_set: Tuple[int, ...]
     samples: int
     seed: int
     elapsed_ms: float

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import random
 from dataclasses import dataclass
+from typing import Optional
 
 from cobra_ppm_client.errors import Overloaded, TransportError, Unavailable
 
@@ -65,11 +66,11 @@ class RetryPolicy:
     @staticmethod
     def is_retryable(error: BaseException) -> bool:
         """True for the errors that mean "the same request may succeed later"."""
-        if isinstance(error, Overloaded | Unavailable):
+        if isinstance(error, (Overloaded, Unavailable)):
             return True
         return isinstance(error, TransportError) and error.connect
 
-    def backoff(self, retry: int, rng: random.Random | None = None) -> float:
+    def backoff(self, retry: int, rng: Optional[random.Random] = None) -> float:
         """The jittered wait before retry number ``retry`` (1-based), ignoring Retry-After."""
         base = min(self.max_backoff, self.initial_backoff * self.multiplier ** (retry - 1))
         factor = 1.0 - self.jitter * (rng or random).random()
@@ -80,9 +81,9 @@ class RetryPolicy:
         error: BaseException,
         attempt: int,
         *,
-        remaining: float | None = None,
-        rng: random.Random | None = None,
-    ) -> float | None:
+        remaining: Optional[float] = None,
+        rng: Optional[random.Random] = None,
+    ) -> Optional[float]:
         """Seconds to wait after failed attempt number ``attempt`` (1-based), or None to give up.
 
         ``remaining`` is what is left of the call's deadline, in seconds (None: no deadline).

@@ -14,8 +14,6 @@ from typing import Any
 import grpc
 import pytest
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
 from cobra_ppm_client import (
     AsyncGrpcClient,
     DeadlineExceeded,
@@ -27,6 +25,8 @@ from cobra_ppm_client import (
     Unauthenticated,
     Unavailable,
 )
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
 
 TOWER = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.01, 0.0, 0.1125]}]}
 FAST = RetryPolicy(max_attempts=4, initial_backoff=0.01, max_backoff=0.02)

@@ -1,4 +1,4 @@
-"""Typed requests and results: the REST shapes, and the conversion to protobuf."""
+"""Typed requests and results: the REST shapes, and the conversion to protobuf and back."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ from cobra_ppm_client import (
     StabilityRequest,
     StabilityResult,
     Tower,
-    _proto,
 )
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1.convert import to_dict, to_message
 
 
 def test_typed_helpers_build_the_rest_body_leaving_defaults_out() -> None:
@@ -75,7 +76,7 @@ def test_proto_request_carries_every_field() -> None:
         threshold=0.4,
         return_samples=True,
     ).to_dict()
-    message = _proto.stability_request(body)
+    message = to_message(body, pb.StabilityRequest)
     block = message.tower.blocks[0]
     assert (block.id, list(block.position), block.mass, block.friction) == (
         "a",
@@ -93,19 +94,17 @@ def test_proto_request_carries_every_field() -> None:
 
 def test_proto_conversion_names_bad_fields() -> None:
     with pytest.raises(InvalidArgument) as caught:
-        _proto.next_best_action_request({"tower": {"blocks": [{"position": [0, 0, "z"]}]}})
+        to_message({"tower": {"blocks": [{"position": [0, 0, "z"]}]}}, pb.NextBestActionRequest)
     assert caught.value.field == "tower.blocks[0].position"
     with pytest.raises(InvalidArgument) as caught:
-        _proto.next_best_action_request({"tower": {"blocks": []}, "seed": -1})
+        to_message({"tower": {"blocks": []}, "seed": -1}, pb.NextBestActionRequest)
     assert caught.value.field == "seed"
     with pytest.raises(InvalidArgument) as caught:
-        _proto.next_best_action_request({"tower": {"blocks": []}, "tau": 0.5})
+        to_message({"tower": {"blocks": []}, "tau": 0.5}, pb.NextBestActionRequest)
     assert caught.value.field == "tau"
 
 
 def test_proto_responses_become_the_same_typed_results() -> None:
-    from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-
     action = pb.Action(x=0.01, y=0.0, p_stable=0.9)
     message = pb.NextBestActionResponse(
         action=action,
@@ -118,12 +117,12 @@ def test_proto_responses_become_the_same_typed_results() -> None:
         seed=5,
         elapsed_ms=1.0,
     )
-    result = _proto.next_best_action_result(message)
+    result = NextBestActionResult.from_dict(to_dict(message))
     assert isinstance(result, NextBestActionResult)
     assert result.to_dict()["action"] == {"x": 0.01, "y": 0.0, "p_stable": 0.9}
     detail = pb.SampleDetail(positions=[0, 0, 0.0375, 0.01, 0, 0.1125], weight=0.5, stable=True)
-    stability = _proto.stability_result(
-        pb.StabilityResponse(p_stable=1.0, interval=[0.7, 1.0], samples_detail=[detail])
+    stability = StabilityResult.from_dict(
+        to_dict(pb.StabilityResponse(p_stable=1.0, interval=[0.7, 1.0], samples_detail=[detail]))
     )
     assert stability.samples_detail is not None
     assert stability.samples_detail[0].positions == ((0, 0, 0.0375), (0.01, 0, 0.1125))

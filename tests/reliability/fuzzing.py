@@ -24,7 +24,7 @@ import httpx
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
 
 # a grpc status that is an answer, not a bug; anything else is a failure
 GRPC_ANSWERS = {

@@ -16,8 +16,9 @@ from typing import Any
 import grpc
 import httpx
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1.convert import to_dict, to_message
 
 
 @dataclass
@@ -47,11 +48,7 @@ class LoadResult:
 
 
 def stability_message(body: dict[str, Any]) -> pb.StabilityRequest:
-    return pb.StabilityRequest(
-        tower=pb.Tower(blocks=[pb.Block(position=b["position"]) for b in body["tower"]["blocks"]]),
-        samples=body["samples"],
-        seed=body["seed"],
-    )
+    return to_message(body, pb.StabilityRequest)
 
 
 def answer_numbers(answer: dict[str, Any]) -> dict[str, Any]:
@@ -60,15 +57,7 @@ def answer_numbers(answer: dict[str, Any]) -> dict[str, Any]:
 
 
 def _grpc_numbers(reply: pb.StabilityResponse) -> dict[str, Any]:
-    return {
-        "p_stable": reply.p_stable,
-        "stable": reply.stable,
-        "threshold": reply.threshold,
-        "samples": reply.samples,
-        "ess": reply.ess,
-        "interval": list(reply.interval),
-        "seed": reply.seed,
-    }
+    return answer_numbers(to_dict(reply))
 
 
 def rest_client(

@@ -15,8 +15,9 @@ import grpc
 import httpx
 import pytest
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1.convert import to_message
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info
 
@@ -77,14 +78,7 @@ def test_x_timeout_ms_gives_504_and_the_worker_takes_the_next_job_at_once(
 
 def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: LiveServer) -> None:
     before = info(server)["pool"]
-    request = pb.NextBestActionRequest(
-        tower=pb.Tower(
-            blocks=[pb.Block(position=b["position"]) for b in SLOW_ACTION["tower"]["blocks"]]
-        ),
-        samples=1000,
-        seed=9,
-        grid=[9, 9],
-    )
+    request = to_message(SLOW_ACTION, pb.NextBestActionRequest)
     with grpc.insecure_channel(server.grpc_target) as channel:
         stub = pb_grpc.CobraPPMStub(channel)
         started = time.perf_counter()

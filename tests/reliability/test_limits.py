@@ -9,8 +9,8 @@ import grpc
 import httpx
 import pytest
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
 from tests.conftest import LiveServer
 from tests.reliability.conftest import ONE_BLOCK, info
 

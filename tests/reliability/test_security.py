@@ -16,8 +16,8 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 
 from cobra_ppm.server import auth
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, TINY
 

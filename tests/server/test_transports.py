@@ -9,9 +9,9 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from prometheus_client.parser import text_string_to_metric_families
 
 from cobra_ppm.core.reasoner import Reasoner
-from cobra_ppm.server.grpc_service import action_body, stability_body
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
-from cobra_ppm.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2_grpc as pb_grpc
+from cobra_ppm_client.v1.convert import to_dict, to_message
 
 TOWER = {
     "blocks": [
@@ -29,49 +29,11 @@ def numbers(answer: dict) -> dict:
 
 
 def grpc_stability(request: dict) -> pb.StabilityRequest:
-    return pb.StabilityRequest(
-        tower=pb.Tower(blocks=[pb.Block(**b) for b in request["tower"]["blocks"]]),
-        samples=request["samples"],
-        seed=request["seed"],
-        threshold=request["threshold"],
-    )
+    return to_message(request, pb.StabilityRequest)
 
 
 def grpc_action(request: dict) -> pb.NextBestActionRequest:
-    return pb.NextBestActionRequest(
-        tower=pb.Tower(blocks=[pb.Block(**b) for b in request["tower"]["blocks"]]),
-        samples=request["samples"],
-        seed=request["seed"],
-        grid=request["grid"],
-    )
-
-
-def stability_dict(r: pb.StabilityResponse) -> dict:
-    return {
-        "p_stable": r.p_stable,
-        "stable": r.stable,
-        "threshold": r.threshold,
-        "samples": r.samples,
-        "ess": r.ess,
-        "interval": list(r.interval),
-        "seed": r.seed,
-    }
-
-
-def action_dict(r: pb.NextBestActionResponse) -> dict:
-    def a(m: pb.Action) -> dict:
-        return {"x": m.x, "y": m.y, "p_stable": m.p_stable}
-
-    return {
-        "action": a(r.action),
-        "feasible": r.feasible,
-        "best": a(r.best),
-        "baseline": a(r.baseline),
-        "candidates": [a(c) for c in r.candidates],
-        "stable_set": list(r.stable_set),
-        "samples": r.samples,
-        "seed": r.seed,
-    }
+    return to_message(request, pb.NextBestActionRequest)
 
 
 @pytest.fixture(scope="module")
@@ -94,11 +56,11 @@ def test_rest_grpc_and_python_api_give_identical_numbers(live_server, stub, pyth
     rest_a = httpx.post(
         f"{live_server.http_url}/v1/next-best-action", json=ACTION, timeout=60
     ).json()
-    grpc_s = stability_dict(stub[0].PredictStability(grpc_stability(STABILITY), timeout=60))
-    grpc_a = action_dict(stub[0].SelectNextBestAction(grpc_action(ACTION), timeout=60))
+    grpc_s = to_dict(stub[0].PredictStability(grpc_stability(STABILITY), timeout=60))
+    grpc_a = to_dict(stub[0].SelectNextBestAction(grpc_action(ACTION), timeout=60))
     assert 0.0 < py_s["p_stable"] < 1.0  # borderline: a disagreement would show
-    assert numbers(rest_s) == py_s == grpc_s
-    assert numbers(rest_a) == py_a == grpc_a
+    assert numbers(rest_s) == py_s == numbers(grpc_s)
+    assert numbers(rest_a) == py_a == numbers(grpc_a)
 
 
 def test_two_workers_give_the_single_process_answer(live_server, python_answers):
@@ -213,8 +175,8 @@ def test_proto_to_body_mapping_keeps_isotropic_and_per_axis_sigma():
         tower=pb.Tower(blocks=[pb.Block(position=[0, 0, 1])]),
         noise=pb.Noise(observation_sigma=[0.01], action_sigma=[0.01, 0.02, 0.03]),
     )
-    body = stability_body(req)
+    body = to_dict(req, request=True)
     assert body["noise"] == {"observation_sigma": 0.01, "action_sigma": [0.01, 0.02, 0.03]}
     assert "samples" not in body
-    act = action_body(pb.NextBestActionRequest(tower=req.tower, grid=[3, 4]))
+    act = to_dict(pb.NextBestActionRequest(tower=req.tower, grid=[3, 4]), request=True)
     assert act["grid"] == [3, 4] and "block" not in act

@@ -25,8 +25,8 @@ import httpx
 
 from cobra_ppm.bench.workload import percentile
 from cobra_ppm.core.types import Tower
-from cobra_ppm.server.grpc_service import SERVICE_NAME
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1.convert import SERVICE_NAME, to_message
 
 
 @dataclass
@@ -103,10 +103,6 @@ def action_body(tower: Tower, seed: int, samples: int = 50) -> dict[str, Any]:
     return {"tower": tower.to_dict(), "samples": samples, "seed": seed, "grid": [5, 5]}
 
 
-def _pb_tower(tower: Tower) -> pb.Tower:
-    return pb.Tower(blocks=[pb.Block(position=list(b.position)) for b in tower.blocks])
-
-
 def latency_rest(server: Server, path: str, bodies: list[dict[str, Any]]) -> list[float]:
     times = []
     with httpx.Client(base_url=server.http_url, timeout=300) as client:
@@ -133,11 +129,11 @@ def latency_grpc(server: Server, method: str, requests: list[Any]) -> list[float
 
 
 def grpc_stability(tower: Tower, seed: int, samples: int = 50) -> pb.StabilityRequest:
-    return pb.StabilityRequest(tower=_pb_tower(tower), samples=samples, seed=seed)
+    return to_message(stability_body(tower, seed, samples), pb.StabilityRequest)
 
 
 def grpc_action(tower: Tower, seed: int, samples: int = 50) -> pb.NextBestActionRequest:
-    return pb.NextBestActionRequest(tower=_pb_tower(tower), samples=samples, seed=seed, grid=[5, 5])
+    return to_message(action_body(tower, seed, samples), pb.NextBestActionRequest)
 
 
 def throughput(

@@ -1,7 +1,8 @@
 """The gRPC transport (grpc.aio): package ``cobra_ppm.v1``, service ``CobraPPM``.
 
 Thin: a proto request becomes the same dict the REST handler builds, goes through
-:class:`InferenceService`, and the answer dict becomes the proto response. Errors
+:class:`InferenceService`, and the answer dict becomes the proto response, both
+by :mod:`cobra_ppm_client.v1.convert` (the one conversion, shared with the client). Errors
 map through :mod:`cobra_ppm.server.status`; the trailing metadata carries
 ``cobra-code`` and ``cobra-field`` so clients can name the offending field.
 
@@ -26,9 +27,9 @@ from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, Unauthenticat
 from cobra_ppm.server.auth import key_matches
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import grpc_status
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1.convert import RPCS, SERVICE_NAME, to_dict, to_message
 
-SERVICE_NAME = "cobra_ppm.v1.CobraPPM"
 OPEN_METHOD_PREFIXES = ("/grpc.health.v1.Health/",)
 
 
@@ -103,114 +104,6 @@ def _check_unknown(message: Message, path: str = "") -> None:
             _check_unknown(value, name)
 
 
-# -- proto -> dict (the REST body's shape) ----------------------------------------
-
-
-def _opt(message: Message, name: str) -> Any:
-    return getattr(message, name) if message.HasField(name) else None
-
-
-def _vec(values: Any) -> list[float] | None:
-    return list(values) if len(values) else None
-
-
-def _sigma(values: Any) -> float | list[float] | None:
-    if len(values) == 1:
-        return float(values[0])
-    return _vec(values)
-
-
-def _block(b: pb.Block) -> dict[str, Any]:
-    out = {
-        "id": _opt(b, "id"),
-        "position": _vec(b.position),
-        "orientation": _vec(b.orientation),
-        "size": _vec(b.size),
-        "mass": _opt(b, "mass"),
-        "friction": _opt(b, "friction"),
-    }
-    return {k: v for k, v in out.items() if v is not None}
-
-
-def _noise(n: pb.Noise) -> dict[str, Any]:
-    out = {
-        "observation_sigma": _sigma(n.observation_sigma),
-        "observation_mean": _vec(n.observation_mean),
-        "action_sigma": _sigma(n.action_sigma),
-        "action_mean": _vec(n.action_mean),
-    }
-    return {k: v for k, v in out.items() if v is not None}
-
-
-def _tower(request: Any) -> dict[str, Any]:
-    return {"blocks": [_block(b) for b in request.tower.blocks]}
-
-
-def stability_body(request: pb.StabilityRequest) -> dict[str, Any]:
-    body: dict[str, Any] = {"tower": _tower(request)}
-    if request.HasField("noise"):
-        body["noise"] = _noise(request.noise)
-    for name in ("samples", "seed", "threshold", "return_samples"):
-        if request.HasField(name):
-            body[name] = getattr(request, name)
-    return body
-
-
-def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
-    body: dict[str, Any] = {"tower": _tower(request)}
-    if request.HasField("block"):
-        body["block"] = _block(request.block)
-    if request.HasField("noise"):
-        body["noise"] = _noise(request.noise)
-    if len(request.grid):
-        body["grid"] = list(request.grid)
-    for name in ("samples", "seed", "tau_stable", "tau_cluster"):
-        if request.HasField(name):
-            body[name] = getattr(request, name)
-    return body
-
-
-# -- dict -> proto ------------------------------------------------------------------
-
-
-def stability_response(answer: dict[str, Any]) -> pb.StabilityResponse:
-    detail = [
-        pb.SampleDetail(
-            positions=[c for p in d["positions"] for c in p], weight=d["weight"], stable=d["stable"]
-        )
-        for d in answer.get("samples_detail") or []
-    ]
-    return pb.StabilityResponse(
-        p_stable=answer["p_stable"],
-        stable=answer["stable"],
-        threshold=answer["threshold"],
-        samples=answer["samples"],
-        ess=answer["ess"],
-        interval=answer["interval"],
-        seed=answer["seed"],
-        elapsed_ms=answer["elapsed_ms"],
-        samples_detail=detail,
-    )
-
-
-def _action(a: dict[str, float]) -> pb.Action:
-    return pb.Action(x=a["x"], y=a["y"], p_stable=a["p_stable"])
-
-
-def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
-    return pb.NextBestActionResponse(
-        action=_action(answer["action"]),
-        feasible=answer["feasible"],
-        best=_action(answer["best"]),
-        baseline=_action(answer["baseline"]),
-        candidates=[_action(c) for c in answer["candidates"]],
-        stable_set=answer["stable_set"],
-        samples=answer["samples"],
-        seed=answer["seed"],
-        elapsed_ms=answer["elapsed_ms"],
-    )
-
-
 # -- the handlers -------------------------------------------------------------------
 
 
@@ -222,7 +115,6 @@ class CobraServicer:
         self,
         request: Any,
         context: grpc.aio.ServicerContext,
-        to_body: Callable[[Any], dict[str, Any]],
         run: Callable[[dict[str, Any], CallContext], Awaitable[dict[str, Any]]] | None,
     ) -> dict[str, Any]:
         metadata = {k: v for k, v in (context.invocation_metadata() or ())}
@@ -232,7 +124,7 @@ class CobraServicer:
             if isinstance(request, _Undecodable):
                 raise InvalidInput("body", f"could not decode the protobuf message: {request.why}")
             _check_unknown(request)
-            body = to_body(request)
+            body = to_dict(request, request=True)
             if run is None:
                 return body
             return await run(body, CallContext("grpc", request_id, context.time_remaining()))
@@ -242,15 +134,15 @@ class CobraServicer:
             raise AssertionError("unreachable") from exc  # abort raises
 
     async def PredictStability(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
-        answer = await self._call(request, context, stability_body, self.service.stability)
-        return stability_response(answer)
+        answer = await self._call(request, context, self.service.stability)
+        return to_message(answer, pb.StabilityResponse)
 
     async def SelectNextBestAction(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
-        answer = await self._call(request, context, action_body, self.service.next_best_action)
-        return action_response(answer)
+        answer = await self._call(request, context, self.service.next_best_action)
+        return to_message(answer, pb.NextBestActionResponse)
 
     async def GetInfo(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
-        await self._call(request, context, lambda r: {}, None)
+        await self._call(request, context, None)
         return pb.InfoResponse(json=json.dumps(self.service.info()))
 
     def handler(self) -> grpc.GenericRpcHandler:
@@ -263,9 +155,5 @@ class CobraServicer:
 
         return grpc.method_handlers_generic_handler(
             SERVICE_NAME,
-            {
-                "PredictStability": rpc(self.PredictStability, pb.StabilityRequest),
-                "SelectNextBestAction": rpc(self.SelectNextBestAction, pb.NextBestActionRequest),
-                "GetInfo": rpc(self.GetInfo, pb.InfoRequest),
-            },
+            {r.name: rpc(getattr(self, r.name), r.request) for r in RPCS.values()},
         )

@@ -3,9 +3,9 @@
 import grpc
 import warnings
 
-from cobra_ppm.v1 import cobra_ppm_pb2 as cobra__ppm_dot_v1_dot_cobra__ppm__pb2
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2
 
-GRPC_GENERATED_VERSION = '1.86.0'
+GRPC_GENERATED_VERSION = '1.70.0'
 GRPC_VERSION = grpc.__version__
 _version_not_supported = False
 
@@ -18,7 +18,7 @@ except ImportError:
 if _version_not_supported:
     raise RuntimeError(
         f'The grpc package installed is at version {GRPC_VERSION},'
-        + ' but the generated code in cobra_ppm/v1/cobra_ppm_pb2_grpc.py depends on'
+        + ' but the generated code in cobra_ppm_client/v1/cobra_ppm_pb2_grpc.py depends on'
         + f' grpcio>={GRPC_GENERATED_VERSION}.'
         + f' Please upgrade your grpc module to grpcio>={GRPC_GENERATED_VERSION}'
         + f' or downgrade your generated code using grpcio-tools<={GRPC_VERSION}.'
@@ -36,18 +36,18 @@ class CobraPPMStub:
         """
         self.PredictStability = channel.unary_unary(
                 '/cobra_ppm.v1.CobraPPM/PredictStability',
-                request_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.SerializeToString,
-                response_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.FromString,
+                request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.SerializeToString,
+                response_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.FromString,
                 _registered_method=True)
         self.SelectNextBestAction = channel.unary_unary(
                 '/cobra_ppm.v1.CobraPPM/SelectNextBestAction',
-                request_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
-                response_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
+                request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
+                response_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
                 _registered_method=True)
         self.GetInfo = channel.unary_unary(
                 '/cobra_ppm.v1.CobraPPM/GetInfo',
-                request_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoRequest.SerializeToString,
-                response_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoResponse.FromString,
+                request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoRequest.SerializeToString,
+                response_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoResponse.FromString,
                 _registered_method=True)
 
 
@@ -80,18 +80,18 @@ def add_CobraPPMServicer_to_server(servicer, server):
     rpc_method_handlers = {
             'PredictStability': grpc.unary_unary_rpc_method_handler(
                     servicer.PredictStability,
-                    request_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.FromString,
-                    response_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.SerializeToString,
+                    request_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.FromString,
+                    response_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.SerializeToString,
             ),
             'SelectNextBestAction': grpc.unary_unary_rpc_method_handler(
                     servicer.SelectNextBestAction,
-                    request_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.FromString,
-                    response_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.SerializeToString,
+                    request_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.FromString,
+                    response_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.SerializeToString,
             ),
             'GetInfo': grpc.unary_unary_rpc_method_handler(
                     servicer.GetInfo,
-                    request_deserializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoRequest.FromString,
-                    response_serializer=cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoResponse.SerializeToString,
+                    request_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoRequest.FromString,
+                    response_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoResponse.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -119,8 +119,8 @@ class CobraPPM:
             request,
             target,
             '/cobra_ppm.v1.CobraPPM/PredictStability',
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.SerializeToString,
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.FromString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityRequest.SerializeToString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.StabilityResponse.FromString,
             options,
             channel_credentials,
             insecure,
@@ -146,8 +146,8 @@ class CobraPPM:
             request,
             target,
             '/cobra_ppm.v1.CobraPPM/SelectNextBestAction',
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
             options,
             channel_credentials,
             insecure,
@@ -173,8 +173,8 @@ class CobraPPM:
             request,
             target,
             '/cobra_ppm.v1.CobraPPM/GetInfo',
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoRequest.SerializeToString,
-            cobra__ppm_dot_v1_dot_cobra__ppm__pb2.InfoResponse.FromString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoRequest.SerializeToString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoResponse.FromString,
             options,
             channel_credentials,
             insecure,
