@@ -25,7 +25,7 @@ ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 RUN pip install --no-cache-dir -q --index-url "${TORCH_INDEX_URL}" torch==2.13.0
 
 WORKDIR /src
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY client ./client
 # The project itself is pinned by the checkout; its dependencies by pyproject.toml.

@@ -191,7 +191,7 @@ def test_healthcheck_probes_readyz_with_python_not_curl() -> None:
 def test_copied_sources_exist_and_pass_the_dockerignore() -> None:
     copies = [r for k, r in stages()[0] if k == "COPY"]
     sources = [s for rest in copies for s in shlex.split(rest)[:-1] if not s.startswith("--")]
-    assert sources == ["pyproject.toml", "README.md", "service", "client"]
+    assert sources == ["pyproject.toml", "setup.py", "README.md", "service", "client"]
     for source in sources:
         assert (ROOT / source).exists(), source
     ignore = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
@@ -237,7 +237,7 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
     the image's environment, and run the HEALTHCHECK command against it."""
     context = tmp_path / "context"
     context.mkdir()
-    for source in ("pyproject.toml", "README.md", "service", "client"):
+    for source in ("pyproject.toml", "setup.py", "README.md", "service", "client"):
         src = ROOT / source
         if src.is_dir():
             shutil.copytree(src, context / source, ignore=shutil.ignore_patterns("__pycache__"))
@@ -250,6 +250,13 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     (wheel,) = wheels.glob("cobra_ppm-*.whl")
+    # the client distribution, which the image installs from /src/client as a dependency
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+         "-w", str(wheels), str(context / "client")],
+        check=True, capture_output=True, timeout=300,
+    )  # fmt: skip
+    (client_wheel,) = wheels.glob("cobra_ppm_client-*.whl")
 
     image_venv = tmp_path / "venv"
     venv.create(image_venv, with_pip=False)
@@ -259,7 +266,7 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
     python = image_venv / "bin" / "python"
     subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-         str(wheel)],
+         str(wheel), str(client_wheel)],
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     installed = subprocess.run(
@@ -267,6 +274,7 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
         check=True, capture_output=True, text=True,
     )  # fmt: skip
     assert str(site) in installed.stdout  # the wheel's copy, not the checkout
+    assert (site / "cobra_ppm_client" / "v1" / "cobra_ppm_pb2.py").exists()
     examples = list((site / "cobra_ppm" / "examples").glob("*.json"))
     assert len(examples) >= 4  # shipped as package data
 
