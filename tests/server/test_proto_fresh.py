@@ -41,7 +41,8 @@ def test_the_stubs_live_in_the_client_package_and_name_their_floors(tmp_path):
     assert "from cobra_ppm_client.v1 import cobra_ppm_pb2" in grpc_code
     assert f"GRPC_GENERATED_VERSION = '{module.GRPC_FLOOR}'" in grpc_code
     major, minor, patch = module.PROTOBUF_FLOOR
-    assert f"PUBLIC,\n    {major},\n    {minor},\n    {patch},\n" in (
-        stubs / "cobra_ppm_pb2.py"
-    ).read_text()
+    assert (
+        f"PUBLIC,\n    {major},\n    {minor},\n    {patch},\n"
+        in (stubs / "cobra_ppm_pb2.py").read_text()
+    )
     assert not (ROOT / "service" / "cobra_ppm" / "v1" / "cobra_ppm_pb2.py").exists()
