@@ -47,6 +47,7 @@ Request = Union[StabilityRequest, NextBestActionRequest]
 S = TypeVar("S")  # what stability() gives: the result, or an awaitable of it
 N = TypeVar("N")  # what next_best_action() gives
 D = TypeVar("D")  # what info() gives
+T = TypeVar("T")  # the transport
 Parse = Callable[[Mapping[str, Any]], Any]
 
 # A typed request -> (transport method, parser of the answer)
@@ -66,11 +67,22 @@ def parse_result(parse: Parse, body: Mapping[str, Any], request_id: str) -> Any:
         ) from exc
 
 
-class _Calls(Generic[S, N, D]):
+class _Calls(Generic[T, S, N, D]):
     """The service's calls, once; subclasses say how a call runs (:meth:`_query`)."""
 
-    timeout: Optional[float]
-    retry: RetryPolicy
+    def __init__(
+        self,
+        transport: T,
+        *,
+        timeout: Optional[float] = 30.0,
+        retry: Optional[RetryPolicy] = None,
+    ) -> None:
+        self.transport = transport
+        self.timeout = timeout
+        self.retry = retry if retry is not None else RetryPolicy()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.transport!r}, timeout={self.timeout!r})"
 
     def stability(
         self,
@@ -142,27 +154,13 @@ class _Calls(Generic[S, N, D]):
         raise NotImplementedError
 
 
-class Client(_Calls[StabilityResult, NextBestActionResult, Dict[str, Any]]):
+class Client(_Calls[Transport, StabilityResult, NextBestActionResult, Dict[str, Any]]):
     """Blocking client over a :class:`~cobra_ppm_client.transports.base.Transport`.
 
     ``timeout`` is each call's deadline in seconds (None: none; a call's own
     ``timeout=`` overrides it) and bounds its retries too; ``retry`` says which
     failures are tried again and how long to wait.
     """
-
-    def __init__(
-        self,
-        transport: Transport,
-        *,
-        timeout: Optional[float] = 30.0,
-        retry: Optional[RetryPolicy] = None,
-    ) -> None:
-        self.transport = transport
-        self.timeout = timeout
-        self.retry = retry if retry is not None else RetryPolicy()
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.transport!r}, timeout={self.timeout!r})"
 
     def __enter__(self) -> Client:
         return self
@@ -196,6 +194,7 @@ class Client(_Calls[StabilityResult, NextBestActionResult, Dict[str, Any]]):
 
 class AsyncClient(
     _Calls[
+        AsyncTransport,
         Awaitable[StabilityResult],
         Awaitable[NextBestActionResult],
         Awaitable[Dict[str, Any]],
@@ -203,20 +202,6 @@ class AsyncClient(
 ):
     """Asynchronous client over an :class:`~cobra_ppm_client.transports.base.AsyncTransport`;
     the same methods as :class:`Client`, awaited."""
-
-    def __init__(
-        self,
-        transport: AsyncTransport,
-        *,
-        timeout: Optional[float] = 30.0,
-        retry: Optional[RetryPolicy] = None,
-    ) -> None:
-        self.transport = transport
-        self.timeout = timeout
-        self.retry = retry if retry is not None else RetryPolicy()
-
-    def __repr__(self) -> str:
-        return f"{type(self).__name__}({self.transport!r}, timeout={self.timeout!r})"
 
     async def __aenter__(self) -> AsyncClient:
         return self
