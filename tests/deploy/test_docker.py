@@ -251,6 +251,7 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
     )  # fmt: skip
     (wheel,) = wheels.glob("cobra_ppm-*.whl")
     # the client distribution, which the image installs from /src/client as a dependency
+    # (--ignore-installed below: this venv's copy, seen through deps.pth, is not the image's)
     subprocess.run(
         [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
          "-w", str(wheels), str(context / "client")],
@@ -266,7 +267,7 @@ def test_install_step_and_entry_command_work_here(tmp_path: Path) -> None:
     python = image_venv / "bin" / "python"
     subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-         str(wheel), str(client_wheel)],
+         "--ignore-installed", str(wheel), str(client_wheel)],
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     installed = subprocess.run(
