@@ -68,7 +68,11 @@ def parse_result(parse: Parse, body: Mapping[str, Any], request_id: str) -> Any:
 
 
 class _Calls(Generic[T, S, N, D]):
-    """The service's calls, once; subclasses say how a call runs (:meth:`_query`)."""
+    """The service's calls, once; subclasses say how a call runs (:meth:`_query`).
+
+    ``mode`` is ``"fast"`` (the server's default) or ``"reference"`` (every sample
+    simulated for the full horizon); the other options are the wire fields of SPEC §6.
+    """
 
     def __init__(
         self,
@@ -93,11 +97,12 @@ class _Calls(Generic[T, S, N, D]):
         seed: Optional[int] = None,
         threshold: Optional[float] = None,
         return_samples: Optional[bool] = None,
+        mode: Optional[str] = None,
         timeout: Optional[float] = None,
         request_id: Optional[str] = None,
     ) -> S:
         """P(tower really stands | perceived tower): ``/v1/stability``, ``PredictStability``."""
-        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples)
+        request = StabilityRequest(tower, noise, samples, seed, threshold, return_samples, mode)
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
     def next_best_action(
@@ -111,12 +116,13 @@ class _Calls(Generic[T, S, N, D]):
         seed: Optional[int] = None,
         tau_stable: Optional[float] = None,
         tau_cluster: Optional[float] = None,
+        mode: Optional[str] = None,
         timeout: Optional[float] = None,
         request_id: Optional[str] = None,
     ) -> N:
         """Where to place the next block: ``/v1/next-best-action``, ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, mode
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

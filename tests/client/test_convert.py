@@ -37,6 +37,8 @@ ACTION_ANSWER = {
     "samples": 10,
     "seed": 0,
     "elapsed_ms": 0.0,
+    "routes": {"screen": 12, "early_stop": 0, "full": 3},
+    "chosen_by": "best",
 }
 
 
