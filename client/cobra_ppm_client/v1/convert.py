@@ -32,7 +32,7 @@ Example::
 
 from __future__ import annotations
 
-from typing import Any, Dict, List, Mapping, NamedTuple, Type, TypeVar
+from typing import Any, Dict, List, Mapping, NamedTuple, Tuple, Type, TypeVar
 
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from google.protobuf.message import Message
@@ -106,6 +106,31 @@ def _has_presence(field: FieldDescriptor) -> bool:
     return bool(flag)
 
 
+# How each field converts, worked out once per message type (the walk is on the
+# servicer's path).
+MAP, LIST, MESSAGE, SCALAR = range(4)
+_Plan = Dict[str, Tuple[FieldDescriptor, int]]
+_PLANS: Dict[str, _Plan] = {}
+
+
+def _plan(descriptor: Descriptor) -> _Plan:
+    plan = _PLANS.get(descriptor.full_name)
+    if plan is None:
+        plan = {}
+        for field in descriptor.fields:
+            if _is_map(field):
+                kind = MAP
+            elif _repeated(field):
+                kind = LIST
+            elif field.message_type is not None:
+                kind = MESSAGE
+            else:
+                kind = SCALAR
+            plan[field.name] = (field, kind)
+        _PLANS[descriptor.full_name] = plan
+    return plan
+
+
 # -- dict -> message ------------------------------------------------------------------
 
 
@@ -119,27 +144,30 @@ def to_message(data: Mapping[str, Any], message_type: Type[M], *, path: str = ""
 def _fill(message: Message, data: Any, path: str) -> None:
     if not isinstance(data, Mapping):
         raise InvalidArgument(f"{path or 'body'}: must be an object", field=path or "body")
-    descriptor: Descriptor = message.DESCRIPTOR
+    plan = _plan(message.DESCRIPTOR)
     for key, value in data.items():
-        where = f"{path}.{key}" if path else str(key)
         if value is None:
             continue  # JSON null means "not given", as on REST
-        field = descriptor.fields_by_name.get(key) if isinstance(key, str) else None
-        if field is None:
+        entry = plan.get(key) if isinstance(key, str) else None
+        if entry is not None and entry[1] == SCALAR:  # the common case: no path built
+            try:
+                setattr(message, key, _scalar(entry[0], value))
+                continue
+            except (TypeError, ValueError) as exc:
+                where = f"{path}.{key}" if path else str(key)
+                raise InvalidArgument(f"{where}: {exc}", field=where) from exc
+        where = f"{path}.{key}" if path else str(key)
+        if entry is None:
             raise InvalidArgument(f"{where}: unknown field", field=where)
-        target = getattr(message, field.name)
-        if _is_map(field):
-            _fill_map(target, field, value, where)
-        elif _repeated(field):
-            _fill_list(target, field, value, where)
-        elif field.message_type is not None:
+        field, kind = entry
+        if kind == LIST:
+            _fill_list(getattr(message, key), field, value, where)
+        elif kind == MESSAGE:
+            target = getattr(message, key)
             target.SetInParent()  # an empty object still counts as given
             _fill(target, value, where)
         else:
-            try:
-                setattr(message, field.name, _scalar(field, value, where))
-            except (TypeError, ValueError) as exc:
-                raise InvalidArgument(f"{where}: {exc}", field=where) from exc
+            _fill_map(getattr(message, key), field, value, where)
 
 
 def _fill_list(target: Any, field: FieldDescriptor, value: Any, where: str) -> None:
@@ -154,7 +182,7 @@ def _fill_list(target: Any, field: FieldDescriptor, value: Any, where: str) -> N
             _fill(target.add(), item, f"{where}[{i}]")
             continue
         try:
-            target.append(_scalar(field, item, where))
+            target.append(_scalar(field, item))
         except (TypeError, ValueError) as exc:
             raise InvalidArgument(f"{where}: {exc}", field=where) from exc
 
@@ -169,7 +197,7 @@ def _fill_map(target: Any, field: FieldDescriptor, value: Any, where: str) -> No
             if value_field.message_type is not None:
                 _fill(target[key], item, at)
             else:
-                target[key] = _scalar(value_field, item, at)
+                target[key] = _scalar(value_field, item)
         except (TypeError, ValueError) as exc:
             raise InvalidArgument(f"{at}: {exc}", field=at) from exc
 
@@ -188,8 +216,9 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _scalar(field: FieldDescriptor, value: Any, where: str) -> Any:
-    """``value`` checked against the field's type, as strictly as the REST schema."""
+def _scalar(field: FieldDescriptor, value: Any) -> Any:
+    """``value`` checked against the field's type, as strictly as the REST schema
+    (a TypeError or ValueError says what was expected; the caller names the field)."""
     kind = field.cpp_type
     if kind == FieldDescriptor.CPPTYPE_BOOL:
         ok = isinstance(value, bool)
@@ -209,12 +238,10 @@ def _scalar(field: FieldDescriptor, value: Any, where: str) -> Any:
         if ok and isinstance(value, str):
             number = field.enum_type.values_by_name.get(value)
             if number is None:
-                raise InvalidArgument(f"{where}: unknown value {value!r}", field=where)
+                raise ValueError(f"unknown value {value!r}")
             value = number.number
     if not ok:
-        raise InvalidArgument(
-            f"{where}: must be {expected}, not {type(value).__name__}", field=where
-        )
+        raise TypeError(f"must be {expected}, not {type(value).__name__}")
     return value
 
 
@@ -224,15 +251,18 @@ def _scalar(field: FieldDescriptor, value: Any, where: str) -> Any:
 def to_dict(message: Message, *, request: bool = False) -> Dict[str, Any]:
     """``message`` in the REST shape (see the module docstring for ``request``)."""
     out: Dict[str, Any] = {}
-    for field in message.DESCRIPTOR.fields:
+    for field, kind in _plan(message.DESCRIPTOR).values():
         value = getattr(message, field.name)
-        if _is_map(field):
+        if kind == SCALAR and not _has_presence(field):
+            if not request or value != field.default_value:
+                out[field.name] = _value(field, value, request)
+        elif kind == MAP:
             if value or not request:
                 out[field.name] = {
                     k: _value(field.message_type.fields_by_name["value"], v, request)
                     for k, v in value.items()
                 }
-        elif _repeated(field):
+        elif kind == LIST:
             if not value and (request or field.full_name in OMITTED_WHEN_EMPTY):
                 continue
             items = [_value(field, v, request) for v in value]
@@ -242,10 +272,7 @@ def to_dict(message: Message, *, request: bool = False) -> Dict[str, Any]:
                 out[field.name] = items[0]
                 continue
             out[field.name] = items
-        elif _has_presence(field):
-            if message.HasField(field.name):
-                out[field.name] = _value(field, value, request)
-        elif not request or value != field.default_value:
+        elif message.HasField(field.name):  # a message, or an optional scalar
             out[field.name] = _value(field, value, request)
     return out
 
