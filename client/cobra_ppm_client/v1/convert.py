@@ -110,11 +110,11 @@ def _has_presence(field: FieldDescriptor) -> bool:
 # servicer's path).
 MAP, LIST, MESSAGE, SCALAR = range(4)
 _Plan = Dict[str, Tuple[FieldDescriptor, int]]
-_PLANS: Dict[str, _Plan] = {}
+_PLANS: Dict[Descriptor, _Plan] = {}  # by descriptor: two pools may share a name
 
 
 def _plan(descriptor: Descriptor) -> _Plan:
-    plan = _PLANS.get(descriptor.full_name)
+    plan = _PLANS.get(descriptor)
     if plan is None:
         plan = {}
         for field in descriptor.fields:
@@ -127,7 +127,7 @@ def _plan(descriptor: Descriptor) -> _Plan:
             else:
                 kind = SCALAR
             plan[field.name] = (field, kind)
-        _PLANS[descriptor.full_name] = plan
+        _PLANS[descriptor] = plan
     return plan
 
 
