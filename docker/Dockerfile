@@ -33,14 +33,15 @@ RUN pip install --no-cache-dir -q --require-hashes --only-binary=:all: \
         --extra-index-url "${TORCH_INDEX_URL}" -r requirements-server.lock
 
 # 2. the project, without dependencies (all installed above) and without build isolation
-#    (its build backend, setuptools and wheel, is in the lock too); pip check fails the
-#    build if the lock and pyproject.toml disagree.
-COPY pyproject.toml README.md ./
+#    (its build backend, setuptools and wheel, is in the lock too): the client
+#    distribution (./client) and the server's, which depends on it by path (setup.py);
+#    pip check fails the build if the lock and the two pyproject.toml files disagree.
+COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY client ./client
 # The project itself is pinned by the checkout; its dependencies by the lock above.
 # hadolint ignore=DL3013
-RUN pip install --no-cache-dir -q --no-deps --no-build-isolation . \
+RUN pip install --no-cache-dir -q --no-deps --no-build-isolation ./client . \
     && pip check
 
 # ---------------------------------------------------------------------------

@@ -22,7 +22,8 @@ from typing import Any
 
 import yaml
 
-from tests.client.conftest import LocalServer, start_server
+from cobra_ppm.server.launcher import LiveServer as LocalServer
+from tests.client.conftest import start_server
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
@@ -153,7 +154,7 @@ def compose_service_env(service: str, env: dict[str, str]) -> dict[str, str]:
 
 
 def build_image_venv(folder: Path) -> Path:
-    """Build the package from exactly the files the image copies and install it the way the
+    """Build the packages from exactly the files the image copies and install them the way the
     Dockerfile's last build step does (``--no-deps --no-build-isolation``) into a fresh
     venv whose dependencies are this venv's (the image takes the same from the lock).
     Returns the venv's python."""
@@ -174,14 +175,22 @@ def build_image_venv(folder: Path) -> Path:
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     (wheel,) = wheels.glob("cobra_ppm-*.whl")
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+         "-w", str(wheels), str(context / "client")],
+        check=True, capture_output=True, timeout=300,
+    )  # fmt: skip
+    (client_wheel,) = wheels.glob("cobra_ppm_client-*.whl")
     image_venv = folder / "venv"
     venv.create(image_venv, with_pip=False)
     site = next(image_venv.glob("lib/python*/site-packages"))
     (site / "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     python = image_venv / "bin" / "python"
     subprocess.run(
+        # the image installs the client distribution from ./client beside the server's;
+        # --ignore-installed: this venv's copy, seen through deps.pth, is not the image's
         [sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps",
-         str(wheel)],
+         "--ignore-installed", str(wheel), str(client_wheel)],
         check=True, capture_output=True, timeout=300,
     )  # fmt: skip
     return python

@@ -105,9 +105,9 @@ def test_dependencies_install_from_the_lock_in_a_layer_before_the_code() -> None
     assert not [t for t in deps if not t.startswith("-") and t not in allowed]
     # then the code, installed without resolving anything (the lock has it all)
     later = [c for k, r in build[first_install:] if k == "COPY" for c in copies([(k, r)])]
-    code = {"pyproject.toml", "README.md", "service", "client"}
+    code = {"pyproject.toml", "setup.py", "README.md", "service", "client"}
     assert {s for sources, _ in later for s in sources} == code
-    assert project == ["--no-cache-dir", "-q", "--no-deps", "--no-build-isolation", "."]
+    assert project == ["--no-cache-dir", "-q", "--no-deps", "--no-build-isolation", "./client", "."]
     assert "pip check" in build[keywords.index("RUN", first_install + 1)][1]
     assert len(pip_installs(stages()[-1])) == 0  # the runtime stage installs nothing
 
@@ -142,7 +142,7 @@ def test_healthcheck_runs_the_shipped_script_with_python_not_curl() -> None:
 
 def test_copied_sources_exist_and_pass_the_dockerignore() -> None:
     sources = [s for stage in stages() for sources, _ in copies(stage) for s in sources]
-    code = ["pyproject.toml", "README.md", "service", "client"]
+    code = ["pyproject.toml", "setup.py", "README.md", "service", "client"]
     assert sources == [LOCK, *code, "docker/healthcheck.py"]
     ignore = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
     assert "**" in ignore

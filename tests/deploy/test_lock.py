@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[2]
 LOCK = ROOT / "docker" / "requirements-server.lock"
 CONSTRAINTS = ROOT / "docker" / "constraints-server.txt"
 PYPROJECT = ROOT / "pyproject.toml"
+CLIENT_PYPROJECT = ROOT / "client" / "pyproject.toml"
 ENTRY = re.compile(
     r"^(?P<name>[A-Za-z0-9][A-Za-z0-9._-]*)==(?P<version>[A-Za-z0-9.+!_-]+)"
     r"(?P<hashes>(?:\s+--hash=sha256:[0-9a-f]{64})+)$"
@@ -93,8 +94,15 @@ def parse_lock(text: str) -> tuple[dict[str, Pin], list[str]]:
 
 def project_requirements() -> dict[str, list[Requirement]]:
     project = tomllib.loads(PYPROJECT.read_text())
+    # The server's base dependency is the client distribution, cobra-ppm-client[grpc],
+    # installed from ./client by path (setup.py), not from the lock: the lock holds the
+    # client's own dependencies, with its [grpc] extra.
+    client = tomllib.loads(CLIENT_PYPROJECT.read_text())["project"]
     return {
-        "dependencies": [Requirement(r) for r in project["project"]["dependencies"]],
+        "dependencies": [
+            Requirement(r)
+            for r in [*client["dependencies"], *client["optional-dependencies"]["grpc"]]
+        ],
         "server": [Requirement(r) for r in project["project"]["optional-dependencies"]["server"]],
         "build": [Requirement(r) for r in project["build-system"]["requires"]],
     }

@@ -25,7 +25,7 @@ from cobra_ppm.server.admission import Admission, CostModel, work_units
 from cobra_ppm.server.grpc_service import SERVICE_NAME
 from cobra_ppm.server.launcher import InProcessServer, in_process
 from cobra_ppm.server.settings import Settings
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
 
 TOWER = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.02, 0.005, 0.1125]}]}
 ACTION = {"tower": TOWER, "samples": 50, "grid": [5, 5]}

@@ -22,7 +22,7 @@ from cobra_ppm.server.app import grpc_options
 from cobra_ppm.server.grpc_service import SERVICE_NAME
 from cobra_ppm.server.launcher import InProcessServer, in_process
 from cobra_ppm.server.settings import Settings
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "client.md"
 

@@ -19,9 +19,9 @@ import httpx
 from cobra_ppm.bench.workload import percentile
 from cobra_ppm.core.types import Tower
 from cobra_ppm.server import launcher
-from cobra_ppm.server.grpc_service import SERVICE_NAME
 from cobra_ppm.server.launcher import LiveServer as Server
-from cobra_ppm.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1 import cobra_ppm_pb2 as pb
+from cobra_ppm_client.v1.convert import SERVICE_NAME, to_message
 
 # the bench's servers: no cache (every request computes), quiet logs, a high request
 # cap so the figures measure the pool and admission by cost, not the request count
@@ -44,10 +44,6 @@ def stability_body(tower: Tower, seed: int, samples: int = 50) -> dict[str, Any]
 
 def action_body(tower: Tower, seed: int, samples: int = 50) -> dict[str, Any]:
     return {"tower": tower.to_dict(), "samples": samples, "seed": seed, "grid": [5, 5]}
-
-
-def _pb_tower(tower: Tower) -> pb.Tower:
-    return pb.Tower(blocks=[pb.Block(position=list(b.position)) for b in tower.blocks])
 
 
 def latency_rest(server: Server, path: str, bodies: list[dict[str, Any]]) -> list[float]:
@@ -76,11 +72,11 @@ def latency_grpc(server: Server, method: str, requests: list[Any]) -> list[float
 
 
 def grpc_stability(tower: Tower, seed: int, samples: int = 50) -> pb.StabilityRequest:
-    return pb.StabilityRequest(tower=_pb_tower(tower), samples=samples, seed=seed)
+    return to_message(stability_body(tower, seed, samples), pb.StabilityRequest)
 
 
 def grpc_action(tower: Tower, seed: int, samples: int = 50) -> pb.NextBestActionRequest:
-    return pb.NextBestActionRequest(tower=_pb_tower(tower), samples=samples, seed=seed, grid=[5, 5])
+    return to_message(action_body(tower, seed, samples), pb.NextBestActionRequest)
 
 
 def throughput(
