@@ -85,7 +85,8 @@ def next_best_action_request(body: Mapping[str, Any]) -> pb.NextBestActionReques
 
 
 def _action(message: pb.Action) -> Action:
-    return Action(message.x, message.y, message.p_stable)
+    samples = message.samples if message.HasField("samples") else None
+    return Action(message.x, message.y, message.p_stable, samples)
 
 
 def stability_result(message: pb.StabilityResponse) -> StabilityResult:
@@ -118,4 +119,5 @@ def next_best_action_result(message: pb.NextBestActionResponse) -> NextBestActio
         samples=message.samples,
         seed=message.seed,
         elapsed_ms=message.elapsed_ms,
+        confidence=message.confidence if message.HasField("confidence") else None,
     )

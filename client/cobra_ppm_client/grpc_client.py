@@ -186,12 +186,13 @@ class GrpcClient(_GrpcBase):
         seed: int | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        adaptive: bool | None = None,
         timeout: float | None = None,
         request_id: str | None = None,
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -305,12 +306,13 @@ class AsyncGrpcClient(_GrpcBase):
         seed: int | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        adaptive: bool | None = None,
         timeout: float | None = None,
         request_id: str | None = None,
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

@@ -205,12 +205,13 @@ class HttpClient(_HttpBase):
         seed: int | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        adaptive: bool | None = None,
         timeout: float | None = None,
         request_id: str | None = None,
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -356,12 +357,13 @@ class AsyncHttpClient(_HttpBase):
         seed: int | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        adaptive: bool | None = None,
         timeout: float | None = None,
         request_id: str | None = None,
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

@@ -179,6 +179,7 @@ class NextBestActionRequest:
     seed: int | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
+    adaptive: bool | None = None  # sequential allocation; samples = per-candidate maximum
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"tower": tower_dict(self.tower)}
@@ -188,7 +189,7 @@ class NextBestActionRequest:
             out["noise"] = noise_dict(self.noise)
         if self.grid is not None:
             out["grid"] = list(self.grid)
-        for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+        for name in ("samples", "seed", "tau_stable", "tau_cluster", "adaptive"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -207,18 +208,29 @@ class NextBestActionRequest:
 
 @dataclass(frozen=True)
 class Action:
-    """A placement (x, y) in the world frame (m) with its success probability ``p_stable``."""
+    """A placement (x, y) in the world frame (m) with its success probability ``p_stable``;
+    for a candidate, ``samples`` is how many samples that estimate rests on."""
 
     x: float
     y: float
     p_stable: float
+    samples: int | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Action:
-        return cls(float(data["x"]), float(data["y"]), float(data["p_stable"]))
+        samples = data.get("samples")
+        return cls(
+            float(data["x"]),
+            float(data["y"]),
+            float(data["p_stable"]),
+            None if samples is None else int(samples),
+        )
 
     def to_dict(self) -> JSONDict:
-        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        out: JSONDict = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        if self.samples is not None:
+            out["samples"] = self.samples
+        return out
 
 
 @dataclass(frozen=True)
@@ -314,7 +326,8 @@ class NextBestActionResult:
     argmax candidate, ``baseline`` the centre of the perceived top block;
     ``candidates`` are in grid order (row-major over the top block's frame) and
     ``stable_set`` indexes them. ``feasible`` is false when no candidate reached
-    ``tau_stable``: then ``action`` is the argmax fallback.
+    ``tau_stable``: then ``action`` is the argmax fallback. ``confidence`` is set on
+    adaptive answers: the confidence level of their stopping tests.
     """
 
     action: Action
@@ -326,6 +339,7 @@ class NextBestActionResult:
     samples: int
     seed: int
     elapsed_ms: float
+    confidence: float | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> NextBestActionResult:
@@ -339,10 +353,11 @@ class NextBestActionResult:
             samples=int(data["samples"]),
             seed=int(data["seed"]),
             elapsed_ms=float(data["elapsed_ms"]),
+            confidence=None if data.get("confidence") is None else float(data["confidence"]),
         )
 
     def to_dict(self) -> JSONDict:
-        return {
+        out: JSONDict = {
             "action": self.action.to_dict(),
             "feasible": self.feasible,
             "best": self.best.to_dict(),
@@ -353,3 +368,6 @@ class NextBestActionResult:
             "seed": self.seed,
             "elapsed_ms": self.elapsed_ms,
         }
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
+        return out

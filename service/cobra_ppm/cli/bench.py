@@ -4,7 +4,9 @@ Prints and writes (``--out``/bench.json, ``--out``/scaling.png): p50/p95 latency
 both queries through the Python API and over REST and gRPC (2 workers), rollouts
 per second, the fast/reference speed-up on the same towers, fidelity against the
 reference on the same samples, peak RSS per worker, start-to-ready time, and how
-cost grows with blocks, samples and grid size.
+cost grows with blocks, samples and grid size; and (parts ``adaptive``, ``task2``)
+fixed-N vs adaptive next-best action over REST on the same towers, their decision
+agreement with fixed-N at 4 × N, and Task 2 with the budget variant.
 """
 
 from __future__ import annotations
@@ -31,10 +33,18 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--throughput-seconds", type=float, default=30.0)
     parser.add_argument("--concurrency", type=int, default=8)
     parser.add_argument(
+        "--adaptive-towers", type=int, default=30, help="REST fixed-N vs adaptive, same towers"
+    )
+    parser.add_argument(
+        "--agreement-towers", type=int, default=200, help="adaptive vs fixed-N at 4N"
+    )
+    parser.add_argument("--task2-towers", type=int, default=50, help="Task 2, budget variant")
+    parser.add_argument("--task2-trials", type=int, default=10)
+    parser.add_argument(
         "--skip",
         nargs="*",
         default=[],
-        choices=["python", "reference", "fidelity", "server", "scaling"],
+        choices=["python", "reference", "fidelity", "server", "scaling", "adaptive", "task2"],
     )
     parser.add_argument(
         "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
@@ -50,6 +60,8 @@ def _quick(args: argparse.Namespace) -> None:
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
     args.workers = 1
+    args.adaptive_towers, args.agreement_towers = 2, 2
+    args.task2_towers, args.task2_trials = 1, 2
 
 
 def _stats(times: list[float]) -> dict[str, float]:
@@ -189,6 +201,19 @@ def run(args: argparse.Namespace) -> int:
                 reference["next_best_action"]["p50_ms"]
                 / report["server"]["rest"]["next_best_action"]["p50_ms"]
             )
+    if "adaptive" not in args.skip:
+        report["adaptive"] = _adaptive(args, n)
+    if "task2" not in args.skip:
+        from cobra_ppm.bench import adaptive_bench
+
+        report.setdefault("adaptive", {})["task2"] = adaptive_bench.task2_budget(
+            out,
+            towers=args.task2_towers,
+            trials=args.task2_trials,
+            samples=n,
+            workers=args.jobs,
+            progress=not args.quick,
+        )
     if "scaling" not in args.skip and not args.quick:
         scaling = wl.cost_scaling()
         wl.plot_scaling(scaling, str(out / "scaling.png"))
@@ -196,6 +221,26 @@ def run(args: argparse.Namespace) -> int:
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     print(render(report))
     return 0
+
+
+def _adaptive(args: argparse.Namespace, n: int) -> dict[str, Any]:
+    """REST fixed-N vs adaptive side by side, then decision agreement against 4N."""
+    from cobra_ppm.bench import adaptive_bench
+    from cobra_ppm.bench import service_bench as sb
+    from cobra_ppm.bench import workload as wl
+    from cobra_ppm.core.adaptive import DEFAULT_CONFIDENCE
+
+    part: dict[str, Any] = {"confidence": DEFAULT_CONFIDENCE}
+    rest_towers = wl.action_towers(args.adaptive_towers)
+    with sb.running_server(args.workers) as server:
+        part["rest"] = adaptive_bench.rest_side_by_side(server, rest_towers, n)
+    items = [
+        (t, n, 3000 + i, (5, 5))
+        for i, t in enumerate(wl.action_towers(args.agreement_towers, seed=5150))
+    ]
+    rows = _pool_map(adaptive_bench.agreement_one, items, args.jobs)
+    part["agreement"] = adaptive_bench.agreement_summary(rows)
+    return part
 
 
 def render(report: dict[str, Any]) -> str:
@@ -261,4 +306,10 @@ def render(report: dict[str, Any]) -> str:
                     f"(max {f['max_action_distance_mm']:.2f} mm)"
                 )
             lines.append(text)
+    adaptive = report.get("adaptive")
+    if adaptive:
+        from cobra_ppm.bench.adaptive_bench import render as render_adaptive
+
+        lines.append("Adaptive next-best action (fixed-N vs adaptive, same towers, one run)")
+        lines += render_adaptive(adaptive)
     return "\n".join(lines)

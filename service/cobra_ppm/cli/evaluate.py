@@ -113,6 +113,7 @@ def _action(args: argparse.Namespace) -> int:
         grid=args.grid,
         model_noise=args.model_noise,
         world_observation_sigma=_perception_sigma(args.perception_noise),
+        budget=args.budget,
     )
     report = run_action(settings, args.out, workers=args.workers, progress=not args.no_progress)
     summary = {
@@ -213,6 +214,11 @@ def register(subparsers: Any) -> None:
     action.add_argument("--towers", type=int, default=50)
     action.add_argument("--trials", type=int, default=10, help="noisy executions per choice")
     action.add_argument("--grid", type=_grid, default=(5, 5), help="candidate grid, e.g. 5x5")
+    action.add_argument(
+        "--budget",
+        action="store_true",
+        help="also choose with the adaptive budget variant (same total samples, reallocated)",
+    )
     _model(action)
     _world(action)
     _common(action, "results/action")

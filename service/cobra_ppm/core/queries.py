@@ -62,6 +62,9 @@ class ActionQuery:
     seed: int
     tau_stable: float
     tau_cluster: float
+    # sequential allocation over candidates (core/adaptive.py); samples is then the most
+    # any candidate gets
+    adaptive: bool = False
 
 
 def check_int(value: Any, name: str, low: int, high: int) -> int:
@@ -137,8 +140,23 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     """Parse and validate a ``POST /v1/next-best-action`` body."""
     _reject_unknown(
         data,
-        {"tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster"},
+        {
+            "tower",
+            "block",
+            "noise",
+            "grid",
+            "samples",
+            "seed",
+            "tau_stable",
+            "tau_cluster",
+            "adaptive",
+        },
     )
+    adaptive = data.get("adaptive")
+    if adaptive is None:
+        adaptive = False
+    if not isinstance(adaptive, bool):
+        raise InvalidInput("adaptive", "must be a boolean")
     limits = defaults.limits
     tower = _tower(data, limits)
     if len(tower) >= limits.max_blocks:
@@ -165,4 +183,5 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         tau_cluster=defaults.tau_cluster
         if tau_cluster is None
         else check_unit(tau_cluster, "tau_cluster"),
+        adaptive=adaptive,
     )

@@ -26,6 +26,16 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
+from cobra_ppm.core.adaptive import (
+    Estimate,
+    Outcomes,
+    Plan,
+    Sampler,
+    adaptive_plan,
+    allocate,
+    batch_query,
+    weighted_mean,
+)
 from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.inference import (
@@ -134,6 +144,7 @@ class Reasoner:
         noise: Noise | dict[str, Any] | None = None,
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
+        adaptive: bool | None = None,
     ) -> ActionQuery:
         if isinstance(block, PlacedBlock):
             block_dict: dict[str, Any] | None = {
@@ -153,6 +164,7 @@ class Reasoner:
             "seed": seed,
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
+            "adaptive": adaptive,
         }
         return action_query(body, self.defaults)
 
@@ -250,6 +262,10 @@ class Reasoner:
             stable & decided, decided, weighted.weights.numpy(), int(counted.sum())
         )
 
+    def batch_outcomes(self, query: ActionQuery, candidates: np.ndarray) -> Outcomes:
+        """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed."""
+        return merge_outcomes([self.candidate_part(query, candidates)])
+
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray
     ) -> tuple[np.ndarray, float, int]:
@@ -257,18 +273,28 @@ class Reasoner:
         return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
-        self, tower: Tower | dict[str, Any], **options: Any
+        self, tower: Tower | dict[str, Any], *, plan: Plan | None = None, **options: Any
     ) -> NextBestActionResult:
         """Score every grid candidate and choose the placement (SPEC §3).
 
         Options: ``block``, ``grid``, ``samples``, ``seed``, ``noise``, ``tau_stable``,
-        ``tau_cluster``.
+        ``tau_cluster``, ``adaptive``. ``plan`` (for example
+        :func:`cobra_ppm.core.adaptive.budget_plan`) runs an adaptive evaluation with it.
         """
-        return self.run_next_best_action(self.action_query(tower, **options))
+        return self.run_next_best_action(self.action_query(tower, **options), plan=plan)
 
     def run_next_best_action(
-        self, query: ActionQuery, evaluate: Evaluator | None = None
+        self,
+        query: ActionQuery,
+        evaluate: Evaluator | None = None,
+        *,
+        plan: Plan | None = None,
+        sample: Sampler | None = None,
     ) -> NextBestActionResult:
+        if plan is not None or query.adaptive:
+            return decide_adaptive(
+                query, sample or self.batch_outcomes, plan or adaptive_plan(query.samples)
+            )
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
 
@@ -287,6 +313,14 @@ def covers(parts: Sequence[CandidatePart]) -> bool:
     worker and retried after the others took the rest of a first-come deal leaves
     samples undecided)."""
     return bool(np.logical_or.reduce([p.decided for p in parts]).all())
+
+
+def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
+    """The per-sample verdicts (C, N) of the shares of one evaluation, merged."""
+    if not covers(parts):
+        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
+    stable = np.logical_or.reduce([p.stable for p in parts])
+    return Outcomes(stable, np.asarray(parts[0].weights), sum(part.rollouts for part in parts))
 
 
 def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, int]:
@@ -338,10 +372,14 @@ def assemble(
     ess: float,
     rollouts: int,
     started: float,
+    samples: np.ndarray | None = None,
+    confidence: float | None = None,
 ) -> NextBestActionResult:
+    """The answer; ``samples`` (C,) per grid candidate (default: N each, fixed-N)."""
+    counts = np.full(len(grid), query.samples) if samples is None else samples
     candidates = tuple(
-        ScoredAction(float(x), float(y), float(p))
-        for (x, y), p in zip(grid, p_points[:-1], strict=True)
+        ScoredAction(float(x), float(y), float(p), int(k))
+        for (x, y), p, k in zip(grid, p_points[:-1], counts, strict=True)
     )
     x, y = query.tower.top.position[:2]
     return NextBestActionResult(
@@ -356,6 +394,7 @@ def assemble(
         elapsed_ms=(time.perf_counter() - started) * 1e3,
         ess=ess,
         rollouts=rollouts,
+        confidence=confidence,
     )
 
 
@@ -376,4 +415,75 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
         p_action, rollouts = float(p_extra[0]), rollouts + extra
     return assemble(
         query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+    )
+
+
+def adaptive_points(
+    query: ActionQuery,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid, first-pass points, their distinct rows and each point's index among them,
+    and which distinct rows the decision rule ranges over (the grid cells)."""
+    grid, points = action_points(query)
+    unique, inverse = distinct(points)
+    in_rule = np.zeros(len(unique), dtype=bool)
+    in_rule[inverse[:-1]] = True
+    return grid, points, unique, inverse, in_rule
+
+
+def centroid_query(query: ActionQuery, plan: Plan) -> ActionQuery:
+    """The chosen centroid, when it is not a scored point, is estimated on the first
+    batch: the draws every candidate shares."""
+    return batch_query(query, 0, plan.first)
+
+
+def assemble_adaptive(
+    query: ActionQuery,
+    grid: np.ndarray,
+    p_points: np.ndarray,
+    selection: Selection,
+    p_action: float,
+    estimate: Estimate,
+    inverse: np.ndarray,
+    *,
+    rollouts: int,
+    started: float,
+) -> NextBestActionResult:
+    return assemble(
+        query,
+        grid,
+        p_points,
+        selection,
+        p_action,
+        ess=estimate.ess,
+        rollouts=rollouts,
+        started=started,
+        samples=estimate.samples[inverse][:-1],
+        confidence=estimate.confidence,
+    )
+
+
+def decide_adaptive(query: ActionQuery, sample: Sampler, plan: Plan) -> NextBestActionResult:
+    """SPEC §3 with the candidates' samples allocated sequentially (core/adaptive.py).
+
+    The service runs the same steps with its worker pool as the sampler.
+    """
+    started = time.perf_counter()
+    grid, points, unique, inverse, in_rule = adaptive_points(query)
+    estimate = allocate(query, unique, in_rule, plan, sample)
+    p_points = estimate.p_stable[inverse]
+    selection, p_action = choose(query, grid, points, p_points)
+    rollouts = estimate.rollouts
+    if p_action is None:
+        outcomes = sample(centroid_query(query, plan), np.array([selection.action_xy]))
+        p_action, rollouts = float(weighted_mean(outcomes)[0]), rollouts + outcomes.rollouts
+    return assemble_adaptive(
+        query,
+        grid,
+        p_points,
+        selection,
+        p_action,
+        estimate,
+        inverse,
+        rollouts=rollouts,
+        started=started,
     )

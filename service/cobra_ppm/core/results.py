@@ -53,14 +53,21 @@ class StabilityResult:
 
 @dataclass(frozen=True)
 class ScoredAction:
-    """A placement (x, y) in the world frame, m, and its success probability."""
+    """A placement (x, y) in the world frame, m, and its success probability.
+
+    ``samples``: the samples a grid candidate's Φ rests on (all N unless adaptive).
+    """
 
     x: float
     y: float
     p_stable: float
+    samples: int | None = None
 
-    def to_dict(self) -> dict[str, float]:
-        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        if self.samples is not None:
+            out["samples"] = self.samples
+        return out
 
 
 @dataclass(frozen=True)
@@ -76,9 +83,10 @@ class NextBestActionResult:
     elapsed_ms: float = 0.0
     ess: float = 0.0
     rollouts: int = 0
+    confidence: float | None = None  # adaptive answers: the confidence of the stopping tests
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "action": self.action.to_dict(),
             "feasible": self.feasible,
             "best": self.best.to_dict(),
@@ -89,3 +97,6 @@ class NextBestActionResult:
             "seed": self.seed,
             "elapsed_ms": self.elapsed_ms,
         }
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
+        return out

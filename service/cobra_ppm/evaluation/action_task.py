@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from cobra_ppm.core.adaptive import budget_plan
 from cobra_ppm.core.geometry import placement_batch
 from cobra_ppm.core.types import PhysicsConfig, PlacedBlock, Tower, Vec3
 from cobra_ppm.evaluation.noise import (
@@ -32,6 +33,7 @@ from cobra_ppm.evaluation.results import case_seed, provenance, write_json
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
 POLICIES = ("model", "baseline")
+BUDGET = "budget"  # the adaptive budget variant (core/adaptive.py), when settings.budget
 PAPER = {
     "isotropic": {
         "baseline": {"successes": 372, "failures": 128, "rate": 0.744},
@@ -57,6 +59,8 @@ class ActionSettings:
     world_observation_sigma: Vec3 = TABLE_I_OBSERVATION_SIGMA
     placement_noises: tuple[PlacementNoiseName, ...] = ("isotropic", "anisotropic")
     offset_sigma: float = ACTION_OFFSET_SIGMA
+    # also choose with the budget variant: the fixed-N total reallocated to contenders
+    budget: bool = False
 
 
 def execute(tower: Tower, placements: np.ndarray) -> np.ndarray:
@@ -106,6 +110,27 @@ def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
         "model": (answer.action.x, answer.action.y),
         "baseline": (seen.top.position[0], seen.top.position[1]),
     }
+    extra: dict[str, Any] = {}
+    if settings.budget:
+        cells = settings.grid[0] * settings.grid[1]
+        budget = reasoner().next_best_action(
+            seen,
+            grid=settings.grid,
+            samples=settings.samples,
+            seed=case_seed(settings.seed, index),
+            noise=model_noise(settings.model_noise),
+            tau_stable=settings.tau_stable,
+            tau_cluster=settings.tau_cluster,
+            plan=budget_plan(settings.samples, cells),
+        )
+        choices[BUDGET] = (budget.action.x, budget.action.y)
+        extra = {
+            "budget_action": list(choices[BUDGET]),
+            "budget_feasible": budget.feasible,
+            "budget_samples": [c.samples for c in budget.candidates],
+            "budget_rollouts": budget.rollouts,
+            "model_rollouts": answer.rollouts,
+        }
     return {
         "index": index,
         "true_positions": [list(b.position) for b in tower.blocks],
@@ -117,6 +142,7 @@ def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
         "p_baseline": answer.baseline.p_stable,
         "stable_set": list(answer.stable_set),
         "executions": _executions(settings, index, tower, choices),
+        **extra,
     }
 
 
@@ -125,7 +151,7 @@ def success_table(records: list[dict[str, Any]]) -> dict[str, dict[str, dict[str
     table: dict[str, dict[str, dict[str, float]]] = {}
     for name in records[0]["executions"]:
         table[name] = {}
-        for policy in POLICIES:
+        for policy in records[0]["executions"][name]:
             outcomes = [o for r in records for o in r["executions"][name][policy]]
             successes = int(np.sum(outcomes))
             table[name][policy] = {

@@ -164,7 +164,7 @@ def action_body(request: pb.NextBestActionRequest) -> dict[str, Any]:
         body["noise"] = _noise(request.noise)
     if len(request.grid):
         body["grid"] = list(request.grid)
-    for name in ("samples", "seed", "tau_stable", "tau_cluster"):
+    for name in ("samples", "seed", "tau_stable", "tau_cluster", "adaptive"):
         if request.HasField(name):
             body[name] = getattr(request, name)
     return body
@@ -193,12 +193,13 @@ def stability_response(answer: dict[str, Any]) -> pb.StabilityResponse:
     )
 
 
-def _action(a: dict[str, float]) -> pb.Action:
-    return pb.Action(x=a["x"], y=a["y"], p_stable=a["p_stable"])
+def _action(a: dict[str, Any]) -> pb.Action:
+    return pb.Action(x=a["x"], y=a["y"], p_stable=a["p_stable"], samples=a.get("samples"))
 
 
 def action_response(answer: dict[str, Any]) -> pb.NextBestActionResponse:
     return pb.NextBestActionResponse(
+        confidence=answer.get("confidence"),
         action=_action(answer["action"]),
         feasible=answer["feasible"],
         best=_action(answer["best"]),

@@ -241,7 +241,12 @@ def create_app(service: InferenceService) -> FastAPI:
         work = service.stability(body.model_dump(exclude_none=True), context(request))
         return await unless_abandoned(request, work)
 
-    @app.post("/v1/next-best-action", response_model=NextBestActionResponse, responses=ERRORS)
+    @app.post(
+        "/v1/next-best-action",
+        response_model=NextBestActionResponse,
+        response_model_exclude_none=True,
+        responses=ERRORS,
+    )
     async def next_best_action(body: NextBestActionRequest, request: Request) -> dict[str, Any]:
         """Φ_a under do(A = a) for each grid candidate, and the chosen placement."""
         work = service.next_best_action(body.model_dump(exclude_none=True), context(request))

@@ -70,6 +70,11 @@ class NextBestActionRequest(_Strict):
     seed: int | None = None
     tau_stable: float | None = None
     tau_cluster: float | None = None
+    adaptive: bool | None = Field(
+        None,
+        description="sequential allocation over candidates (default false: every candidate "
+        "gets all samples); samples is then the most any candidate gets",
+    )
 
 
 class SampleDetailModel(BaseModel):
@@ -94,6 +99,7 @@ class ActionModel(BaseModel):
     x: float
     y: float
     p_stable: float
+    samples: int | None = Field(None, description="samples this candidate's p_stable rests on")
 
 
 class NextBestActionResponse(BaseModel):
@@ -106,6 +112,9 @@ class NextBestActionResponse(BaseModel):
     samples: int
     seed: int
     elapsed_ms: float
+    confidence: float | None = Field(
+        None, description="adaptive answers: confidence level of the stopping tests"
+    )
 
 
 class ErrorDetail(BaseModel):

@@ -21,14 +21,19 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm import __version__
+from cobra_ppm.core.adaptive import Allocation, Outcomes, adaptive_plan, weighted_mean
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery, action_query, stability_query
 from cobra_ppm.core.reasoner import (
     CandidatePart,
     action_points,
+    adaptive_points,
     assemble,
+    assemble_adaptive,
+    centroid_query,
     choose,
     covers,
     distinct,
+    merge_outcomes,
     merge_parts,
 )
 from cobra_ppm.errors import (
@@ -269,7 +274,17 @@ class InferenceService:
     async def _evaluate(
         self, query: ActionQuery, points: np.ndarray, deadline: float
     ) -> tuple[np.ndarray, float, int]:
-        """Φ of every point, the work spread over the pool (same draws in every share).
+        """Φ of every point, its ESS and rollouts (see :meth:`_parts`)."""
+        return merge_parts(await self._parts(query, points, deadline))
+
+    async def _outcomes(self, query: ActionQuery, points: np.ndarray, deadline: float) -> Outcomes:
+        """Per-sample verdicts of every point (one adaptive batch), over the pool."""
+        return merge_outcomes(await self._parts(query, points, deadline))
+
+    async def _parts(
+        self, query: ActionQuery, points: np.ndarray, deadline: float
+    ) -> list[CandidatePart]:
+        """Every point scored, the work spread over the pool (same draws in every share).
 
         Every worker draws the same samples and screens all of them (cheap); the start
         states left to PyBullet go to whichever worker asks next (``deal.py``), so the
@@ -284,7 +299,7 @@ class InferenceService:
             # lock taken: score the whole evaluation again with a fixed deal
             log.warning("a share was lost with its worker; scoring again with a fixed deal")
             results = await self._run_shares(query, points, fixed_deal(parts), deadline)
-        return merge_parts(results)
+        return results
 
     async def _run_shares(
         self, query: ActionQuery, points: np.ndarray, shares: list[Any], deadline: float
@@ -309,6 +324,8 @@ class InferenceService:
         return [task.result().result for task in tasks]
 
     async def _next_best_action(self, query: ActionQuery, deadline: float) -> dict[str, Any]:
+        if query.adaptive:
+            return await self._next_best_action_adaptive(query, deadline)
         started = time.perf_counter()
         grid, points = action_points(query)
         unique, inverse = distinct(points)
@@ -322,5 +339,39 @@ class InferenceService:
             p_action, rollouts = float(p_extra[0]), rollouts + extra
         result = assemble(
             query, grid, p_points, selection, p_action, ess=ess, rollouts=rollouts, started=started
+        )
+        return result.to_dict()
+
+    async def _next_best_action_adaptive(
+        self, query: ActionQuery, deadline: float
+    ) -> dict[str, Any]:
+        """``decide_adaptive`` with the pool as the sampler: each batch is one split
+        evaluation of the points still in play."""
+        started = time.perf_counter()
+        plan = adaptive_plan(query.samples)
+        grid, points, unique, inverse, in_rule = adaptive_points(query)
+        allocation = Allocation(query, unique, in_rule, plan)
+        while (request := allocation.request()) is not None:
+            batch = unique[request.point_indices]
+            allocation.record(request, await self._outcomes(request.query, batch, deadline))
+        estimate = allocation.estimate()
+        p_points = estimate.p_stable[inverse]
+        selection, p_action = choose(query, grid, points, p_points)
+        rollouts = estimate.rollouts
+        if p_action is None:
+            outcomes = await self._outcomes(
+                centroid_query(query, plan), np.array([selection.action_xy]), deadline
+            )
+            p_action, rollouts = float(weighted_mean(outcomes)[0]), rollouts + outcomes.rollouts
+        result = assemble_adaptive(
+            query,
+            grid,
+            p_points,
+            selection,
+            p_action,
+            estimate,
+            inverse,
+            rollouts=rollouts,
+            started=started,
         )
         return result.to_dict()

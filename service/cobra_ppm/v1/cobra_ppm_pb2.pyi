@@ -89,7 +89,7 @@ class StabilityResponse(_message.Message):
     def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ...) -> None: ...
 
 class NextBestActionRequest(_message.Message):
-    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster")
+    __slots__ = ("tower", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "adaptive")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     BLOCK_FIELD_NUMBER: _ClassVar[int]
     NOISE_FIELD_NUMBER: _ClassVar[int]
@@ -98,6 +98,7 @@ class NextBestActionRequest(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     TAU_STABLE_FIELD_NUMBER: _ClassVar[int]
     TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
+    ADAPTIVE_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     block: Block
     noise: Noise
@@ -106,20 +107,23 @@ class NextBestActionRequest(_message.Message):
     seed: int
     tau_stable: float
     tau_cluster: float
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ...) -> None: ...
+    adaptive: bool
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., adaptive: _Optional[bool] = ...) -> None: ...
 
 class Action(_message.Message):
-    __slots__ = ("x", "y", "p_stable")
+    __slots__ = ("x", "y", "p_stable", "samples")
     X_FIELD_NUMBER: _ClassVar[int]
     Y_FIELD_NUMBER: _ClassVar[int]
     P_STABLE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
     x: float
     y: float
     p_stable: float
-    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ...) -> None: ...
+    samples: int
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ..., samples: _Optional[int] = ...) -> None: ...
 
 class NextBestActionResponse(_message.Message):
-    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms")
+    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "confidence")
     ACTION_FIELD_NUMBER: _ClassVar[int]
     FEASIBLE_FIELD_NUMBER: _ClassVar[int]
     BEST_FIELD_NUMBER: _ClassVar[int]
@@ -129,6 +133,7 @@ class NextBestActionResponse(_message.Message):
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
     SEED_FIELD_NUMBER: _ClassVar[int]
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
+    CONFIDENCE_FIELD_NUMBER: _ClassVar[int]
     action: Action
     feasible: bool
     best: Action
@@ -138,7 +143,8 @@ class NextBestActionResponse(_message.Message):
     samples: int
     seed: int
     elapsed_ms: float
-    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ...) -> None: ...
+    confidence: float
+    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., confidence: _Optional[float] = ...) -> None: ...
 
 class InfoRequest(_message.Message):
     __slots__ = ()

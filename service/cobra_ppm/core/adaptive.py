@@ -1,0 +1,424 @@
+"""Adaptive next-best-action evaluation: spend the samples where the decision is made.
+
+The fixed-N estimator gives every candidate all N samples. Most candidates are
+plainly in or plainly out of the decision rule's sets after a few dozen samples,
+and the decision (which cells form the stable set, hence the centroid) no longer
+depends on them. :class:`Allocation` evaluates every candidate on a first batch,
+then keeps sampling only the candidates whose membership is not yet settled at
+the stated confidence, in batches of fresh draws, until every candidate is settled
+or has ``max_samples``.
+
+Common random numbers: batch ``k`` is one vectorised evaluation with its own seed,
+:func:`batch_seed` (query seed, k), so every candidate still in play at batch ``k``
+sees the same draws, and the candidates that left earlier saw a prefix of the same
+batches. A pair's paired (CRN) comparison uses the batches both received.
+
+Settled, for a candidate ``a`` with Φ_a (SPEC §3 rule, M = max Φ over A_τ):
+
+- out: Φ_a < τ_stable with confidence, or Φ_j - Φ_a > τ_cluster for a ``j`` known
+  to be in A_τ (paired against the current best, else unpaired bounds);
+- in: Φ_a ≥ τ_stable and M - Φ_a ≤ τ_cluster with confidence (unpaired bound
+  max_j UB(Φ_j) - LB(Φ_a), else paired bounds against every contender);
+- when every candidate is out of A_τ (infeasible: the answer is the argmax), the
+  best itself: ``a`` is settled once it is below the current best, or within
+  τ_cluster of it either way.
+
+Bounds are one-sided Clopper-Pearson bounds at the effective sample size (exact
+for equal weights, the flat prior's case); a difference Φ_j - Φ_a = p(j only) -
+p(a only) is bounded by one bound on each discordant proportion, each at half the
+level. The level of one test is (1 - confidence) / looks (a union bound over the
+rounds at which a candidate can stop), so a candidate's stopping verdict is wrong
+with probability at most 1 - confidence. The decision rule itself is unchanged: it
+is applied to the final estimates.
+
+The allocator does no I/O: :meth:`Allocation.request` says which batch to draw for
+which points, :meth:`Allocation.record` takes the per-sample verdicts back. A
+synchronous driver (:func:`allocate`) serves the Python API; the service drives
+the same object from its event loop over the worker pool.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from cobra_ppm.core.queries import ActionQuery
+
+DEFAULT_CONFIDENCE = 0.95
+BUDGET_FACTOR = 4  # the budget variant's per-candidate maximum, in units of N
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How an adaptive evaluation spends its samples.
+
+    ``max_samples`` per candidate; ``first`` samples for every candidate, then
+    batches of ``step`` for the unsettled ones; ``budget``, if set, caps the
+    total candidate-samples (the budget variant: the fixed-N total, reallocated).
+    ``stop=False`` gives every candidate every batch up to ``max_samples``: the
+    fixed-N estimator on the same draws, the yardstick of the stopping error.
+    """
+
+    max_samples: int
+    first: int
+    step: int
+    confidence: float = DEFAULT_CONFIDENCE
+    budget: int | None = None
+    stop: bool = True
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.first <= self.max_samples or self.step < 1:
+            raise ValueError(f"invalid plan {self}")
+        if not 0.0 < self.confidence < 1.0:
+            raise ValueError("confidence must be in (0, 1)")
+
+    @property
+    def looks(self) -> int:
+        """Rounds at which a candidate can stop (the union bound's count)."""
+        return 1 + math.ceil((self.max_samples - self.first) / self.step)
+
+    @property
+    def alpha(self) -> float:
+        """One-sided level of one bound."""
+        return (1.0 - self.confidence) / self.looks
+
+
+def adaptive_plan(samples: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
+    """``samples`` is the most any candidate gets; first batch 2/5 of it, steps of 1/5."""
+    first = max(1, min(samples, math.ceil(0.4 * samples)))
+    return Plan(samples, first, max(1, math.ceil(0.2 * samples)), confidence)
+
+
+def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
+    """The fixed-N query's total (``candidates`` × ``samples``), reallocated: every
+    candidate gets ``samples`` // 2 first, then the unsettled ones up to 4 × ``samples``."""
+    first = max(1, samples // 2)
+    return Plan(
+        BUDGET_FACTOR * samples,
+        first,
+        max(1, samples // 2),
+        confidence,
+        budget=candidates * samples,
+    )
+
+
+def batch_seed(seed: int, batch: int) -> int:
+    """The seed of batch ``batch``: every candidate evaluated in it shares its draws."""
+    state = np.random.SeedSequence([seed, batch, 0x0ADA]).generate_state(2, np.uint32)
+    return int((int(state[0]) << 31) ^ int(state[1])) % (2**63)
+
+
+def batch_query(query: ActionQuery, index: int, size: int) -> ActionQuery:
+    """The query of batch ``index``: ``size`` samples drawn from its own seed."""
+    return dataclasses.replace(query, samples=size, seed=batch_seed(query.seed, index))
+
+
+def weighted_mean(outcomes: Outcomes) -> np.ndarray:
+    """Φ (P_k,) of one batch's points."""
+    return np.asarray(outcomes.stable, dtype=float) @ np.asarray(outcomes.weights, dtype=float)
+
+
+# -- exact binomial bounds ---------------------------------------------------------
+
+
+def _betacf(a: float, b: float, x: float) -> float:
+    """Continued fraction of the regularised incomplete beta (modified Lentz)."""
+    tiny, eps = 1e-300, 1e-14
+    qab, qap, qam = a + b, a + 1.0, a - 1.0
+    c, d = 1.0, 1.0 - qab * x / qap
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    h = d
+    for m in range(1, 500):
+        m2 = 2 * m
+        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        h *= d * c
+        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
+        d = 1.0 + aa * d
+        d = 1.0 / (d if abs(d) > tiny else tiny)
+        c = 1.0 + aa / c
+        c = c if abs(c) > tiny else tiny
+        step = d * c
+        h *= step
+        if abs(step - 1.0) < eps:
+            break
+    return h
+
+
+def beta_cdf(x: float, a: float, b: float) -> float:
+    """Regularised incomplete beta I_x(a, b)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = (
+        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
+    )
+    front = math.exp(log_front)
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _betacf(a, b, x) / a
+    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
+
+
+@functools.lru_cache(maxsize=65536)
+def _beta_quantile(q: float, a: float, b: float) -> float:
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if beta_cdf(mid, a, b) < q:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def lower_bound(successes: float, n: float, alpha: float) -> float:
+    """One-sided Clopper-Pearson lower bound of a proportion at level ``alpha``."""
+    if n <= 0 or successes <= 0:
+        return 0.0
+    x = min(successes, n)
+    return _beta_quantile(alpha, round(x, 9), round(n - x + 1.0, 9))
+
+
+def upper_bound(successes: float, n: float, alpha: float) -> float:
+    """One-sided Clopper-Pearson upper bound of a proportion at level ``alpha``."""
+    if n <= 0 or successes >= n:
+        return 1.0
+    x = max(successes, 0.0)
+    return _beta_quantile(1.0 - alpha, round(x + 1.0, 9), round(n - x, 9))
+
+
+# -- the allocation ------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Outcomes:
+    """Per-sample verdicts of one batch: ``stable`` (P_k, n) for the points asked, in
+    order; ``weights`` (n,) the normalised importance weights (the same for every
+    point); ``rollouts`` the samples decided by simulation."""
+
+    stable: np.ndarray
+    weights: np.ndarray
+    rollouts: int
+
+
+@dataclass(frozen=True)
+class BatchRequest:
+    """Draw batch ``index`` (``query`` carries its seed and size) for ``points``."""
+
+    index: int
+    query: ActionQuery
+    point_indices: np.ndarray  # (P_k,) into the allocation's points
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What the allocation found: Φ and samples per point, and what it cost."""
+
+    p_stable: np.ndarray  # (P,)
+    samples: np.ndarray  # (P,) samples each point got
+    settled: np.ndarray  # (P,) bool: settled at the confidence (else stopped at the cap)
+    ess: float  # effective sample size of the most-sampled point's samples
+    rollouts: int
+    batches: int
+    confidence: float
+
+
+@dataclass
+class _Batch:
+    points: np.ndarray  # (P_k,) indices
+    stable: np.ndarray  # (P_k, n) float
+    weights: np.ndarray  # (n,) normalised × n, so a batch counts by its size
+
+
+class Allocation:
+    """Sequential allocation of batches over the points of one query (no I/O).
+
+    ``points`` (P, 2); ``in_rule`` (P,) marks the points the decision rule ranges
+    over (the grid; the baseline, when it is a separate point, gets the first
+    batch only).
+    """
+
+    def __init__(
+        self, query: ActionQuery, points: np.ndarray, in_rule: np.ndarray, plan: Plan
+    ) -> None:
+        self.query = query
+        self.points = np.asarray(points, dtype=float)
+        self.in_rule = np.asarray(in_rule, dtype=bool)
+        self.plan = plan
+        count = len(self.points)
+        self.active = np.ones(count, dtype=bool)
+        self.settled = np.zeros(count, dtype=bool)
+        self.samples = np.zeros(count, dtype=np.int64)
+        self.successes = np.zeros(count)  # Σ w̃ s
+        self.weight = np.zeros(count)  # Σ w̃
+        self.weight_sq = np.zeros(count)  # Σ w̃²
+        self.batches: list[_Batch] = []
+        self.rollouts = 0
+        self.spent = 0
+
+    # -- driving -----------------------------------------------------------------
+
+    def request(self) -> BatchRequest | None:
+        """The next batch to draw, or None when the allocation is done."""
+        live = np.flatnonzero(self.active)
+        if live.size == 0:
+            return None
+        index = len(self.batches)
+        # every live point has had the same batches, hence the same count
+        done = int(self.samples[live[0]])
+        size = self.plan.first if index == 0 else self.plan.step
+        size = min(size, self.plan.max_samples - done)
+        if self.plan.budget is not None and index > 0:
+            size = min(size, (self.plan.budget - self.spent) // live.size)
+        if size < 1:
+            self.active[:] = False
+            return None
+        return BatchRequest(index, batch_query(self.query, index, size), live)
+
+    def record(self, request: BatchRequest, outcomes: Outcomes) -> None:
+        """Take one batch's verdicts; settle what it settles."""
+        assert request.index == len(self.batches), "batches are recorded in order"
+        stable = np.asarray(outcomes.stable, dtype=float)
+        n = stable.shape[1]
+        assert stable.shape == (len(request.point_indices), n)
+        weights = np.asarray(outcomes.weights, dtype=float) * n
+        self.batches.append(_Batch(request.point_indices, stable, weights))
+        idx = request.point_indices
+        self.samples[idx] += n
+        self.successes[idx] += stable @ weights
+        self.weight[idx] += weights.sum()
+        self.weight_sq[idx] += (weights * weights).sum()
+        self.rollouts += int(outcomes.rollouts)
+        self.spent += n * len(idx)
+        if self.plan.stop:
+            self._settle()
+        else:
+            self.active &= self.samples < self.plan.max_samples
+
+    def estimate(self) -> Estimate:
+        p = np.divide(
+            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
+        )
+        most = int(np.argmax(self.samples))
+        return Estimate(
+            p_stable=p,
+            samples=self.samples.copy(),
+            settled=self.settled.copy(),
+            ess=float(self._n_eff()[most]),
+            rollouts=self.rollouts,
+            batches=len(self.batches),
+            confidence=self.plan.confidence,
+        )
+
+    # -- the statistics ------------------------------------------------------------
+
+    def _n_eff(self) -> np.ndarray:
+        return np.divide(
+            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight_sq > 0
+        )
+
+    def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n_eff = self._n_eff()
+        p = np.divide(
+            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
+        )
+        alpha = self.plan.alpha
+        lo = np.array([lower_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
+        hi = np.array([upper_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
+        return p, lo, hi
+
+    def paired_difference(self, j: int, a: int) -> tuple[float, float]:
+        """(LB, UB) of Φ_j - Φ_a on the batches both received (CRN pairs)."""
+        only_j = only_a = total = total_sq = 0.0
+        for batch in self.batches:
+            rows = np.flatnonzero(batch.points == j), np.flatnonzero(batch.points == a)
+            if rows[0].size == 0 or rows[1].size == 0:
+                continue
+            sj, sa, w = batch.stable[rows[0][0]], batch.stable[rows[1][0]], batch.weights
+            only_j += float(np.sum(w * sj * (1 - sa)))
+            only_a += float(np.sum(w * sa * (1 - sj)))
+            total += float(w.sum())
+            total_sq += float((w * w).sum())
+        if total <= 0:
+            return -1.0, 1.0
+        n = total * total / total_sq
+        half = self.plan.alpha / 2
+        pj, pa = only_j / total * n, only_a / total * n
+        low = lower_bound(pj, n, half) - upper_bound(pa, n, half)
+        high = upper_bound(pj, n, half) - lower_bound(pa, n, half)
+        return low, high
+
+    def _settle(self) -> None:
+        tau_s, tau_c = self.query.tau_stable, self.query.tau_cluster
+        p, lo, hi = self._bounds()
+        rule = self.in_rule
+        out_tau = hi < tau_s
+        in_tau = lo >= tau_s
+        contenders = np.flatnonzero(rule & ~out_tau)  # may still be in A_τ (could be M)
+        masked = np.where(rule & (p >= tau_s), p, -np.inf)
+        best = (
+            int(np.argmax(masked))
+            if np.isfinite(masked).any()
+            else int(np.argmax(np.where(rule, p, -np.inf)))
+        )
+        hi_m = float(hi[contenders].max()) if contenders.size else 0.0
+        known_in = np.flatnonzero(rule & in_tau)
+        lo_m = float(lo[known_in].max()) if known_in.size else -np.inf
+        infeasible = bool(rule.any() and out_tau[rule].all())
+        settled = self.settled.copy()
+        for a in np.flatnonzero(self.active):
+            if not rule[a]:
+                settled[a] = True  # the baseline: reported, not part of the decision
+                continue
+            if infeasible:
+                settled[a] = self._settled_for_best(best, int(a), tau_c)
+                continue
+            if out_tau[a] or lo_m - hi[a] > tau_c:
+                settled[a] = True
+                continue
+            if in_tau[best] and best != a and self.paired_difference(best, int(a))[0] > tau_c:
+                settled[a] = True
+                continue
+            if in_tau[a]:
+                settled[a] = hi_m - lo[a] <= tau_c or all(
+                    j == a or self.paired_difference(int(j), int(a))[1] <= tau_c for j in contenders
+                )
+        if infeasible:
+            # the current best is settled once every other rule point is
+            live = np.flatnonzero(self.active & rule & ~settled)
+            if live.size == 1 and live[0] == best:
+                settled[best] = True
+        self.settled = settled
+        capped = self.samples >= self.plan.max_samples
+        self.active &= ~settled & ~capped
+
+    def _settled_for_best(self, best: int, a: int, tau_c: float) -> bool:
+        """Infeasible answers fall back to the argmax: is ``a`` out of that contest?"""
+        if a == best:
+            return False  # settled when every other candidate is (see below)
+        low, high = self.paired_difference(best, a)
+        below = low > 0
+        close = high <= tau_c and -low <= tau_c
+        return bool(below or close)
+
+
+Sampler = Callable[[ActionQuery, np.ndarray], Outcomes]
+
+
+def allocate(
+    query: ActionQuery, points: np.ndarray, in_rule: np.ndarray, plan: Plan, sample: Sampler
+) -> Estimate:
+    """Run an allocation to the end with a synchronous ``sample(batch_query, points)``."""
+    allocation = Allocation(query, points, in_rule, plan)
+    while (request := allocation.request()) is not None:
+        allocation.record(request, sample(request.query, allocation.points[request.point_indices]))
+    return allocation.estimate()

@@ -1,0 +1,255 @@
+"""Adaptive next-best-action evaluation: the bounds, the allocation, and its decisions.
+
+The allocation is tested first on a synthetic CRN sampler whose true Φ is known
+(one uniform per sample, shared by every candidate, stable iff u < Φ), then through
+the Pyro model with the toy placement simulator, against the fixed-N estimator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from cobra_ppm.core.adaptive import (
+    Allocation,
+    Outcomes,
+    Plan,
+    adaptive_plan,
+    allocate,
+    batch_seed,
+    beta_cdf,
+    budget_plan,
+    lower_bound,
+    upper_bound,
+)
+from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.queries import action_query
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.types import Block, Tower
+from cobra_ppm.errors import InvalidInput
+from tests.core.toys import PlacementWindowSimulator
+
+CUBE = 0.075
+
+
+def two_cubes(offset: float = 0.0) -> Tower:
+    return Tower((Block((0.0, 0.0, CUBE / 2)), Block((offset, 0.0, 1.5 * CUBE))))
+
+
+def query(samples: int = 50, seed: int = 1, **extra: object):
+    return action_query({"tower": two_cubes().to_dict(), "samples": samples, "seed": seed, **extra})
+
+
+def crn_sampler(true_p: dict[float, float]):
+    """Stable iff u_i < Φ(point): one uniform per sample, shared by every point."""
+
+    def sample(batch_query, points: np.ndarray) -> Outcomes:
+        u = np.random.default_rng(batch_query.seed).random(batch_query.samples)
+        p = np.array([true_p[float(x)] for x in points[:, 0]])
+        stable = u[None, :] < p[:, None]
+        n = batch_query.samples
+        return Outcomes(stable, np.full(n, 1.0 / n), stable.size)
+
+    return sample
+
+
+def line(ps: list[float]) -> tuple[np.ndarray, dict[float, float]]:
+    points = np.array([[float(i), 0.0] for i in range(len(ps))])
+    return points, {float(i): p for i, p in enumerate(ps)}
+
+
+# -- bounds -----------------------------------------------------------------------
+
+
+def test_clopper_pearson_bounds_match_their_closed_forms() -> None:
+    # all successes: LB = alpha^(1/n); no success: UB = 1 - alpha^(1/n)
+    assert lower_bound(20, 20, 0.05) == pytest.approx(0.05 ** (1 / 20), abs=1e-9)
+    assert upper_bound(0, 30, 0.01) == pytest.approx(1 - 0.01 ** (1 / 30), abs=1e-9)
+    assert lower_bound(0, 10, 0.05) == 0.0 and upper_bound(10, 10, 0.05) == 1.0
+    lo, hi = lower_bound(7, 20, 0.025), upper_bound(7, 20, 0.025)
+    assert lo < 7 / 20 < hi
+
+
+def test_beta_cdf_is_the_binomial_tail() -> None:
+    # I_p(x, n - x + 1) = P(Binomial(n, p) >= x)
+    for n, x, p in ((20, 7, 0.3), (50, 45, 0.85), (200, 3, 0.01)):
+        tail = sum(math.comb(n, k) * p**k * (1 - p) ** (n - k) for k in range(x, n + 1))
+        assert beta_cdf(p, x, n - x + 1) == pytest.approx(tail, rel=1e-9)
+
+
+def test_batch_seeds_are_deterministic_distinct_and_in_range() -> None:
+    seeds = [batch_seed(12345, k) for k in range(50)]
+    assert seeds == [batch_seed(12345, k) for k in range(50)]
+    assert len(set(seeds)) == 50 and all(0 <= s < 2**63 for s in seeds)
+    assert batch_seed(1, 0) != batch_seed(2, 0)
+
+
+# -- the allocation on a synthetic CRN sampler -------------------------------------
+
+
+def test_clear_candidates_stop_after_the_first_batch_and_close_ones_get_more() -> None:
+    points, true_p = line([0.0, 1.0, 1.0, 0.0, 0.8])
+    plan = adaptive_plan(50)
+    estimate = allocate(query(), points, np.ones(5, dtype=bool), plan, crn_sampler(true_p))
+    assert plan.first == 20
+    assert estimate.samples.tolist()[:4] == [20, 20, 20, 20]
+    assert estimate.samples[4] == 50 and not estimate.settled[4]  # on the threshold: capped
+    assert estimate.settled[:4].all()
+    assert estimate.confidence == 0.95
+
+
+def test_no_candidate_gets_more_than_the_maximum_and_batches_share_draws() -> None:
+    points, true_p = line([0.9, 0.85, 0.75, 0.95])
+    calls: list[tuple[int, int, int]] = []
+    sampler = crn_sampler(true_p)
+
+    def recording(batch_query, pts):
+        calls.append((batch_query.seed, batch_query.samples, len(pts)))
+        return sampler(batch_query, pts)
+
+    estimate = allocate(query(seed=9), points, np.ones(4, dtype=bool), adaptive_plan(50), recording)
+    assert estimate.samples.max() <= 50
+    seeds = [c[0] for c in calls]
+    assert seeds == [batch_seed(9, k) for k in range(len(calls))]  # one seed per batch
+    assert sum(n * k for _, n, k in calls) == int(estimate.samples.sum())
+
+
+def test_stopping_verdicts_are_wrong_less_often_than_the_confidence_allows() -> None:
+    # candidates spread around tau_stable = 0.8; a settled verdict must be right
+    ps = [0.55, 0.65, 0.7, 0.9, 0.95, 0.98, 1.0, 0.3]
+    points, true_p = line(ps)
+    truth = np.array(ps) >= 0.8
+    wrong = settled = 0
+    for seed in range(400):
+        estimate = allocate(
+            query(seed=seed),
+            points,
+            np.ones(len(ps), dtype=bool),
+            adaptive_plan(50),
+            crn_sampler(true_p),
+        )
+        member = estimate.p_stable >= 0.8
+        settled += int(estimate.settled.sum())
+        wrong += int((estimate.settled & (member != truth)).sum())
+    # per settled verdict the union bound allows 5 %; the bound is loose, expect far less
+    assert settled > 1000
+    assert wrong / settled <= 0.05, (wrong, settled)
+
+
+def test_budget_variant_spends_at_most_the_fixed_total_and_at_most_4n_per_candidate() -> None:
+    ps = [1.0] * 20 + [0.0] * 3 + [0.82, 0.78]
+    points, true_p = line(ps)
+    plan = budget_plan(50, len(ps))
+    estimate = allocate(query(), points, np.ones(len(ps), dtype=bool), plan, crn_sampler(true_p))
+    assert int(estimate.samples.sum()) <= 50 * len(ps)
+    assert estimate.samples.max() <= 200
+    # the two close calls get far more than N, the clear ones only the first batch
+    assert estimate.samples[-2:].min() > 50 and estimate.samples[:23].max() == 25
+
+
+def test_paired_difference_uses_the_batches_both_candidates_received() -> None:
+    points, true_p = line([0.0, 0.8, 1.0])
+    allocation = Allocation(query(), points, np.ones(3, dtype=bool), adaptive_plan(50))
+    sampler = crn_sampler(true_p)
+    while (request := allocation.request()) is not None:
+        allocation.record(request, sampler(request.query, points[request.point_indices]))
+    # 0 stopped after the first batch: its pairs rest on those 20 samples, where 2 alone
+    # stood every time (Φ_2 - Φ_0 = 1): one bound per discordant proportion, half the level
+    half = allocation.plan.alpha / 2
+    low, high = allocation.paired_difference(2, 0)
+    assert allocation.samples[0] == 20 and allocation.samples[2] == 20
+    assert low == pytest.approx(lower_bound(20, 20, half) - upper_bound(0, 20, half))
+    assert high == 1.0
+    # CRN: with u shared, 2 stands whenever 1 does, so "1 alone" never happens
+    low, high = allocation.paired_difference(1, 2)
+    common = min(allocation.samples[1], allocation.samples[2])
+    assert 0 < high <= upper_bound(0, common, half) + 1e-12
+
+
+def test_an_infeasible_query_settles_the_argmax_fallback() -> None:
+    points, true_p = line([0.0, 0.1, 0.5, 0.2])
+    estimate = allocate(
+        query(), points, np.ones(4, dtype=bool), adaptive_plan(50), crn_sampler(true_p)
+    )
+    selection = select_action(points, estimate.p_stable, 0.8, 0.2)
+    assert not selection.feasible and selection.best_index == 2
+    assert estimate.samples[0] == 20  # far below the best: out of the contest at once
+
+
+def test_plan_rejects_impossible_settings() -> None:
+    with pytest.raises(ValueError):
+        Plan(10, 20, 5)
+    with pytest.raises(ValueError):
+        Plan(50, 20, 10, confidence=1.0)
+
+
+# -- through the Pyro model, with the toy placement simulator ----------------------
+
+
+def test_adaptive_must_be_a_boolean() -> None:
+    with pytest.raises(InvalidInput) as info:
+        query(adaptive="yes")
+    assert info.value.field == "adaptive"
+    assert query().adaptive is False and query(adaptive=True).adaptive is True
+
+
+def test_default_answer_is_the_fixed_n_estimator_bit_for_bit() -> None:
+    reasoner = Reasoner(simulator=PlacementWindowSimulator(0.02))
+    tower = two_cubes(0.01)
+    default = reasoner.next_best_action(tower, samples=40, seed=3)
+    off = reasoner.next_best_action(tower, samples=40, seed=3, adaptive=False)
+    q = reasoner.action_query(tower, samples=40, seed=3)
+    grid = np.array([[c.x, c.y] for c in default.candidates])
+    p, _, _ = reasoner.candidate_probabilities(q, grid)
+    assert [c.p_stable for c in default.candidates] == p.tolist()  # exact, not approx
+    assert default.to_dict() | {"elapsed_ms": 0} == off.to_dict() | {"elapsed_ms": 0}
+    assert "confidence" not in default.to_dict()
+    assert {c["samples"] for c in default.to_dict()["candidates"]} == {40}
+
+
+def test_adaptive_answer_reports_samples_per_candidate_and_the_confidence() -> None:
+    reasoner = Reasoner(simulator=PlacementWindowSimulator(0.02))
+    answer = reasoner.next_best_action(two_cubes(0.01), samples=50, seed=3, adaptive=True)
+    body = answer.to_dict()
+    assert body["confidence"] == 0.95
+    counts = [c["samples"] for c in body["candidates"]]
+    assert min(counts) == 20 and max(counts) <= 50
+    assert sum(counts) < 25 * 50
+    assert answer.rollouts < 25 * 50
+
+
+def test_without_stopping_every_candidate_gets_every_batch() -> None:
+    points, true_p = line([0.0, 1.0, 0.8])
+    plan = dataclasses.replace(adaptive_plan(200), stop=False)
+    estimate = allocate(query(), points, np.ones(3, dtype=bool), plan, crn_sampler(true_p))
+    assert estimate.samples.tolist() == [200, 200, 200]
+    assert not estimate.settled.any()
+
+
+def test_adaptive_decision_agrees_with_fixed_4n_on_many_towers() -> None:
+    """The bounded version of the bench's statistics check (toy physics, 60 towers).
+
+    Truth: fixed-N at 4N on the same draws (every candidate every batch); the
+    adaptive run has the same 4N cap and stops what its tests settle, so every
+    disagreement is a stopping error, which the confidence bounds.
+    """
+    reasoner = Reasoner(simulator=PlacementWindowSimulator(0.03))
+    rng = np.random.default_rng(5)
+    n, towers = 50, 60
+    same_set = within = spent = 0
+    for i in range(towers):
+        tower = two_cubes(float(rng.normal(0, 0.012)))
+        query = reasoner.action_query(tower, samples=4 * n, seed=100 + i)
+        plan = adaptive_plan(4 * n)
+        truth = reasoner.run_next_best_action(query, plan=dataclasses.replace(plan, stop=False))
+        adaptive = reasoner.run_next_best_action(query, plan=plan)
+        same_set += truth.stable_set == adaptive.stable_set
+        gap = math.hypot(truth.action.x - adaptive.action.x, truth.action.y - adaptive.action.y)
+        within += gap <= 0.003
+        spent += sum(c.samples or 0 for c in adaptive.candidates)
+    assert same_set / towers >= plan.confidence, same_set
+    assert within / towers >= 0.95, within
+    assert spent < 0.7 * towers * 25 * 4 * n
