@@ -60,9 +60,11 @@ def stability_dict(r: pb.StabilityResponse) -> dict:
 
 def action_dict(r: pb.NextBestActionResponse) -> dict:
     def a(m: pb.Action) -> dict:
-        return {"x": m.x, "y": m.y, "p_stable": m.p_stable}
+        out = {"x": m.x, "y": m.y, "p_stable": m.p_stable}
+        return out | ({"samples": m.samples} if m.HasField("samples") else {})
 
-    return {
+    extra = {"confidence": r.confidence} if r.HasField("confidence") else {}
+    return extra | {
         "action": a(r.action),
         "feasible": r.feasible,
         "best": a(r.best),
@@ -99,6 +101,34 @@ def test_rest_grpc_and_python_api_give_identical_numbers(live_server, stub, pyth
     assert 0.0 < py_s["p_stable"] < 1.0  # borderline: a disagreement would show
     assert numbers(rest_s) == py_s == grpc_s
     assert numbers(rest_a) == py_a == grpc_a
+
+
+def test_adaptive_answers_agree_on_every_transport_and_spend_fewer_samples(live_server, stub):
+    body = {**ACTION, "samples": 30, "seed": 2718, "grid": [5, 5], "adaptive": True}
+    with Reasoner() as reasoner:
+        py = reasoner.next_best_action(
+            body["tower"], samples=30, seed=2718, grid=(5, 5), adaptive=True
+        ).to_dict()
+    rest = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60).json()
+    request = grpc_action(body)
+    request.adaptive = True
+    over_grpc = action_dict(stub[0].SelectNextBestAction(request, timeout=60))
+    assert numbers(rest) == numbers(py) == over_grpc  # split over 2 workers, batch by batch
+    assert rest["confidence"] == 0.95
+    counts = [c["samples"] for c in rest["candidates"]]
+    assert max(counts) <= 30 and min(counts) < 30
+    fixed = httpx.post(
+        f"{live_server.http_url}/v1/next-best-action", json={**body, "adaptive": False}, timeout=60
+    ).json()
+    assert "confidence" not in fixed
+    assert {c["samples"] for c in fixed["candidates"]} == {30}
+
+
+def test_adaptive_must_be_a_boolean_on_rest(live_server):
+    body = {**ACTION, "adaptive": "yes"}
+    response = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60)
+    assert response.status_code == 422
+    assert response.json()["error"]["field"] == "adaptive"
 
 
 def test_two_workers_give_the_single_process_answer(live_server, python_answers):
