@@ -90,12 +90,14 @@ def test_batch_seeds_are_deterministic_distinct_and_in_range() -> None:
 # -- the allocation on a synthetic CRN sampler -------------------------------------
 
 
-def test_clear_candidates_stop_after_the_first_batch_and_close_ones_get_more() -> None:
+def test_clear_candidates_stop_early_and_close_ones_get_the_maximum() -> None:
     points, true_p = line([0.0, 1.0, 1.0, 0.0, 0.8])
     plan = adaptive_plan(50)
     estimate = allocate(query(), points, np.ones(5, dtype=bool), plan, crn_sampler(true_p))
-    assert plan.first == 20
-    assert estimate.samples.tolist()[:4] == [20, 20, 20, 20]
+    assert plan.first == 10 and plan.looks == 4
+    # never stable: out after 10; always stable: 10/10 bounds Φ only above 0.63, 20/20
+    # above 0.803 > tau_stable at the level 0.05 / 4
+    assert estimate.samples.tolist()[:4] == [10, 20, 20, 10]
     assert estimate.samples[4] == 50 and not estimate.settled[4]  # on the threshold: capped
     assert estimate.settled[:4].all()
     assert estimate.confidence == 0.95
@@ -156,12 +158,13 @@ def test_paired_difference_uses_the_batches_both_candidates_received() -> None:
     sampler = crn_sampler(true_p)
     while (request := allocation.request()) is not None:
         allocation.record(request, sampler(request.query, points[request.point_indices]))
-    # 0 stopped after the first batch: its pairs rest on those 20 samples, where 2 alone
+    # 0 stopped after the first batch: its pairs rest on those 10 samples, where 2 alone
     # stood every time (Φ_2 - Φ_0 = 1): one bound per discordant proportion, half the level
     half = allocation.plan.alpha / 2
     low, high = allocation.paired_difference(2, 0)
-    assert allocation.samples[0] == 20 and allocation.samples[2] == 20
-    assert low == pytest.approx(lower_bound(20, 20, half) - upper_bound(0, 20, half))
+    first = allocation.plan.first
+    assert allocation.samples[0] == first and allocation.samples[1] > first
+    assert low == pytest.approx(lower_bound(first, first, half) - upper_bound(0, first, half))
     assert high == 1.0
     # CRN: with u shared, 2 stands whenever 1 does, so "1 alone" never happens
     low, high = allocation.paired_difference(1, 2)
@@ -176,7 +179,7 @@ def test_an_infeasible_query_settles_the_argmax_fallback() -> None:
     )
     selection = select_action(points, estimate.p_stable, 0.8, 0.2)
     assert not selection.feasible and selection.best_index == 2
-    assert estimate.samples[0] == 20  # far below the best: out of the contest at once
+    assert estimate.samples[0] < 50  # far below the best: out of the contest early
 
 
 def test_plan_rejects_impossible_settings() -> None:
@@ -216,7 +219,7 @@ def test_adaptive_answer_reports_samples_per_candidate_and_the_confidence() -> N
     body = answer.to_dict()
     assert body["confidence"] == 0.95
     counts = [c["samples"] for c in body["candidates"]]
-    assert min(counts) == 20 and max(counts) <= 50
+    assert min(counts) == 10 and max(counts) <= 50
     assert sum(counts) < 25 * 50
     assert answer.rollouts < 25 * 50
 

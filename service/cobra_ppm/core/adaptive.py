@@ -62,6 +62,9 @@ class Plan:
     total candidate-samples (the budget variant: the fixed-N total, reallocated).
     ``stop=False`` gives every candidate every batch up to ``max_samples``: the
     fixed-N estimator on the same draws, the yardstick of the stopping error.
+    ``margin`` > 0 is an indifference zone: a candidate whose Φ lies within it of a
+    boundary may stop with either verdict (cheaper; the agreement with the full
+    run is then no longer bounded by the confidence alone).
     """
 
     max_samples: int
@@ -70,6 +73,7 @@ class Plan:
     confidence: float = DEFAULT_CONFIDENCE
     budget: int | None = None
     stop: bool = True
+    margin: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.first <= self.max_samples or self.step < 1:
@@ -79,8 +83,9 @@ class Plan:
 
     @property
     def looks(self) -> int:
-        """Rounds at which a candidate can stop (the union bound's count)."""
-        return 1 + math.ceil((self.max_samples - self.first) / self.step)
+        """Rounds at which a candidate can stop early (the union bound's count): after
+        each batch before the cap; at the cap it stops whatever its bounds say."""
+        return max(1, math.ceil((self.max_samples - self.first) / self.step))
 
     @property
     def alpha(self) -> float:
@@ -89,9 +94,9 @@ class Plan:
 
 
 def adaptive_plan(samples: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
-    """``samples`` is the most any candidate gets; first batch 2/5 of it, steps of 1/5."""
-    first = max(1, min(samples, math.ceil(0.4 * samples)))
-    return Plan(samples, first, max(1, math.ceil(0.2 * samples)), confidence)
+    """``samples`` is the most any candidate gets; batches of 1/5 of it (10 of 50)."""
+    step = max(1, math.ceil(0.2 * samples))
+    return Plan(samples, step, step, confidence)
 
 
 def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
@@ -374,6 +379,8 @@ class Allocation:
         known_in = np.flatnonzero(rule & in_tau)
         lo_m = float(lo[known_in].max()) if known_in.size else -np.inf
         infeasible = bool(rule.any() and out_tau[rule].all())
+        p_m = float(p[best])
+        eps = self.plan.margin
         settled = self.settled.copy()
         for a in np.flatnonzero(self.active):
             if not rule[a]:
@@ -382,16 +389,22 @@ class Allocation:
             if infeasible:
                 settled[a] = self._settled_for_best(best, int(a), tau_c)
                 continue
-            if out_tau[a] or lo_m - hi[a] > tau_c:
-                settled[a] = True
-                continue
-            if in_tau[best] and best != a and self.paired_difference(best, int(a))[0] > tau_c:
-                settled[a] = True
-                continue
-            if in_tau[a]:
-                settled[a] = hi_m - lo[a] <= tau_c or all(
-                    j == a or self.paired_difference(int(j), int(a))[1] <= tau_c for j in contenders
+            # each verdict is the side the estimates are on, settled when a bound keeps
+            # the truth on that side (or within the margin of the boundary)
+            out_by_tau = p[a] < tau_s and hi[a] < tau_s + eps
+            out_by_cluster = p_m - p[a] > tau_c and (
+                lo_m - hi[a] > tau_c - eps
+                or (best != a and self.paired_difference(best, int(a))[0] > tau_c - eps)
+            )
+            in_by_tau = p[a] >= tau_s and lo[a] >= tau_s - eps
+            in_by_cluster = in_by_tau and (
+                hi_m - lo[a] <= tau_c + eps
+                or all(
+                    j == a or self.paired_difference(int(j), int(a))[1] <= tau_c + eps
+                    for j in contenders
                 )
+            )
+            settled[a] = out_by_tau or out_by_cluster or in_by_cluster
         if infeasible:
             # the current best is settled once every other rule point is
             live = np.flatnonzero(self.active & rule & ~settled)
