@@ -22,3 +22,15 @@ def test_bench_runs_at_tiny_size_and_writes_json(tmp_path):
     assert report["server"]["stability_throughput"]["errors"] == {}
     assert report["server"]["start_to_ready_s"] > 0
     assert "speed-up fast/reference" in done.stdout
+    adaptive = report["adaptive"]
+    rest = adaptive["rest"]
+    assert rest["fixed"]["n"] == rest["adaptive"]["n"] == 2
+    assert (
+        rest["adaptive"]["candidate_samples_per_query"]
+        < rest["fixed"]["candidate_samples_per_query"]
+    )
+    assert adaptive["agreement"]["towers"] == 2
+    assert 0.0 <= adaptive["agreement"]["stopping_4n"]["same_stable_set"] <= 1.0
+    task2 = adaptive["task2"]["isotropic"]
+    assert set(task2) == {"model", "baseline", "budget", "oracle"}
+    assert "Adaptive next-best action" in done.stdout

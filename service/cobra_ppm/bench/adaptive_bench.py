@@ -4,9 +4,11 @@
   one server (so both see the same machine load), with the rollouts each request
   cost (the server's ``cobra_rollouts_total`` counter before and after it) and the
   candidate-samples it spent;
-- decision agreement through the Python API: fixed-N, adaptive and the budget
-  variant against the fixed-N answer at 4 × N (the truth), per tower: the same
-  stable set, and the chosen action within 3 mm;
+- decision agreement through the Python API: fixed-N, adaptive (with and without
+  an indifference margin) and the budget variant against the fixed-N answer at
+  4 × N, per tower: the same stable set, and the chosen action within 3 mm; and
+  the stopping error alone: adaptive capped at 4N against fixed-N at 4N on the
+  same draws;
 - Task 2 (MuJoCo ground truth) with the budget variant beside the fixed-N model,
   the centre baseline and the policy that knows the true tower, on the same towers
   and the same placement-noise draws.
@@ -14,6 +16,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
@@ -24,7 +27,7 @@ import numpy as np
 
 from cobra_ppm.bench.service_bench import Server
 from cobra_ppm.bench.workload import percentile
-from cobra_ppm.core.adaptive import budget_plan
+from cobra_ppm.core.adaptive import adaptive_plan, budget_plan
 from cobra_ppm.core.types import Tower
 
 _ROLLOUTS = re.compile(r'^cobra_rollouts_total\{method="next_best_action"\} (\S+)$', re.M)
@@ -36,42 +39,50 @@ def _rollouts_so_far(client: httpx.Client) -> float:
 
 
 def rest_side_by_side(
-    server: Server, towers: list[Tower], samples: int, first_seed: int = 900
+    runs: dict[str, tuple[Server, bool]],
+    towers: list[Tower],
+    samples: int,
+    first_seed: int = 900,
 ) -> dict[str, Any]:
-    """Fixed-N and adaptive next-best action over REST, interleaved, same towers and seeds."""
+    """Next-best action over REST for each run (name -> server, adaptive flag), requests
+    interleaved tower by tower (the order rotating), same towers and seeds."""
     import time
 
+    names = list(runs)
     rows: dict[str, dict[str, list[float]]] = {
-        kind: {"ms": [], "rollouts": [], "candidate_samples": []} for kind in ("fixed", "adaptive")
+        name: {"ms": [], "rollouts": [], "candidate_samples": []} for name in names
     }
-    with httpx.Client(base_url=server.http_url, timeout=300) as client:
+    clients = {name: httpx.Client(base_url=runs[name][0].http_url, timeout=300) for name in names}
+    try:
         for i, tower in enumerate(towers):
             body = {"tower": tower.to_dict(), "samples": samples, "seed": first_seed + i}
-            order = ("fixed", "adaptive") if i % 2 == 0 else ("adaptive", "fixed")
-            for kind in order:
+            for name in names[i % len(names) :] + names[: i % len(names)]:
+                client, adaptive = clients[name], runs[name][1]
                 before = _rollouts_so_far(client)
                 started = time.perf_counter()
-                response = client.post(
-                    "/v1/next-best-action", json={**body, "adaptive": kind == "adaptive"}
-                )
+                response = client.post("/v1/next-best-action", json={**body, "adaptive": adaptive})
                 elapsed = (time.perf_counter() - started) * 1e3
                 response.raise_for_status()
                 answer = response.json()
-                rows[kind]["ms"].append(elapsed)
-                rows[kind]["rollouts"].append(_rollouts_so_far(client) - before)
-                rows[kind]["candidate_samples"].append(
+                rows[name]["ms"].append(elapsed)
+                rows[name]["rollouts"].append(_rollouts_so_far(client) - before)
+                rows[name]["candidate_samples"].append(
                     sum(c["samples"] for c in answer["candidates"])
                 )
+    finally:
+        for client in clients.values():
+            client.close()
     out: dict[str, Any] = {}
-    for kind, row in rows.items():
-        out[kind] = {
+    for name, row in rows.items():
+        out[name] = {
             "n": len(row["ms"]),
             "p50_ms": percentile(row["ms"], 50),
             "p95_ms": percentile(row["ms"], 95),
             "rollouts_per_query": float(np.mean(row["rollouts"])),
             "candidate_samples_per_query": float(np.mean(row["candidate_samples"])),
         }
-    out["p50_ratio_adaptive_to_fixed"] = out["adaptive"]["p50_ms"] / out["fixed"]["p50_ms"]
+    for name in names[1:]:
+        out[f"p50_ratio_{name}_to_{names[0]}"] = out[name]["p50_ms"] / out[names[0]]["p50_ms"]
     return out
 
 
@@ -79,42 +90,64 @@ def _distance_mm(a: Any, b: Any) -> float:
     return 1e3 * math.hypot(a.action.x - b.action.x, a.action.y - b.action.y)
 
 
-def agreement_one(tower: Tower, samples: int, seed: int, grid: tuple[int, int]) -> dict[str, Any]:
-    """Fixed-N, adaptive and budget against fixed-N at 4 × N on one tower (one process)."""
+def agreement_one(
+    tower: Tower, samples: int, seed: int, grid: tuple[int, int], margin: float = 0.1
+) -> dict[str, Any]:
+    """Each variant's decision against fixed-N at 4 × N, on one tower (one process).
+
+    ``truth``: the plain fixed-N estimator at 4N. ``stopping``: the adaptive run capped
+    at 4N against every candidate taking all its batches (fixed-N at 4N on the same
+    draws), so that every disagreement there is a stopping error.
+    """
     from cobra_ppm.evaluation.pool import reasoner
 
     r = reasoner()
     options: dict[str, Any] = {"seed": seed, "grid": grid}
     truth = r.next_best_action(tower, samples=4 * samples, **options)
+    plan = adaptive_plan(4 * samples)
+    wide = r.action_query(tower, samples=4 * samples, **options)
     answers = {
-        "fixed": r.next_best_action(tower, samples=samples, **options),
-        "adaptive": r.next_best_action(tower, samples=samples, adaptive=True, **options),
-        "budget": r.next_best_action(
-            tower, samples=samples, plan=budget_plan(samples, grid[0] * grid[1]), **options
+        "fixed": (r.next_best_action(tower, samples=samples, **options), truth),
+        "adaptive": (r.next_best_action(tower, samples=samples, adaptive=True, **options), truth),
+        f"adaptive_margin_{margin:g}": (
+            r.next_best_action(
+                tower, samples=samples, plan=adaptive_plan(samples, margin=margin), **options
+            ),
+            truth,
+        ),
+        "budget": (
+            r.next_best_action(
+                tower, samples=samples, plan=budget_plan(samples, grid[0] * grid[1]), **options
+            ),
+            truth,
+        ),
+        "stopping_4n": (
+            r.run_next_best_action(wide, plan=plan),
+            r.run_next_best_action(wide, plan=dataclasses.replace(plan, stop=False)),
         ),
     }
     return {
         kind: {
-            "same_set": answer.stable_set == truth.stable_set,
-            "same_feasible": answer.feasible == truth.feasible,
-            "action_mm": _distance_mm(answer, truth),
+            "same_set": answer.stable_set == reference.stable_set,
+            "same_feasible": answer.feasible == reference.feasible,
+            "action_mm": _distance_mm(answer, reference),
             "candidate_samples": sum(c.samples or 0 for c in answer.candidates),
             "rollouts": answer.rollouts,
         }
-        for kind, answer in answers.items()
+        for kind, (answer, reference) in answers.items()
     }
 
 
 def agreement_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {"towers": len(rows)}
-    for kind in ("fixed", "adaptive", "budget"):
+    for kind in rows[0] if rows else ():
         part = [r[kind] for r in rows]
         distances = [p["action_mm"] for p in part]
         out[kind] = {
             "same_stable_set": float(np.mean([p["same_set"] for p in part])),
             "same_feasibility": float(np.mean([p["same_feasible"] for p in part])),
             "action_within_3mm": float(np.mean(np.asarray(distances) <= 3.0)),
-            "action_mm_p95": percentile(distances, 95),
+            "action_mm_p50": percentile(distances, 50),
             "candidate_samples_per_query": float(np.mean([p["candidate_samples"] for p in part])),
             "rollouts_per_query": float(np.mean([p["rollouts"] for p in part])),
         }
@@ -185,24 +218,27 @@ def render(report: dict[str, Any]) -> list[str]:
     rest = report.get("rest")
     if rest:
         lines.append("  next-best action over REST, same towers, interleaved (p50 / p95 ms):")
-        for kind in ("fixed", "adaptive"):
-            r = rest[kind]
+        for name, r in rest.items():
+            if name.startswith("p50_ratio_"):
+                lines.append(f"    {name[len('p50_ratio_') :].replace('_to_', ' / ')} p50: {r:.2f}")
+                continue
             lines.append(
-                f"    {kind:<9} {r['p50_ms']:8.1f} / {r['p95_ms']:8.1f}   rollouts/query "
+                f"    {name:<16} {r['p50_ms']:8.1f} / {r['p95_ms']:8.1f}   rollouts/query "
                 f"{r['rollouts_per_query']:7.1f}   candidate-samples/query "
                 f"{r['candidate_samples_per_query']:7.1f}   (n={r['n']})"
             )
-        lines.append(f"    adaptive / fixed p50: {rest['p50_ratio_adaptive_to_fixed']:.2f}")
     agreement = report.get("agreement")
     if agreement:
         lines.append(
             f"  decision agreement with fixed-N at 4N, {agreement['towers']} towers "
-            f"(confidence {report.get('confidence', 0.95)}):"
+            f"(confidence {report.get('confidence', 0.95)}; stopping_4n: adaptive capped at 4N "
+            "vs fixed-N at 4N on the same draws):"
         )
-        for kind in ("fixed", "adaptive", "budget"):
-            a = agreement[kind]
+        for kind, a in agreement.items():
+            if kind == "towers":
+                continue
             lines.append(
-                f"    {kind:<9} same stable set {100 * a['same_stable_set']:5.1f} %   "
+                f"    {kind:<16} same stable set {100 * a['same_stable_set']:5.1f} %   "
                 f"action within 3 mm {100 * a['action_within_3mm']:5.1f} %   "
                 f"candidate-samples/query {a['candidate_samples_per_query']:7.1f}   "
                 f"rollouts/query {a['rollouts_per_query']:7.1f}"

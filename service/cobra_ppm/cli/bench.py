@@ -38,6 +38,12 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--agreement-towers", type=int, default=200, help="adaptive vs fixed-N at 4N"
     )
+    parser.add_argument(
+        "--adaptive-margin",
+        type=float,
+        default=0.1,
+        help="indifference margin of the third REST run (a second server)",
+    )
     parser.add_argument("--task2-towers", type=int, default=50, help="Task 2, budget variant")
     parser.add_argument("--task2-trials", type=int, default=10)
     parser.add_argument(
@@ -232,10 +238,20 @@ def _adaptive(args: argparse.Namespace, n: int) -> dict[str, Any]:
 
     part: dict[str, Any] = {"confidence": DEFAULT_CONFIDENCE}
     rest_towers = wl.action_towers(args.adaptive_towers)
-    with sb.running_server(args.workers) as server:
-        part["rest"] = adaptive_bench.rest_side_by_side(server, rest_towers, n)
+    margin = {"COBRA_ADAPTIVE_MARGIN": str(args.adaptive_margin)}
+    with (
+        sb.running_server(args.workers) as server,
+        sb.running_server(args.workers, extra_env=margin) as with_margin,
+    ):
+        runs = {
+            "fixed": (server, False),
+            "adaptive": (server, True),
+            f"adaptive_margin_{args.adaptive_margin:g}": (with_margin, True),
+        }
+        adaptive_bench.rest_side_by_side(runs, rest_towers[:1], n, first_seed=1)  # warm-up
+        part["rest"] = adaptive_bench.rest_side_by_side(runs, rest_towers, n)
     items = [
-        (t, n, 3000 + i, (5, 5))
+        (t, n, 3000 + i, (5, 5), args.adaptive_margin)
         for i, t in enumerate(wl.action_towers(args.agreement_towers, seed=5150))
     ]
     rows = _pool_map(adaptive_bench.agreement_one, items, args.jobs)

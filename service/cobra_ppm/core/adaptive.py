@@ -93,10 +93,12 @@ class Plan:
         return (1.0 - self.confidence) / self.looks
 
 
-def adaptive_plan(samples: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
+def adaptive_plan(
+    samples: int, confidence: float = DEFAULT_CONFIDENCE, margin: float = 0.0
+) -> Plan:
     """``samples`` is the most any candidate gets; batches of 1/5 of it (10 of 50)."""
     step = max(1, math.ceil(0.2 * samples))
-    return Plan(samples, step, step, confidence)
+    return Plan(samples, step, step, confidence, margin=margin)
 
 
 def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:

@@ -30,6 +30,9 @@ class Defaults:
     tau_stable: float = 0.8
     tau_cluster: float = 0.2
     limits: Limits = DEFAULT_LIMITS
+    # adaptive next-best action: confidence of the stopping tests, indifference margin
+    adaptive_confidence: float = 0.95
+    adaptive_margin: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -39,6 +42,10 @@ class Defaults:
             "grid": list(self.grid),
             "tau_stable": self.tau_stable,
             "tau_cluster": self.tau_cluster,
+            "adaptive": {
+                "confidence": self.adaptive_confidence,
+                "margin": self.adaptive_margin,
+            },
         }
 
 

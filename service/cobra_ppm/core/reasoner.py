@@ -292,9 +292,10 @@ class Reasoner:
         sample: Sampler | None = None,
     ) -> NextBestActionResult:
         if plan is not None or query.adaptive:
-            return decide_adaptive(
-                query, sample or self.batch_outcomes, plan or adaptive_plan(query.samples)
+            plan = plan or adaptive_plan(
+                query.samples, self.defaults.adaptive_confidence, self.defaults.adaptive_margin
             )
+            return decide_adaptive(query, sample or self.batch_outcomes, plan)
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
 

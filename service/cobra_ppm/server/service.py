@@ -348,7 +348,9 @@ class InferenceService:
         """``decide_adaptive`` with the pool as the sampler: each batch is one split
         evaluation of the points still in play."""
         started = time.perf_counter()
-        plan = adaptive_plan(query.samples)
+        plan = adaptive_plan(
+            query.samples, self.defaults.adaptive_confidence, self.defaults.adaptive_margin
+        )
         grid, points, unique, inverse, in_rule = adaptive_points(query)
         allocation = Allocation(query, unique, in_rule, plan)
         while (request := allocation.request()) is not None:

@@ -69,6 +69,10 @@ class Settings(BaseSettings):
     tau_cluster: float = Field(0.2, ge=0, le=1)
     grid_length: int = Field(5, ge=1)
     grid_width: int = Field(5, ge=1)
+    # adaptive next-best action (core/adaptive.py): the confidence of its stopping tests,
+    # and an indifference margin around the rule's thresholds (0 = none)
+    adaptive_confidence: float = Field(0.95, gt=0, lt=1)
+    adaptive_margin: float = Field(0.0, ge=0, le=0.5)
     # physics (SPEC §2)
     horizon_s: float = Field(2.0, gt=0, le=30)
     rate_hz: float = Field(240.0, ge=60, le=2000)
@@ -107,6 +111,8 @@ class Settings(BaseSettings):
             tau_stable=self.tau_stable,
             tau_cluster=self.tau_cluster,
             limits=self.limits(),
+            adaptive_confidence=self.adaptive_confidence,
+            adaptive_margin=self.adaptive_margin,
         )
 
     def physics(self) -> PhysicsConfig:
