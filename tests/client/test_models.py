@@ -128,3 +128,29 @@ def test_proto_responses_become_the_same_typed_results() -> None:
     assert stability.samples_detail is not None
     assert stability.samples_detail[0].positions == ((0, 0, 0.0375), (0.01, 0, 0.1125))
     assert math.isclose(stability.interval[0], 0.7)
+
+
+def test_adaptive_request_and_answer_round_trip_on_both_transports() -> None:
+    tower = Tower([Block((0, 0, 0.0375)), Block((0.01, 0, 0.1125))])
+    body = NextBestActionRequest(tower, samples=50, seed=3, adaptive=True).to_dict()
+    assert body["adaptive"] is True
+    assert _proto.next_best_action_request(body).adaptive is True
+    assert "adaptive" not in NextBestActionRequest(tower).to_dict()
+    answer = {
+        "action": {"x": 0.01, "y": 0.0, "p_stable": 0.9},
+        "feasible": True,
+        "best": {"x": 0.01, "y": 0.0, "p_stable": 0.95, "samples": 30},
+        "baseline": {"x": 0.01, "y": 0.0, "p_stable": 0.95},
+        "candidates": [{"x": 0.01, "y": 0.0, "p_stable": 0.95, "samples": 30}],
+        "stable_set": [0],
+        "samples": 50,
+        "seed": 3,
+        "elapsed_ms": 12.5,
+        "confidence": 0.95,
+    }
+    result = NextBestActionResult.from_dict(answer)
+    assert result.to_dict() == answer
+    assert result.candidates[0].samples == 30 and result.confidence == 0.95
+    from cobra_ppm.server.grpc_service import action_response
+
+    assert _proto.next_best_action_result(action_response(answer)) == result

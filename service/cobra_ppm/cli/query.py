@@ -96,6 +96,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     nba.add_argument("--grid", type=_grid, metavar="LxW", help="candidate grid, e.g. 5x5")
     nba.add_argument("--tau-stable", type=float, help="feasibility threshold τ_stable,A")
     nba.add_argument("--tau-cluster", type=float, help="stable-set width τ_cluster")
+    nba.add_argument(
+        "--adaptive",
+        action="store_true",
+        default=None,
+        help="sequential allocation: --samples is then the most any candidate gets",
+    )
     nba.set_defaults(func=run_next_best_action)
 
 
@@ -181,7 +187,7 @@ def run_next_best_action(args: argparse.Namespace) -> int:
     return _run(
         args,
         build,
-        ("samples", "seed", "grid", "tau_stable", "tau_cluster"),
+        ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive"),
         format_next_best_action,
     )
 
@@ -289,6 +295,13 @@ def format_next_best_action(result: NextBestActionResult, body: dict[str, Any], 
         "",
         f"{'#':>4}  {'x (m)':>8}  {'y (m)':>8}  p_stable",
     ]
+    if result.confidence is not None:
+        counts = [c.samples or 0 for c in result.candidates]
+        lines.insert(
+            5,
+            f"{'adaptive':<10}confidence {result.confidence}   samples per candidate "
+            f"{min(counts)}-{max(counts)}, {sum(counts)} in all",
+        )
     best_index = max(range(len(result.candidates)), key=lambda i: result.candidates[i].p_stable)
     stable = set(result.stable_set)
     for i, candidate in enumerate(result.candidates):
