@@ -192,7 +192,7 @@ class GrpcClient(_GrpcBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive=adaptive
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -312,7 +312,7 @@ class AsyncGrpcClient(_GrpcBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``SelectNextBestAction``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive=adaptive
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

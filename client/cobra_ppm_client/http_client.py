@@ -211,7 +211,7 @@ class HttpClient(_HttpBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive=adaptive
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -363,7 +363,7 @@ class AsyncHttpClient(_HttpBase):
     ) -> NextBestActionResult:
         """Where to place the next block: ``POST /v1/next-best-action``."""
         request = NextBestActionRequest(
-            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive
+            tower, block, noise, grid, samples, seed, tau_stable, tau_cluster, adaptive=adaptive
         )
         return await self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

@@ -146,6 +146,8 @@ def test_adaptive_request_and_answer_round_trip_on_both_transports() -> None:
         "samples": 50,
         "seed": 3,
         "elapsed_ms": 12.5,
+        "routes": {"screen": 10, "early_stop": 15, "full": 5},
+        "chosen_by": "centroid",
         "confidence": 0.95,
     }
     result = NextBestActionResult.from_dict(answer)

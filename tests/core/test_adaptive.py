@@ -26,6 +26,7 @@ from cobra_ppm.core.adaptive import (
     upper_bound,
 )
 from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import action_query
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Tower
@@ -51,7 +52,7 @@ def crn_sampler(true_p: dict[float, float]):
         p = np.array([true_p[float(x)] for x in points[:, 0]])
         stable = u[None, :] < p[:, None]
         n = batch_query.samples
-        return Outcomes(stable, np.full(n, 1.0 / n), stable.size)
+        return Outcomes(stable, np.full(n, 1.0 / n), Routes(full=stable.size))
 
     return sample
 

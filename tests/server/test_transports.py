@@ -55,7 +55,12 @@ def stability_dict(r: pb.StabilityResponse) -> dict:
         "ess": r.ess,
         "interval": list(r.interval),
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
     }
+
+
+def routes_dict(r: pb.Routes) -> dict:
+    return {"screen": r.screen, "early_stop": r.early_stop, "full": r.full}
 
 
 def action_dict(r: pb.NextBestActionResponse) -> dict:
@@ -73,6 +78,8 @@ def action_dict(r: pb.NextBestActionResponse) -> dict:
         "stable_set": list(r.stable_set),
         "samples": r.samples,
         "seed": r.seed,
+        "routes": routes_dict(r.routes),
+        "chosen_by": r.chosen_by,
     }
 
 
@@ -104,10 +111,12 @@ def test_rest_grpc_and_python_api_give_identical_numbers(live_server, stub, pyth
 
 
 def test_adaptive_answers_agree_on_every_transport_and_spend_fewer_samples(live_server, stub):
-    body = {**ACTION, "samples": 30, "seed": 2718, "grid": [5, 5], "adaptive": True}
+    # default cubes: inside the fast path's envelope, so the query is quick under load
+    tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.02, 0.005, 0.1125]}]}
+    body = {"tower": tower, "samples": 30, "seed": 2718, "grid": [5, 5], "adaptive": True}
     with Reasoner() as reasoner:
         py = reasoner.next_best_action(
-            body["tower"], samples=30, seed=2718, grid=(5, 5), adaptive=True
+            tower, samples=30, seed=2718, grid=(5, 5), adaptive=True
         ).to_dict()
     rest = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60).json()
     request = grpc_action(body)

@@ -1,9 +1,9 @@
 """The adaptive part of ``cobra-ppm bench``: fixed-N vs adaptive on the same towers.
 
-- REST latency of next-best action, fixed-N and adaptive requests interleaved on
-  one server (so both see the same machine load), with the rollouts each request
-  cost (the server's ``cobra_rollouts_total`` counter before and after it) and the
-  candidate-samples it spent;
+- REST latency of next-best action, fixed-N and adaptive requests interleaved
+  (so both see the same machine load), with the PyBullet rollouts each request
+  cost (the answer's ``routes``: early stop + full; the screen decides the rest)
+  and the candidate-samples it spent;
 - decision agreement through the Python API: fixed-N, adaptive (with and without
   an indifference margin) and the budget variant against the fixed-N answer at
   4 × N, per tower: the same stable set, and the chosen action within 3 mm; and
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -29,13 +28,6 @@ from cobra_ppm.bench.service_bench import Server
 from cobra_ppm.bench.workload import percentile
 from cobra_ppm.core.adaptive import adaptive_plan, budget_plan
 from cobra_ppm.core.types import Tower
-
-_ROLLOUTS = re.compile(r'^cobra_rollouts_total\{method="next_best_action"\} (\S+)$', re.M)
-
-
-def _rollouts_so_far(client: httpx.Client) -> float:
-    found = _ROLLOUTS.search(client.get("/metrics").text)
-    return float(found.group(1)) if found else 0.0
 
 
 def rest_side_by_side(
@@ -50,7 +42,7 @@ def rest_side_by_side(
 
     names = list(runs)
     rows: dict[str, dict[str, list[float]]] = {
-        name: {"ms": [], "rollouts": [], "candidate_samples": []} for name in names
+        name: {"ms": [], "rollouts": [], "screened": [], "candidate_samples": []} for name in names
     }
     clients = {name: httpx.Client(base_url=runs[name][0].http_url, timeout=300) for name in names}
     try:
@@ -58,14 +50,15 @@ def rest_side_by_side(
             body = {"tower": tower.to_dict(), "samples": samples, "seed": first_seed + i}
             for name in names[i % len(names) :] + names[: i % len(names)]:
                 client, adaptive = clients[name], runs[name][1]
-                before = _rollouts_so_far(client)
                 started = time.perf_counter()
                 response = client.post("/v1/next-best-action", json={**body, "adaptive": adaptive})
                 elapsed = (time.perf_counter() - started) * 1e3
                 response.raise_for_status()
                 answer = response.json()
                 rows[name]["ms"].append(elapsed)
-                rows[name]["rollouts"].append(_rollouts_so_far(client) - before)
+                routes = answer["routes"]
+                rows[name]["rollouts"].append(routes["early_stop"] + routes["full"])
+                rows[name]["screened"].append(routes["screen"])
                 rows[name]["candidate_samples"].append(
                     sum(c["samples"] for c in answer["candidates"])
                 )
@@ -79,6 +72,7 @@ def rest_side_by_side(
             "p50_ms": percentile(row["ms"], 50),
             "p95_ms": percentile(row["ms"], 95),
             "rollouts_per_query": float(np.mean(row["rollouts"])),
+            "screened_per_query": float(np.mean(row["screened"])),
             "candidate_samples_per_query": float(np.mean(row["candidate_samples"])),
         }
     for name in names[1:]:
@@ -132,7 +126,7 @@ def agreement_one(
             "same_feasible": answer.feasible == reference.feasible,
             "action_mm": _distance_mm(answer, reference),
             "candidate_samples": sum(c.samples or 0 for c in answer.candidates),
-            "rollouts": answer.rollouts,
+            "rollouts": answer.routes.early_stop + answer.routes.full,
         }
         for kind, (answer, reference) in answers.items()
     }

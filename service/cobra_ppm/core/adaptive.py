@@ -47,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery
 
 DEFAULT_CONFIDENCE = 0.95
@@ -210,11 +211,11 @@ def upper_bound(successes: float, n: float, alpha: float) -> float:
 class Outcomes:
     """Per-sample verdicts of one batch: ``stable`` (P_k, n) for the points asked, in
     order; ``weights`` (n,) the normalised importance weights (the same for every
-    point); ``rollouts`` the samples decided by simulation."""
+    point); ``routes`` how many samples each route (screen, early stop, full) decided."""
 
     stable: np.ndarray
     weights: np.ndarray
-    rollouts: int
+    routes: Routes
 
 
 @dataclass(frozen=True)
@@ -234,9 +235,17 @@ class Estimate:
     samples: np.ndarray  # (P,) samples each point got
     settled: np.ndarray  # (P,) bool: settled at the confidence (else stopped at the cap)
     ess: float  # effective sample size of the most-sampled point's samples
-    rollouts: int
-    batches: int
+    routes: Routes
+    batch_sizes: tuple[int, ...]  # samples of batch 0, 1, ...
     confidence: float
+
+    @property
+    def batches(self) -> int:
+        return len(self.batch_sizes)
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
 
 
 @dataclass
@@ -269,7 +278,7 @@ class Allocation:
         self.weight = np.zeros(count)  # Σ w̃
         self.weight_sq = np.zeros(count)  # Σ w̃²
         self.batches: list[_Batch] = []
-        self.rollouts = 0
+        self.routes = Routes()
         self.spent = 0
 
     # -- driving -----------------------------------------------------------------
@@ -304,7 +313,7 @@ class Allocation:
         self.successes[idx] += stable @ weights
         self.weight[idx] += weights.sum()
         self.weight_sq[idx] += (weights * weights).sum()
-        self.rollouts += int(outcomes.rollouts)
+        self.routes = self.routes + outcomes.routes
         self.spent += n * len(idx)
         if self.plan.stop:
             self._settle()
@@ -321,8 +330,8 @@ class Allocation:
             samples=self.samples.copy(),
             settled=self.settled.copy(),
             ess=float(self._n_eff()[most]),
-            rollouts=self.rollouts,
-            batches=len(self.batches),
+            routes=self.routes,
+            batch_sizes=tuple(int(b.stable.shape[1]) for b in self.batches),
             confidence=self.plan.confidence,
         )
 

@@ -128,8 +128,8 @@ def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
             "budget_action": list(choices[BUDGET]),
             "budget_feasible": budget.feasible,
             "budget_samples": [c.samples for c in budget.candidates],
-            "budget_rollouts": budget.rollouts,
-            "model_rollouts": answer.rollouts,
+            "budget_rollouts": budget.routes.early_stop + budget.routes.full,
+            "model_rollouts": answer.routes.early_stop + answer.routes.full,
         }
     return {
         "index": index,
