@@ -16,6 +16,20 @@ import json
 from pathlib import Path
 from typing import Any
 
+# "envelope" (fast against reference region by region over the accepted input space) is
+# long: it runs when asked for with --only envelope
+PARTS = [
+    "python",
+    "reference",
+    "fidelity",
+    "server",
+    "scaling",
+    "envelope",
+    "overload",
+    "adaptive",
+    "task2",
+]
+
 
 def register(subparsers: Any) -> None:
     parser = subparsers.add_parser("bench", help="measure the fast path against the reference")
@@ -50,8 +64,24 @@ def register(subparsers: Any) -> None:
         "--skip",
         nargs="*",
         default=[],
-        choices=["python", "reference", "fidelity", "server", "scaling", "adaptive", "task2"],
+        choices=PARTS,
     )
+    parser.add_argument("--only", nargs="*", default=None, choices=PARTS, help="run only these")
+    parser.add_argument(
+        "--envelope-towers", type=int, default=4, help="random queries per region (envelope part)"
+    )
+    parser.add_argument(
+        "--envelope",
+        choices=["shipped", "open"],
+        default="shipped",
+        help="envelope part: the shipped envelope, or every shortcut everywhere (calibration)",
+    )
+    parser.add_argument(
+        "--overload-factor", type=float, default=3.0, help="offered load / saturation"
+    )
+    parser.add_argument("--overload-seconds", type=float, default=20.0)
+    parser.add_argument("--overload-deadline", type=float, default=3.0, help="x-timeout-ms, s")
+    parser.add_argument("--overload-share-nba", type=float, default=0.5)
     parser.add_argument(
         "--quick", action="store_true", help="tiny sizes, for a smoke test (seconds, not minutes)"
     )
@@ -66,6 +96,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
     args.workers = 1
+    args.overload_seconds = 3.0
     args.adaptive_towers, args.agreement_towers = 2, 2
     args.task2_towers, args.task2_trials = 1, 2
 
@@ -97,6 +128,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.quick:
         _quick(args)
+    if args.only is not None:
+        args.skip = [part for part in PARTS if part not in args.only]
+    elif "envelope" not in args.skip:
+        args.skip = [*args.skip, "envelope"]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n = args.samples
@@ -207,6 +242,25 @@ def run(args: argparse.Namespace) -> int:
                 reference["next_best_action"]["p50_ms"]
                 / report["server"]["rest"]["next_best_action"]["p50_ms"]
             )
+    if "overload" not in args.skip:
+        import asyncio
+
+        from cobra_ppm.bench import overload
+
+        with sb.running_server(args.workers) as server:
+            measured = asyncio.run(
+                overload.measure(
+                    server,
+                    args.workers,
+                    factor=args.overload_factor,
+                    deadline_s=args.overload_deadline,
+                    share_nba=args.overload_share_nba,
+                    seconds=args.overload_seconds,
+                    samples=n,
+                )
+            )
+        report["overload"] = measured.as_dict()
+        print(overload.render(measured), flush=True)
     if "adaptive" not in args.skip:
         report["adaptive"] = _adaptive(args, n)
     if "task2" not in args.skip:
@@ -224,6 +278,19 @@ def run(args: argparse.Namespace) -> int:
         scaling = wl.cost_scaling()
         wl.plot_scaling(scaling, str(out / "scaling.png"))
         report["scaling"] = scaling
+    if "envelope" not in args.skip:
+        from cobra_ppm.bench import envelope_fidelity as ef
+
+        regions = ef.run(
+            args.envelope_towers, open_envelope=args.envelope == "open", progress=print
+        )
+        report["envelope"] = {
+            "envelope": args.envelope,
+            "regions": [r.as_dict() for r in regions],
+        }
+        table = ef.envelope_table(regions)
+        (out / f"envelope-{args.envelope}.md").write_text(table + "\n")
+        print(table)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     print(render(report))
     return 0

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower
+from cobra_ppm.core.types import DEFAULT_LIMITS, Limits, Noise, PlacedBlock, Tower, reject_unknown
 from cobra_ppm.errors import InvalidInput
 
 MAX_SEED = 2**63
@@ -74,8 +74,10 @@ class ActionQuery:
     tau_cluster: float
     mode: Mode | None = None
     # sequential allocation over candidates (core/adaptive.py); samples is then the most
-    # any candidate gets
+    # any candidate gets; confidence and margin of its stopping tests (settings)
     adaptive: bool = False
+    adaptive_confidence: float = 0.95
+    adaptive_margin: float = 0.0
 
 
 def check_int(value: Any, name: str, low: int, high: int) -> int:
@@ -119,14 +121,6 @@ def check_mode(value: Any) -> Mode | None:
     return value
 
 
-def _reject_unknown(data: Mapping[str, Any], allowed: set[str]) -> None:
-    if not isinstance(data, Mapping):
-        raise InvalidInput("body", "must be a JSON object")
-    unknown = sorted(set(data) - allowed)
-    if unknown:
-        raise InvalidInput(unknown[0], "unknown field")
-
-
 def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
     raw = data.get("tower")
     if raw is None:
@@ -136,7 +130,7 @@ def _tower(data: Mapping[str, Any], limits: Limits) -> Tower:
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
     """Parse and validate a ``POST /v1/stability`` body."""
-    _reject_unknown(
+    reject_unknown(
         data, {"tower", "noise", "samples", "seed", "threshold", "return_samples", "mode"}
     )
     limits = defaults.limits
@@ -160,7 +154,7 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
 
 def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> ActionQuery:
     """Parse and validate a ``POST /v1/next-best-action`` body."""
-    _reject_unknown(
+    reject_unknown(
         data,
         {
             "tower",
@@ -208,4 +202,6 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         else check_unit(tau_cluster, "tau_cluster"),
         mode=check_mode(data.get("mode")),
         adaptive=adaptive,
+        adaptive_confidence=defaults.adaptive_confidence,
+        adaptive_margin=defaults.adaptive_margin,
     )

@@ -308,9 +308,7 @@ class Reasoner:
         sample: Sampler | None = None,
     ) -> NextBestActionResult:
         if plan is not None or query.adaptive:
-            plan = plan or adaptive_plan(
-                query.samples, self.defaults.adaptive_confidence, self.defaults.adaptive_margin
-            )
+            plan = plan or query_plan(query)
             return decide_adaptive(query, sample or self.batch_outcomes, plan)
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
@@ -455,6 +453,11 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
     return assemble(
         query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
     )
+
+
+def query_plan(query: ActionQuery) -> Plan:
+    """The adaptive plan of a query: its samples as the cap, its confidence and margin."""
+    return adaptive_plan(query.samples, query.adaptive_confidence, query.adaptive_margin)
 
 
 def adaptive_points(

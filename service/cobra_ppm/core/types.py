@@ -107,15 +107,32 @@ def _mean3(value: Any, name: str, limits: Limits) -> Vec3:
     return vec
 
 
+MIN_QUATERNION_COMPONENT = 1e-6  # the largest |component| of an accepted quaternion
+
+
 def normalise_quaternion(value: Any, name: str) -> Quat:
+    """The unit quaternion of ``value``; one whose every component is below 1e-6 is zero.
+
+    The rule is on the largest component, not the norm, because JSON Schema can say
+    it (``contains`` a number outside ±1e-6), so the OpenAPI document states exactly
+    what is accepted. Dividing by the largest component first keeps the squares
+    finite for any finite input.
+    """
     qx, qy, qz, qw = _vector(value, name, 4)
+    largest = max(abs(qx), abs(qy), abs(qz), abs(qw))
+    if largest < MIN_QUATERNION_COMPONENT:
+        raise InvalidInput(
+            name,
+            f"must be a non-zero quaternion [qx, qy, qz, qw] "
+            f"(a component of magnitude at least {MIN_QUATERNION_COMPONENT})",
+        )
+    qx, qy, qz, qw = qx / largest, qy / largest, qz / largest, qw / largest
     norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-    if norm < 1e-6:
-        raise InvalidInput(name, "must be a non-zero quaternion [qx, qy, qz, qw]")
     return (qx / norm, qy / norm, qz / norm, qw / norm)
 
 
-def _reject_unknown(data: Mapping[str, Any], allowed: Iterable[str], prefix: str) -> None:
+def reject_unknown(data: Mapping[str, Any], allowed: Iterable[str], prefix: str = "") -> None:
+    """InvalidInput naming the first field of ``data`` not in ``allowed`` (or a non-object)."""
     if not isinstance(data, Mapping):
         raise InvalidInput(prefix or "body", "must be an object")
     unknown = sorted(set(data) - set(allowed))
@@ -179,7 +196,7 @@ class Block:
         *,
         require_position: bool = True,
     ) -> Block:
-        _reject_unknown(data, ("id", "position", "orientation", "size", "mass", "friction"), name)
+        reject_unknown(data, ("id", "position", "orientation", "size", "mass", "friction"), name)
         position = _get(data, "position")
         if position is None:
             if require_position:
@@ -230,7 +247,7 @@ class Tower:
     def from_dict(
         cls, data: Mapping[str, Any], name: str = "tower", limits: Limits = DEFAULT_LIMITS
     ) -> Tower:
-        _reject_unknown(data, ("blocks",), name)
+        reject_unknown(data, ("blocks",), name)
         raw = _get(data, "blocks")
         if not isinstance(raw, list | tuple):
             raise InvalidInput(f"{name}.blocks", "must be a list of blocks")
@@ -341,7 +358,7 @@ class Noise:
         base = default or cls()
         if data is None:
             return base.validated(name, limits)
-        _reject_unknown(
+        reject_unknown(
             data, ("observation_sigma", "observation_mean", "action_sigma", "action_mean"), name
         )
         updates = {k: v for k, v in data.items() if v is not None}
