@@ -49,7 +49,7 @@ from cobra_ppm.core.inference import (
     site_value,
     wilson_interval,
 )
-from cobra_ppm.core.model import FlatPrior, Prior, TowerModel
+from cobra_ppm.core.model import FlatPrior, GaussianPositionPrior, Prior, TowerModel
 from cobra_ppm.core.physics import (
     SCREEN,
     UNDECIDED,
@@ -73,7 +73,7 @@ from cobra_ppm.core.results import (
     ScoredAction,
     StabilityResult,
 )
-from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, Tower
+from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
 # evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, routes); the service
 # passes one that spreads the candidates over its worker pool
@@ -138,10 +138,32 @@ class Reasoner:
 
     # -- building queries from Python values ------------------------------------
 
+    def model_for(
+        self,
+        query: StabilityQuery | ActionQuery,
+        placed: PlacedBlock | None = None,
+        *,
+        options: RolloutOptions,
+    ) -> TowerModel:
+        """The CBN of one query: its looks, its noise, and its prior (the request's
+        ``prior`` when it gives one, else this Reasoner's)."""
+        prior = GaussianPositionPrior.horizontal(query.prior) if query.prior else self.prior
+        return TowerModel(
+            query.tower,
+            query.noise,
+            self.simulator,
+            prior,
+            placed,
+            options=options,
+            looks=query.looks,
+        )
+
     def stability_query(
         self,
-        tower: Tower | dict[str, Any],
+        tower: Tower | dict[str, Any] | None = None,
         *,
+        observations: Sequence[Tower | dict[str, Any]] | None = None,
+        prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
         samples: int | None = None,
         seed: int | None = None,
         noise: Noise | dict[str, Any] | None = None,
@@ -151,7 +173,7 @@ class Reasoner:
     ) -> StabilityQuery:
         body: dict[str, Any] = {
             "mode": mode,
-            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            **_perceived(tower, observations, prior),
             "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
             "samples": samples,
             "seed": seed,
@@ -162,8 +184,10 @@ class Reasoner:
 
     def action_query(
         self,
-        tower: Tower | dict[str, Any],
+        tower: Tower | dict[str, Any] | None = None,
         *,
+        observations: Sequence[Tower | dict[str, Any]] | None = None,
+        prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
         block: PlacedBlock | dict[str, Any] | None = None,
         grid: Sequence[int] | None = None,
         samples: int | None = None,
@@ -184,7 +208,7 @@ class Reasoner:
         else:
             block_dict = block
         body: dict[str, Any] = {
-            "tower": tower.to_dict() if isinstance(tower, Tower) else tower,
+            **_perceived(tower, observations, prior),
             "block": block_dict,
             "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
             "grid": None if grid is None else list(grid),
@@ -199,18 +223,20 @@ class Reasoner:
 
     # -- stability ---------------------------------------------------------------
 
-    def stability(self, tower: Tower | dict[str, Any], **options: Any) -> StabilityResult:
+    def stability(
+        self, tower: Tower | dict[str, Any] | None = None, **options: Any
+    ) -> StabilityResult:
         """Φ_stable = P(IsStable(S_{k+1}) | z_k) for the perceived ``tower``.
 
-        Options: ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``,
-        ``mode``.
+        Options: ``observations`` (several looks, instead of ``tower``), ``prior``,
+        ``samples``, ``seed``, ``noise``, ``threshold``, ``return_samples``, ``mode``.
         """
         return self.run_stability(self.stability_query(tower, **options))
 
     def run_stability(self, query: StabilityQuery) -> StabilityResult:
         started = time.perf_counter()
         options = self.rollout_options(query.mode, query.noise)
-        model = TowerModel(query.tower, query.noise, self.simulator, self.prior, options=options)
+        model = self.model_for(query, options=options)
         with seeded(query.seed):
             weighted, trace = importance(model.model, model.guide, query.samples)
         outcome = site_value(trace, "is_stable")
@@ -257,9 +283,7 @@ class Reasoner:
         for bit.
         """
         options = self.rollout_options(query.mode, query.noise, share)
-        model = TowerModel(
-            query.tower, query.noise, self.simulator, self.prior, query.block, options=options
-        )
+        model = self.model_for(query, query.block, options=options)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
         with seeded(query.seed):
             weighted, trace = importance(
@@ -289,13 +313,18 @@ class Reasoner:
         return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
-        self, tower: Tower | dict[str, Any], *, plan: Plan | None = None, **options: Any
+        self,
+        tower: Tower | dict[str, Any] | None = None,
+        *,
+        plan: Plan | None = None,
+        **options: Any,
     ) -> NextBestActionResult:
         """Score every grid candidate and choose the placement (SPEC §3).
 
-        Options: ``block``, ``grid``, ``samples``, ``seed``, ``noise``, ``tau_stable``,
-        ``tau_cluster``, ``mode``, ``adaptive``. ``plan`` (for example
-        :func:`cobra_ppm.core.adaptive.budget_plan`) runs an adaptive evaluation with it.
+        Options: ``observations`` (instead of ``tower``), ``prior``, ``block``, ``grid``,
+        ``samples``, ``seed``, ``noise``, ``tau_stable``, ``tau_cluster``, ``mode``,
+        ``adaptive``. ``plan`` (for example :func:`cobra_ppm.core.adaptive.budget_plan`)
+        runs an adaptive evaluation with it.
         """
         return self.run_next_best_action(self.action_query(tower, **options), plan=plan)
 
@@ -311,6 +340,22 @@ class Reasoner:
             plan = plan or query_plan(query)
             return decide_adaptive(query, sample or self.batch_outcomes, plan)
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
+
+
+def _perceived(
+    tower: Tower | dict[str, Any] | None,
+    observations: Sequence[Tower | dict[str, Any]] | None,
+    prior: Sequence[PositionPrior | dict[str, Any]] | None,
+) -> dict[str, Any]:
+    """The wire fields of what the robot perceived and knows: the parser checks them."""
+    body: dict[str, Any] = {}
+    if tower is not None:
+        body["tower"] = tower.to_dict() if isinstance(tower, Tower) else tower
+    if observations is not None:
+        body["observations"] = [t.to_dict() if isinstance(t, Tower) else t for t in observations]
+    if prior is not None:
+        body["prior"] = [p.to_dict() if isinstance(p, PositionPrior) else p for p in prior]
+    return body
 
 
 @dataclass(frozen=True)
