@@ -144,6 +144,7 @@ class _Calls(Generic[T, S, N, D]):
         tau_stable: Optional[float] = None,
         tau_cluster: Optional[float] = None,
         mode: Optional[str] = None,
+        adaptive: Optional[bool] = None,
         timeout: Optional[float] = None,
         request_id: Optional[str] = None,
     ) -> N:
@@ -160,6 +161,7 @@ class _Calls(Generic[T, S, N, D]):
             mode,
             observations=observations,
             prior=prior,
+            adaptive=adaptive,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 

@@ -215,6 +215,7 @@ class NextBestActionRequest:
     mode: Optional[str] = None  # "fast" (default) or "reference"
     observations: Optional[Sequence[TowerLike]] = None  # 1 to 32 looks of the same blocks
     prior: Optional[Sequence[PriorLike]] = None
+    adaptive: Optional[bool] = None  # sequential allocation; samples = per-candidate maximum
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = _perceived(self)
@@ -224,7 +225,7 @@ class NextBestActionRequest:
             out["noise"] = noise_dict(self.noise)
         if self.grid is not None:
             out["grid"] = list(self.grid)
-        for name in ("samples", "seed", "tau_stable", "tau_cluster", "mode"):
+        for name in ("samples", "seed", "tau_stable", "tau_cluster", "mode", "adaptive"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -243,18 +244,29 @@ class NextBestActionRequest:
 
 @dataclass(frozen=True)
 class Action:
-    """A placement (x, y) in the world frame (m) with its success probability ``p_stable``."""
+    """A placement (x, y) in the world frame (m) with its success probability ``p_stable``;
+    for a candidate, ``samples`` is how many samples that estimate rests on."""
 
     x: float
     y: float
     p_stable: float
+    samples: Optional[int] = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Action:
-        return cls(float(data["x"]), float(data["y"]), float(data["p_stable"]))
+        samples = data.get("samples")
+        return cls(
+            float(data["x"]),
+            float(data["y"]),
+            float(data["p_stable"]),
+            None if samples is None else int(samples),
+        )
 
     def to_dict(self) -> JSONDict:
-        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        out: JSONDict = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        if self.samples is not None:
+            out["samples"] = self.samples
+        return out
 
 
 @dataclass(frozen=True)
@@ -355,7 +367,8 @@ class NextBestActionResult:
     argmax candidate, ``baseline`` the centre of the perceived top block;
     ``candidates`` are in grid order (row-major over the top block's frame) and
     ``stable_set`` indexes them. ``feasible`` is false when no candidate reached
-    ``tau_stable``: then ``action`` is the argmax fallback.
+    ``tau_stable``: then ``action`` is the argmax fallback. ``confidence`` is set on
+    adaptive answers: the confidence level of their stopping tests.
     """
 
     action: Action
@@ -370,6 +383,7 @@ class NextBestActionResult:
     # samples decided by each route: {"screen": n, "early_stop": n, "full": n}
     routes: Optional[Mapping[str, int]] = None
     chosen_by: Optional[str] = None  # "centroid" or "best" (the best cell); None: not sent
+    confidence: Optional[float] = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> NextBestActionResult:
@@ -385,6 +399,7 @@ class NextBestActionResult:
             elapsed_ms=float(data["elapsed_ms"]),
             routes=_routes(data.get("routes")),
             chosen_by=data.get("chosen_by"),
+            confidence=None if data.get("confidence") is None else float(data["confidence"]),
         )
 
     def to_dict(self) -> JSONDict:
@@ -403,6 +418,8 @@ class NextBestActionResult:
             out["chosen_by"] = self.chosen_by
         if self.routes is not None:
             out["routes"] = dict(self.routes)
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
         return out
 
 

@@ -63,6 +63,34 @@ def test_rest_grpc_and_python_api_give_identical_numbers(live_server, stub, pyth
     assert numbers(rest_a) == py_a == numbers(grpc_a)
 
 
+def test_adaptive_answers_agree_on_every_transport_and_spend_fewer_samples(live_server, stub):
+    # default cubes: inside the fast path's envelope, so the query is quick under load
+    tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.02, 0.005, 0.1125]}]}
+    body = {"tower": tower, "samples": 30, "seed": 2718, "grid": [5, 5], "adaptive": True}
+    with Reasoner() as reasoner:
+        py = reasoner.next_best_action(
+            tower, samples=30, seed=2718, grid=(5, 5), adaptive=True
+        ).to_dict()
+    rest = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60).json()
+    over_grpc = to_dict(stub[0].SelectNextBestAction(grpc_action(body), timeout=60))
+    assert numbers(rest) == numbers(py) == over_grpc  # split over 2 workers, batch by batch
+    assert rest["confidence"] == 0.95
+    counts = [c["samples"] for c in rest["candidates"]]
+    assert max(counts) <= 30 and min(counts) < 30
+    fixed = httpx.post(
+        f"{live_server.http_url}/v1/next-best-action", json={**body, "adaptive": False}, timeout=60
+    ).json()
+    assert "confidence" not in fixed
+    assert {c["samples"] for c in fixed["candidates"]} == {30}
+
+
+def test_adaptive_must_be_a_boolean_on_rest(live_server):
+    body = {**ACTION, "adaptive": "yes"}
+    response = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60)
+    assert response.status_code == 422
+    assert response.json()["error"]["field"] == "adaptive"
+
+
 def test_two_workers_give_the_single_process_answer(live_server, python_answers):
     info = httpx.get(f"{live_server.http_url}/v1/info", timeout=10).json()
     assert info["pool"]["workers"] == 2  # so the query above was split over two processes

@@ -117,7 +117,7 @@ class StabilityResponse(_message.Message):
     def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ...) -> None: ...
 
 class NextBestActionRequest(_message.Message):
-    __slots__ = ("tower", "observations", "prior", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode")
+    __slots__ = ("tower", "observations", "prior", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode", "adaptive")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     PRIOR_FIELD_NUMBER: _ClassVar[int]
@@ -129,6 +129,7 @@ class NextBestActionRequest(_message.Message):
     TAU_STABLE_FIELD_NUMBER: _ClassVar[int]
     TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
+    ADAPTIVE_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     observations: _containers.RepeatedCompositeFieldContainer[Tower]
     prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
@@ -140,20 +141,23 @@ class NextBestActionRequest(_message.Message):
     tau_stable: float
     tau_cluster: float
     mode: str
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ...) -> None: ...
+    adaptive: bool
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ...) -> None: ...
 
 class Action(_message.Message):
-    __slots__ = ("x", "y", "p_stable")
+    __slots__ = ("x", "y", "p_stable", "samples")
     X_FIELD_NUMBER: _ClassVar[int]
     Y_FIELD_NUMBER: _ClassVar[int]
     P_STABLE_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
     x: float
     y: float
     p_stable: float
-    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ...) -> None: ...
+    samples: int
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ..., samples: _Optional[int] = ...) -> None: ...
 
 class NextBestActionResponse(_message.Message):
-    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by")
+    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by", "confidence")
     ACTION_FIELD_NUMBER: _ClassVar[int]
     FEASIBLE_FIELD_NUMBER: _ClassVar[int]
     BEST_FIELD_NUMBER: _ClassVar[int]
@@ -165,6 +169,7 @@ class NextBestActionResponse(_message.Message):
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
     ROUTES_FIELD_NUMBER: _ClassVar[int]
     CHOSEN_BY_FIELD_NUMBER: _ClassVar[int]
+    CONFIDENCE_FIELD_NUMBER: _ClassVar[int]
     action: Action
     feasible: bool
     best: Action
@@ -176,7 +181,8 @@ class NextBestActionResponse(_message.Message):
     elapsed_ms: float
     routes: Routes
     chosen_by: str
-    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ...) -> None: ...
+    confidence: float
+    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ..., confidence: _Optional[float] = ...) -> None: ...
 
 class InfoRequest(_message.Message):
     __slots__ = ()

@@ -49,6 +49,9 @@ class Defaults:
     tau_stable: float = 0.8
     tau_cluster: float = 0.2
     limits: Limits = DEFAULT_LIMITS
+    # adaptive next-best action: confidence of the stopping tests, indifference margin
+    adaptive_confidence: float = 0.95
+    adaptive_margin: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -58,6 +61,10 @@ class Defaults:
             "grid": list(self.grid),
             "tau_stable": self.tau_stable,
             "tau_cluster": self.tau_cluster,
+            "adaptive": {
+                "confidence": self.adaptive_confidence,
+                "margin": self.adaptive_margin,
+            },
         }
 
 
@@ -92,6 +99,11 @@ class ActionQuery:
     mode: Mode | None = None
     observations: tuple[Tower, ...] = ()
     prior: tuple[PositionPrior, ...] = ()
+    # sequential allocation over candidates (core/adaptive.py); samples is then the most
+    # any candidate gets; confidence and margin of its stopping tests (settings)
+    adaptive: bool = False
+    adaptive_confidence: float = 0.95
+    adaptive_margin: float = 0.0
 
     @property
     def looks(self) -> tuple[Tower, ...]:
@@ -219,8 +231,13 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     reject_unknown(
         data,
         {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
-        | {"tau_stable", "tau_cluster", "mode"},
+        | {"tau_stable", "tau_cluster", "mode", "adaptive"},
     )
+    adaptive = data.get("adaptive")
+    if adaptive is None:
+        adaptive = False
+    if not isinstance(adaptive, bool):
+        raise InvalidInput("adaptive", "must be a boolean")
     limits = defaults.limits
     looks = _looks(data, limits)
     tower = fuse_looks(looks)
@@ -253,4 +270,7 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         observations=looks,
         prior=_prior(data, len(tower), limits),
         mode=check_mode(data.get("mode")),
+        adaptive=adaptive,
+        adaptive_confidence=defaults.adaptive_confidence,
+        adaptive_margin=defaults.adaptive_margin,
     )

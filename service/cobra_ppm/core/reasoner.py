@@ -29,6 +29,16 @@ from typing import Any
 import numpy as np
 import torch
 
+from cobra_ppm.core.adaptive import (
+    Estimate,
+    Outcomes,
+    Plan,
+    Sampler,
+    adaptive_plan,
+    allocate,
+    batch_query,
+    weighted_mean,
+)
 from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
 from cobra_ppm.core.geometry import candidate_grid
@@ -186,6 +196,7 @@ class Reasoner:
         tau_stable: float | None = None,
         tau_cluster: float | None = None,
         mode: Mode | None = None,
+        adaptive: bool | None = None,
     ) -> ActionQuery:
         if isinstance(block, PlacedBlock):
             block_dict: dict[str, Any] | None = {
@@ -206,6 +217,7 @@ class Reasoner:
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
             "mode": mode,
+            "adaptive": adaptive,
         }
         return action_query(body, self.defaults)
 
@@ -290,6 +302,10 @@ class Reasoner:
             stable & decided, decided, weighted.weights.numpy(), Routes.count(counted)
         )
 
+    def batch_outcomes(self, query: ActionQuery, candidates: np.ndarray) -> Outcomes:
+        """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed."""
+        return merge_outcomes([self.candidate_part(query, candidates)])
+
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray
     ) -> tuple[np.ndarray, float, Routes]:
@@ -297,18 +313,32 @@ class Reasoner:
         return merge_parts([self.candidate_part(query, candidates)])
 
     def next_best_action(
-        self, tower: Tower | dict[str, Any] | None = None, **options: Any
+        self,
+        tower: Tower | dict[str, Any] | None = None,
+        *,
+        plan: Plan | None = None,
+        **options: Any,
     ) -> NextBestActionResult:
         """Score every grid candidate and choose the placement (SPEC §3).
 
         Options: ``observations`` (instead of ``tower``), ``prior``, ``block``, ``grid``,
-        ``samples``, ``seed``, ``noise``, ``tau_stable``, ``tau_cluster``, ``mode``.
+        ``samples``, ``seed``, ``noise``, ``tau_stable``, ``tau_cluster``, ``mode``,
+        ``adaptive``. ``plan`` (for example :func:`cobra_ppm.core.adaptive.budget_plan`)
+        runs an adaptive evaluation with it.
         """
-        return self.run_next_best_action(self.action_query(tower, **options))
+        return self.run_next_best_action(self.action_query(tower, **options), plan=plan)
 
     def run_next_best_action(
-        self, query: ActionQuery, evaluate: Evaluator | None = None
+        self,
+        query: ActionQuery,
+        evaluate: Evaluator | None = None,
+        *,
+        plan: Plan | None = None,
+        sample: Sampler | None = None,
     ) -> NextBestActionResult:
+        if plan is not None or query.adaptive:
+            plan = plan or query_plan(query)
+            return decide_adaptive(query, sample or self.batch_outcomes, plan)
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
 
@@ -347,6 +377,15 @@ def covers(parts: Sequence[CandidatePart]) -> bool:
     worker and retried after the others took the rest of a first-come deal leaves
     samples undecided)."""
     return bool(np.logical_or.reduce([p.decided for p in parts]).all())
+
+
+def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
+    """The per-sample verdicts (C, N) of the shares of one evaluation, merged."""
+    if not covers(parts):
+        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
+    stable = np.logical_or.reduce([p.stable for p in parts])
+    routes = sum((part.routes for part in parts), Routes())
+    return Outcomes(stable, np.asarray(parts[0].weights), routes)
 
 
 def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
@@ -398,6 +437,8 @@ def assemble(
     ess: float,
     routes: Routes,
     started: float,
+    samples: np.ndarray | None = None,
+    confidence: float | None = None,
 ) -> NextBestActionResult:
     """The answer, with SPEC §3's rule and its one edge case settled.
 
@@ -407,10 +448,14 @@ def assemble(
     chosen action is the best cell a* (which is in A_τ, so ``feasible`` stays true) and
     ``chosen_by`` says ``"best"``; otherwise it is the centroid (``"centroid"``). An
     infeasible answer falls back to the best cell as before (``"best"``).
+
+    ``samples`` (C,): the samples of each grid candidate (default N each, fixed-N);
+    ``confidence``: set on adaptive answers.
     """
+    counts = np.full(len(grid), query.samples) if samples is None else samples
     candidates = tuple(
-        ScoredAction(float(x), float(y), float(p))
-        for (x, y), p in zip(grid, p_points[:-1], strict=True)
+        ScoredAction(float(x), float(y), float(p), int(k))
+        for (x, y), p, k in zip(grid, p_points[:-1], counts, strict=True)
     )
     best = candidates[selection.best_index]
     action = ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action)
@@ -431,6 +476,7 @@ def assemble(
         ess=ess,
         routes=routes,
         chosen_by=chosen_by,
+        confidence=confidence,
     )
 
 
@@ -451,4 +497,94 @@ def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBest
         p_action, routes = float(p_extra[0]), routes + extra
     return assemble(
         query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
+    )
+
+
+def query_plan(query: ActionQuery) -> Plan:
+    """The adaptive plan of a query: its samples as the cap, its confidence and margin."""
+    return adaptive_plan(query.samples, query.adaptive_confidence, query.adaptive_margin)
+
+
+def adaptive_points(
+    query: ActionQuery,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Grid, first-pass points, their distinct rows and each point's index among them,
+    and which distinct rows the decision rule ranges over (the grid cells)."""
+    grid, points = action_points(query)
+    unique, inverse = distinct(points)
+    in_rule = np.zeros(len(unique), dtype=bool)
+    in_rule[inverse[:-1]] = True
+    return grid, points, unique, inverse, in_rule
+
+
+def centroid_queries(query: ActionQuery, estimate: Estimate) -> list[ActionQuery]:
+    """The chosen centroid, when it is not a scored point, is estimated on the draws
+    the candidates shared: the allocation's batches, in order, up to N samples."""
+    queries, total = [], 0
+    for index, size in enumerate(estimate.batch_sizes):
+        if total >= query.samples:
+            break
+        queries.append(batch_query(query, index, size))
+        total += size
+    return queries
+
+
+def pooled_mean(outcomes: Sequence[Outcomes]) -> float:
+    """Φ of one point over several batches, each weighted by its size."""
+    successes = sum(float(weighted_mean(o)[0]) * o.stable.shape[1] for o in outcomes)
+    return successes / sum(o.stable.shape[1] for o in outcomes)
+
+
+def assemble_adaptive(
+    query: ActionQuery,
+    grid: np.ndarray,
+    p_points: np.ndarray,
+    selection: Selection,
+    p_action: float,
+    estimate: Estimate,
+    inverse: np.ndarray,
+    *,
+    routes: Routes,
+    started: float,
+) -> NextBestActionResult:
+    return assemble(
+        query,
+        grid,
+        p_points,
+        selection,
+        p_action,
+        ess=estimate.ess,
+        routes=routes,
+        started=started,
+        samples=estimate.samples[inverse][:-1],
+        confidence=estimate.confidence,
+    )
+
+
+def decide_adaptive(query: ActionQuery, sample: Sampler, plan: Plan) -> NextBestActionResult:
+    """SPEC §3 with the candidates' samples allocated sequentially (core/adaptive.py).
+
+    The service runs the same steps with its worker pool as the sampler.
+    """
+    started = time.perf_counter()
+    grid, points, unique, inverse, in_rule = adaptive_points(query)
+    estimate = allocate(query, unique, in_rule, plan, sample)
+    p_points = estimate.p_stable[inverse]
+    selection, p_action = choose(query, grid, points, p_points)
+    routes = estimate.routes
+    if p_action is None:
+        xy = np.array([selection.action_xy])
+        outcomes = [sample(q, xy) for q in centroid_queries(query, estimate)]
+        p_action = pooled_mean(outcomes)
+        routes = sum((o.routes for o in outcomes), routes)
+    return assemble_adaptive(
+        query,
+        grid,
+        p_points,
+        selection,
+        p_action,
+        estimate,
+        inverse,
+        routes=routes,
+        started=started,
     )

@@ -60,14 +60,21 @@ class StabilityResult:
 
 @dataclass(frozen=True)
 class ScoredAction:
-    """A placement (x, y) in the world frame, m, and its success probability."""
+    """A placement (x, y) in the world frame, m, and its success probability.
+
+    ``samples``: the samples a grid candidate's Φ rests on (all N unless adaptive).
+    """
 
     x: float
     y: float
     p_stable: float
+    samples: int | None = None
 
-    def to_dict(self) -> dict[str, float]:
-        return {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
+        if self.samples is not None:
+            out["samples"] = self.samples
+        return out
 
 
 @dataclass(frozen=True)
@@ -84,13 +91,14 @@ class NextBestActionResult:
     ess: float = 0.0
     routes: Routes = field(default_factory=Routes)
     chosen_by: str = "centroid"  # or "best": see reasoner.assemble
+    confidence: float | None = None  # adaptive answers: the confidence of the stopping tests
 
     @property
     def rollouts(self) -> int:
         return self.routes.total
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "action": self.action.to_dict(),
             "feasible": self.feasible,
             "best": self.best.to_dict(),
@@ -103,3 +111,6 @@ class NextBestActionResult:
             "routes": self.routes.to_dict(),
             "chosen_by": self.chosen_by,
         }
+        if self.confidence is not None:
+            out["confidence"] = self.confidence
+        return out

@@ -15,16 +15,23 @@ from typing import Any
 
 import numpy as np
 
+from cobra_ppm.core.adaptive import Allocation, Outcomes
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery
 from cobra_ppm.core.reasoner import (
     CandidatePart,
     action_points,
+    adaptive_points,
     assemble,
+    assemble_adaptive,
+    centroid_queries,
     choose,
     covers,
     distinct,
+    merge_outcomes,
     merge_parts,
+    pooled_mean,
+    query_plan,
 )
 from cobra_ppm.errors import WorkerCrashed
 from cobra_ppm.server.deal import fixed_deal
@@ -106,7 +113,21 @@ async def _run_shares(
 async def candidates(
     call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
 ) -> tuple[np.ndarray, float, Routes]:
-    """Φ of every point, the work spread over the pool (same draws in every share).
+    """Φ of every point, its ESS and routes (see :func:`_parts`)."""
+    return merge_parts(await _parts(call, query, points, spent))
+
+
+async def outcomes(
+    call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
+) -> Outcomes:
+    """Per-sample verdicts of every point (one adaptive batch), over the pool."""
+    return merge_outcomes(await _parts(call, query, points, spent))
+
+
+async def _parts(
+    call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
+) -> list[CandidatePart]:
+    """Every point scored, the work spread over the pool (same draws in every share).
 
     Every worker draws the same samples and screens all of them (cheap); the start
     states left to PyBullet go to whichever worker asks next (``deal.py``), so the
@@ -121,10 +142,12 @@ async def candidates(
         # lock taken: score the whole evaluation again with a fixed deal
         log.warning("a share was lost with its worker; scoring again with a fixed deal")
         results = await _run_shares(call, query, points, fixed_deal(parts), spent)
-    return merge_parts(results)
+    return results
 
 
 async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
+    if query.adaptive:
+        return await adaptive_next_best_action(call, query, spent)
     started = time.perf_counter()
     grid, points = action_points(query)
     unique, inverse = distinct(points)
@@ -136,6 +159,44 @@ async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> 
         p_action, routes = float(p_extra[0]), routes + extra
     result = assemble(
         query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
+    )
+    answer: dict[str, Any] = result.to_dict()
+    return answer
+
+
+async def adaptive_next_best_action(
+    call: PoolCall, query: ActionQuery, spent: Spent
+) -> dict[str, Any]:
+    """``decide_adaptive`` with the pool as the sampler: each batch is one split
+    evaluation of the points still in play."""
+    started = time.perf_counter()
+    grid, points, unique, inverse, in_rule = adaptive_points(query)
+    allocation = Allocation(query, unique, in_rule, query_plan(query))
+    while (request := allocation.request()) is not None:
+        batch = unique[request.point_indices]
+        allocation.record(request, await outcomes(call, request.query, batch, spent))
+    estimate = allocation.estimate()
+    p_points = estimate.p_stable[inverse]
+    selection, p_action = choose(query, grid, points, p_points)
+    routes = estimate.routes
+    if p_action is None:
+        # the centroid on the candidates' batches up to N, evaluated concurrently
+        xy = np.array([selection.action_xy])
+        found = await asyncio.gather(
+            *(outcomes(call, q, xy, spent) for q in centroid_queries(query, estimate))
+        )
+        p_action = pooled_mean(found)
+        routes = sum((o.routes for o in found), routes)
+    result = assemble_adaptive(
+        query,
+        grid,
+        p_points,
+        selection,
+        p_action,
+        estimate,
+        inverse,
+        routes=routes,
+        started=started,
     )
     answer: dict[str, Any] = result.to_dict()
     return answer

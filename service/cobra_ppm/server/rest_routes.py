@@ -85,7 +85,12 @@ async def stability(
     return await unless_abandoned(request, work)
 
 
-@queries.post("/next-best-action", response_model=NextBestActionResponse, responses=QUERY_ERRORS)
+@queries.post(
+    "/next-best-action",
+    response_model=NextBestActionResponse,
+    response_model_exclude_none=True,  # confidence: adaptive answers only
+    responses=QUERY_ERRORS,
+)
 async def next_best_action(
     body: NextBestActionRequest, request: Request, service: ServiceDep, ctx: Context
 ) -> dict[str, Any]:

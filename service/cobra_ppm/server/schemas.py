@@ -118,6 +118,11 @@ class NextBestActionRequest(_Strict):
     tau_stable: float | None = None
     tau_cluster: float | None = None
     mode: Mode | None = Field(None, description=MODE_HELP)
+    adaptive: bool | None = Field(
+        None,
+        description="sequential allocation over candidates (default false: every candidate "
+        "gets all samples); samples is then the most any candidate gets",
+    )
 
 
 class RoutesModel(BaseModel):
@@ -151,6 +156,7 @@ class ActionModel(BaseModel):
     x: float
     y: float
     p_stable: float
+    samples: int | None = Field(None, description="samples this candidate's p_stable rests on")
 
 
 class NextBestActionResponse(BaseModel):
@@ -167,6 +173,9 @@ class NextBestActionResponse(BaseModel):
     chosen_by: Literal["centroid", "best"] = Field(
         description="centroid of the stable set, or the best cell when the centroid's own "
         "p_stable is below tau_stable (a stable set in two lobes) or nothing is feasible"
+    )
+    confidence: float | None = Field(
+        None, description="adaptive answers: confidence level of the stopping tests"
     )
 
 
