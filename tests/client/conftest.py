@@ -18,6 +18,7 @@ from cobra_ppm.server import launcher
 from cobra_ppm.server.launcher import LiveServer
 
 STARTUP_TIMEOUT_SECONDS = 180.0
+LocalServer = LiveServer  # the name tests/deploy imports
 
 
 def start_server(
