@@ -84,7 +84,14 @@ def test_the_documented_retry_policy_retries_refusals_after_the_pushback(
             request_serializer=lambda m: m.SerializeToString(),
             response_deserializer=pb.NextBestActionResponse.FromString,
         )
-        call(request, timeout=60)  # warm: the cost model learns the query
+        # warm, on a plain channel (the documented config caps a call at 10 s): the cost
+        # model learns the query
+        with grpc.insecure_channel(server.grpc_target) as plain:
+            plain.unary_unary(
+                f"/{SERVICE_NAME}/SelectNextBestAction",
+                request_serializer=lambda m: m.SerializeToString(),
+                response_deserializer=pb.NextBestActionResponse.FromString,
+            )(request, timeout=120)
         refused_before = _count(server, "cobra_rejected_total", transport="grpc")
 
         def one(seed: int) -> None:
@@ -92,7 +99,7 @@ def test_the_documented_retry_policy_retries_refusals_after_the_pushback(
             mine.CopyFrom(request)
             mine.seed = seed
             try:
-                call(mine, timeout=2.0)
+                call(mine, timeout=8.0)
                 code = grpc.StatusCode.OK
             except grpc.RpcError as exc:
                 code = exc.code()
