@@ -18,6 +18,7 @@ from cobra_ppm.server.rest_errors import install_error_handlers
 from cobra_ppm.server.rest_middleware import BodyLimit, install_request_context
 from cobra_ppm.server.schemas import document_limits
 from cobra_ppm.server.service import InferenceService
+from cobra_ppm.server.ui import mount_ui
 
 
 def create_app(service: InferenceService) -> FastAPI:
@@ -36,6 +37,7 @@ def create_app(service: InferenceService) -> FastAPI:
     # -- routers: every router is included here ------------------------------------
     app.include_router(rest_routes.queries)
     app.include_router(rest_routes.operations)
+    mount_ui(app, settings)  # the page at /ui: outside the auth layer (added after it)
 
     plain_openapi = app.openapi
 
