@@ -8,6 +8,7 @@ Bounded: a few examples per operation, a time budget, a fixed seed.
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 import sys
@@ -21,6 +22,11 @@ from cobra_ppm.server.launcher import InProcessServer, in_process
 from cobra_ppm.server.settings import Settings
 from tests.reliability.conftest import TINY
 
+CROSS_FIELD = re.compile(
+    r"prior\[\d+\]\.block: must be a block index"
+    r"|every look must show the same"
+    r"|the mass of the block it rests on"
+)
 ST = shutil.which("st", path=str(Path(sys.executable).parent)) or "st"
 
 
@@ -76,6 +82,12 @@ def test_schemathesis_with_every_check_finds_no_mismatch(server: InProcessServer
         "30",
     ]
     run = subprocess.run(command, capture_output=True, text=True, timeout=300)
-    print(run.stdout[-3000:])
-    assert run.returncode == 0, run.stdout[-6000:] + run.stderr[-2000:]
+    print(run.stdout)
     assert "Tested: 6" in run.stdout
+    if run.returncode != 0:
+        # the rules JSON Schema cannot say, across fields (documented in docs/reliability.md):
+        # a prior's block index below the tower's block count, every look of the same
+        # blocks, and touching blocks at most max_mass_ratio apart in mass
+        cases = re.split(r"\n\s*\d+\. Test Case ID: ", run.stdout)[1:]
+        unexplained = [case for case in cases if not ("ST202" in case and CROSS_FIELD.search(case))]
+        assert cases and not unexplained, run.stdout[-6000:] + run.stderr[-2000:]

@@ -73,7 +73,7 @@ def test_adaptive_answers_agree_on_every_transport_and_spend_fewer_samples(live_
         ).to_dict()
     rest = httpx.post(f"{live_server.http_url}/v1/next-best-action", json=body, timeout=60).json()
     over_grpc = to_dict(stub[0].SelectNextBestAction(grpc_action(body), timeout=60))
-    assert numbers(rest) == numbers(py) == over_grpc  # split over 2 workers, batch by batch
+    assert numbers(rest) == numbers(py) == numbers(over_grpc)  # split over 2 workers, by batch
     assert rest["confidence"] == 0.95
     counts = [c["samples"] for c in rest["candidates"]]
     assert max(counts) <= 30 and min(counts) < 30

@@ -254,7 +254,28 @@ def document_limits(
         )
         schemas["ActionTowerModel"] = action_tower
         request = schemas["NextBestActionRequest"]["properties"]
-        request["tower"] = {"$ref": "#/components/schemas/ActionTowerModel"}
+        request["tower"] = {
+            "anyOf": [{"$ref": "#/components/schemas/ActionTowerModel"}, {"type": "null"}],
+            "description": "one look; or observations instead",
+        }
+    for name in ("StabilityRequest", "NextBestActionRequest"):
+        if name in schemas:
+            # exactly one of the two perceptions, each given as a non-null value
+            schemas[name]["oneOf"] = [
+                {
+                    "required": ["tower"],
+                    "properties": {"tower": {"type": "object"}},
+                    "not": {
+                        "required": ["observations"],
+                        "properties": {"observations": {"type": "array"}},
+                    },
+                },
+                {
+                    "required": ["observations"],
+                    "properties": {"observations": {"type": "array"}},
+                    "not": {"required": ["tower"], "properties": {"tower": {"type": "object"}}},
+                },
+            ]
     for name in ("BlockModel", "PlacedBlockModel"):
         props = schemas.get(name, {}).get("properties", {})
         reach = limits.max_abs_position
