@@ -87,11 +87,12 @@ def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refu
     accepted = sorted(o.seconds for o in outcomes if o.status == 200)
     refused = [o for o in outcomes if o.status == 429]
     statuses = sorted({o.status for o in outcomes})
+    median = accepted[len(accepted) // 2] if accepted else float("nan")
+    slowest_refusal = max((o.seconds for o in refused), default=float("nan"))
     print(
         f"\n{CLIENTS} x next-best-action, {DEADLINE_S} s deadline, 2 workers: "
-        f"{len(accepted)} answered (median {accepted[len(accepted) // 2]:.2f} s, "
-        f"max {accepted[-1]:.2f} s), {len(refused)} refused "
-        f"(max {max(o.seconds for o in refused) * 1e3:.0f} ms), statuses {statuses}"
+        f"{len(accepted)} answered (median {median:.2f} s), {len(refused)} refused "
+        f"(max {slowest_refusal * 1e3:.0f} ms), statuses {statuses}"
     )
     assert len(outcomes) == CLIENTS
     assert statuses == [200, 429]  # no 504: nothing accepted runs past its deadline
