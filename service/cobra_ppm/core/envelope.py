@@ -112,7 +112,10 @@ class Domain:
     mass_ratio: Span = Span(1.0, 1.0)  # a block's mass / the mass of the block below it
     friction: Span = Span(0.6, 0.6)
     # each start state
-    max_drop: float = 0.045  # m a block is released above its rest pose
+    # m a block is released above its rest pose: clearance + |w_z| as the paper's σ_z draws
+    # it (the calibration recordings and the 62,500-sample fidelity run hold draws up to
+    # ~6 cm; one draw beyond 4.5 cm sent all 26 candidates of a query to the full route)
+    max_drop: float = 0.06
     max_tilt_deg: float = 0.5  # of a block's up axis from vertical
     max_relative_yaw_deg: float = 0.5  # between a block and the one below it
 
@@ -167,7 +170,7 @@ class Domain:
 
 
 # The paper's world, where the thresholds were calibrated: 7.5 cm, 0.1 kg, friction-0.6
-# cubes in towers of 3 bodies (a placement adds the third), drops up to ~4.5 cm
+# cubes in towers of 3 bodies (a placement adds the third), drops up to ~6 cm
 # (clearance + |w_z| at the paper's σ), 2 s at 240 Hz. Widened only where
 # ``cobra-ppm bench --only envelope --envelope open`` measured the shortcuts to agree with
 # the reference (4 bodies; docs/calibration.md).
