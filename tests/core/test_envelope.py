@@ -73,7 +73,11 @@ def test_a_query_outside_the_physics_or_noise_domain_gets_no_shortcut():
     assert DEFAULT_ENVELOPE.for_query(replace(paper, horizon=0.25), Noise()) is None
     assert DEFAULT_ENVELOPE.for_query(replace(paper, rate_hz=480.0), Noise()) is None
     assert DEFAULT_ENVELOPE.for_query(replace(paper, gravity=-3.7), Noise()) is None
-    assert DEFAULT_ENVELOPE.for_query(paper, Noise.isotropic(observation_sigma=0.05)) is None
+    # the noise is judged against each batch's blocks (in block edges)
+    noisy = DEFAULT_ENVELOPE.for_query(paper, Noise.isotropic(observation_sigma=0.05))
+    assert noisy is not None and not noisy.where("released", _placement(0.01)).any()
+    quiet = DEFAULT_ENVELOPE.for_query(paper, Noise())
+    assert quiet is not None and quiet.where("released", _placement(0.01)).all()
 
 
 def _placement(drop: float, *, mass: float = 0.1, yaw_deg: float = 0.0, size: float = 0.075):

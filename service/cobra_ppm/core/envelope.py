@@ -16,15 +16,24 @@ them). A :class:`Domain` states that region. A sample outside a shortcut's domai
 not take the shortcut: a sample outside every domain is simulated for the full
 horizon, so its verdict is the reference's, bit for bit.
 
-A domain is checked three ways: the physics settings and the noise model once per
-query, the blocks (sizes, masses, frictions, count) once per batch, and the start
-state (release drop, tilt, relative yaw) per sample.
+A domain is checked three ways: the physics settings once per query, the blocks
+(sizes, masses, frictions, count) and the noise relative to the blocks once per batch,
+and the start state (release drop, tilt, relative yaw) per sample.
+
+**Scaling.** The thresholds are stated for the paper's 7.5 cm cubes under 9.81 m/s²,
+and every shortcut uses them scaled to the blocks it judges (:class:`Scale`): lengths
+in proportion to the block edge L, times to √(L/g), speeds to √(gL), angular speeds
+to √(g/L) — the units in which a rigid tower's toppling is the same motion at every
+size. At L = 7.5 cm the scaled thresholds are the recorded ones, bit for bit. Whether
+the scaled rules agree with the reference at another size is a measurement, not an
+assumption: a size joins a domain only where ``cobra-ppm bench --only envelope
+--envelope open`` and the calibration scripts measured it (``docs/calibration.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -51,9 +60,41 @@ class Span:
         return [self.low, self.high]
 
 
+PAPER_EDGE = 0.075  # m: the edge of the cubes every threshold was recorded on
+PAPER_GRAVITY = 9.81  # m/s²
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How the recorded thresholds carry over to blocks of edge L under gravity g.
+
+    ``length`` = L / 7.5 cm and ``time`` = √((L / g) / (7.5 cm / 9.81 m/s²)): a
+    threshold in metres is multiplied by ``length``, one in seconds by ``time``, a
+    speed by ``length / time`` and an angular speed divided by ``time``.
+    """
+
+    length: float = 1.0
+    time: float = 1.0
+
+    @classmethod
+    def of(cls, edge: float, gravity: float = -PAPER_GRAVITY) -> Scale:
+        length = edge / PAPER_EDGE
+        if length == 1.0 and abs(gravity) == PAPER_GRAVITY:
+            return cls()  # exactly the recorded thresholds
+        if gravity == 0.0:
+            return cls(length, math.inf)  # nothing falls: no rest or fall time is enough
+        return cls(length, math.sqrt(length * PAPER_GRAVITY / abs(gravity)))
+
+    @classmethod
+    def of_batch(cls, batch: Any, gravity: float = -PAPER_GRAVITY) -> Scale:
+        """The scale of a batch: its smallest block edge (the block that tips first)."""
+        return cls.of(float(np.min(batch.sizes)), gravity)
+
+
 @dataclass(frozen=True)
 class ScreenThresholds:
-    """The static screen's margins (m inside (+) or outside (-) a support polygon)."""
+    """The static screen's margins (m inside (+) or outside (-) a support polygon),
+    as recorded on 7.5 cm cubes; :meth:`scaled` gives them for other blocks."""
 
     stable_margin: float = 0.0025  # a tower at rest stands with this margin or more
     stable_margin_drop: float = 0.006  # ... when a block is released onto it
@@ -67,10 +108,28 @@ class ScreenThresholds:
     max_tilt_deg: float = 0.5  # blocks must be this flat for the static argument
     min_friction: float = 0.3  # below this a block may slide instead of resting
 
+    def scaled(self, scale: Scale) -> ScreenThresholds:
+        """The margins and drop heights in proportion to the block edge."""
+        if scale == Scale():
+            return self
+        k = scale.length
+        return replace(
+            self,
+            stable_margin=self.stable_margin * k,
+            stable_margin_drop=self.stable_margin_drop * k,
+            unstable_margin=self.unstable_margin * k,
+            fall_margin_drop=self.fall_margin_drop * k,
+            fall_drop=self.fall_drop * k,
+            top_stable_margin=self.top_stable_margin * k,
+            top_stable_drop=self.top_stable_drop * k,
+            top_fall_margin=self.top_fall_margin * k,
+        )
+
 
 @dataclass(frozen=True)
 class EarlyStop:
-    """When a rollout may stop before the horizon (SI units)."""
+    """When a rollout may stop before the horizon (SI units, for 7.5 cm cubes under
+    9.81 m/s²; :meth:`scaled` gives them for other blocks)."""
 
     check_every: int = 4  # physics steps between checks
     rest_linear: float = 1e-2  # m/s: at most this, every block counts as at rest ...
@@ -79,6 +138,27 @@ class EarlyStop:
     min_time: float = 0.05  # s, never decide before this (plus a drop's fall)
     fall_tilt: float = 7.0  # degrees: a landed block tilted this far does not come back
     fall_move: float = 0.008  # m: nor one moved this far from its rest pose
+    settle: float = 0.05  # s after a released block's free fall before "at rest" counts
+    # s: "unstable" is decided early only with this long left before the horizon; a
+    # fall that starts later may not have reached the verdict's thresholds by then, so
+    # the rollout goes on to the full route's own verdict at the horizon
+    fall_time: float = 0.25
+
+    def scaled(self, scale: Scale) -> EarlyStop:
+        """Lengths in proportion to the block edge, times to √(L/g)."""
+        if scale == Scale():
+            return self
+        k, t = scale.length, scale.time
+        return replace(
+            self,
+            rest_linear=self.rest_linear * k / t,
+            rest_angular=self.rest_angular / t,
+            rest_window=self.rest_window * t,
+            min_time=self.min_time * t,
+            fall_move=self.fall_move * k,
+            settle=self.settle * t,
+            fall_time=self.fall_time * t,
+        )
 
 
 @dataclass(frozen=True)
@@ -98,10 +178,11 @@ class Domain:
     tilt_threshold_deg: Span = Span(15.0, 15.0)
     release_clearance: Span = Span(0.002, 0.002)
     table_friction: Span = Span(0.6, 0.6)
-    # the noise model of the query: largest σ component, m (the paper's 0.469 and 1.57 cm;
-    # at 1-2 cm and 2-5 cm the shortcuts differed by up to 0.05 in p_stable)
-    observation_sigma: Span = Span(0.0, 0.0047)
-    action_sigma: Span = Span(0.0, 0.0158)
+    # the noise model of the query: its largest σ component, in block edges (the paper's
+    # 0.469 and 1.57 cm at 7.5 cm; at 1-2 cm and 2-5 cm the shortcuts differed by up to
+    # 0.05 in p_stable)
+    observation_sigma: Span = Span(0.0, 0.063)
+    action_sigma: Span = Span(0.0, 0.211)
     # the blocks of a batch, the placed one included
     # bodies simulated: calibrated on 3 (3-block towers; 2 blocks + the placed one),
     # measured to agree on 4 as well (cobra-ppm bench --only envelope --envelope open)
@@ -112,10 +193,11 @@ class Domain:
     mass_ratio: Span = Span(1.0, 1.0)  # a block's mass / the mass of the block below it
     friction: Span = Span(0.6, 0.6)
     # each start state
-    # m a block is released above its rest pose: clearance + |w_z| as the paper's σ_z draws
-    # it (the calibration recordings and the 62,500-sample fidelity run hold draws up to
-    # ~6 cm; one draw beyond 4.5 cm sent all 26 candidates of a query to the full route)
-    max_drop: float = 0.06
+    # in block edges: how far a block is released above its rest pose, clearance + |w_z|
+    # as the paper's σ_z draws it (0.8 edges = 6 cm at 7.5 cm: the calibration recordings
+    # and the 62,500-sample fidelity run hold draws up to ~6 cm; one draw beyond 4.5 cm
+    # sent all 26 candidates of a query to the full route)
+    max_drop: float = 0.8
     max_tilt_deg: float = 0.5  # of a block's up axis from vertical
     max_relative_yaw_deg: float = 0.5  # between a block and the one below it
 
@@ -130,9 +212,10 @@ class Domain:
             and config.table_friction in self.table_friction
         )
 
-    def noise_holds(self, noise: Noise) -> bool:
-        return max(noise.observation_sigma) in self.observation_sigma and (
-            max(noise.action_sigma) in self.action_sigma
+    def noise_holds(self, noise: Noise, edge: float) -> bool:
+        """The noise, in edges of the smallest block of a batch."""
+        return max(noise.observation_sigma) / edge in self.observation_sigma and (
+            max(noise.action_sigma) / edge in self.action_sigma
         )
 
     def blocks_hold(self, sizes: np.ndarray, masses: np.ndarray, frictions: np.ndarray) -> bool:
@@ -149,10 +232,15 @@ class Domain:
         )
 
     def samples_hold(
-        self, positions: np.ndarray, rest_positions: np.ndarray, orientations: np.ndarray
+        self,
+        positions: np.ndarray,
+        rest_positions: np.ndarray,
+        orientations: np.ndarray,
+        edge: float = PAPER_EDGE,
     ) -> np.ndarray:
-        """Which start states (M,) lie inside: arrays (M, B, 3), (M, B, 3), (M, B, 4)."""
-        drop = (positions[..., 2] - rest_positions[..., 2]).max(axis=1)
+        """Which start states (M,) lie inside: arrays (M, B, 3), (M, B, 3), (M, B, 4);
+        ``edge``: the batch's smallest block edge, the unit of ``max_drop``."""
+        drop = (positions[..., 2] - rest_positions[..., 2]).max(axis=1) / edge
         rot = rotation_matrices(orientations)
         flat = np.all(rot[..., 2, 2] >= math.cos(math.radians(self.max_tilt_deg)), axis=1)
         yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])  # (M, B)
@@ -187,16 +275,17 @@ class Envelope:
     early_stop: Domain | None = PAPER_WORLD
     screen_thresholds: ScreenThresholds = field(default_factory=ScreenThresholds)
     stop_rule: EarlyStop = field(default_factory=EarlyStop)
+    # the query's noise model, set by for_query and checked per batch against the blocks
+    noise: Noise | None = None
 
     def for_query(self, config: PhysicsConfig, noise: Noise) -> Envelope | None:
-        """This envelope with the domains a query's physics and noise fall outside of
-        closed (None: no shortcut applies, every sample takes the full route)."""
+        """This envelope for one query: the domains its physics settings fall outside of
+        closed (None: no shortcut applies, every sample takes the full route), and its
+        noise kept, to be judged against each batch's blocks."""
         open_ = {
             name: domain
             for name in ("screen", "released", "early_stop")
-            if (domain := getattr(self, name)) is not None
-            and domain.physics_holds(config)
-            and domain.noise_holds(noise)
+            if (domain := getattr(self, name)) is not None and domain.physics_holds(config)
         }
         if not open_:
             return None
@@ -206,14 +295,22 @@ class Envelope:
             open_.get("early_stop"),
             self.screen_thresholds,
             self.stop_rule,
+            noise,
         )
 
     def where(self, name: str, batch: Any) -> np.ndarray:
         """Which start states of ``batch`` (M,) lie in shortcut ``name``'s domain."""
         domain: Domain | None = getattr(self, name)
-        if domain is None or not domain.blocks_hold(batch.sizes, batch.masses, batch.frictions):
+        edge = float(np.min(batch.sizes))
+        if (
+            domain is None
+            or not domain.blocks_hold(batch.sizes, batch.masses, batch.frictions)
+            or (self.noise is not None and not domain.noise_holds(self.noise, edge))
+        ):
             return np.zeros(batch.count, dtype=bool)
-        return domain.samples_hold(batch.positions, batch.rest_positions, batch.orientations)
+        return domain.samples_hold(
+            batch.positions, batch.rest_positions, batch.orientations, edge
+        )
 
     def as_dict(self) -> dict[str, Any]:
         """What ``/v1/info`` reports."""
@@ -223,6 +320,9 @@ class Envelope:
             "early_stop": None if self.early_stop is None else self.early_stop.as_dict(),
             "screen_thresholds": asdict(self.screen_thresholds),
             "stop_rule": asdict(self.stop_rule),
+            # the thresholds above are for these blocks; each batch uses them scaled to its
+            # smallest block edge L (lengths ∝ L, times ∝ √(L/g))
+            "thresholds_recorded_at": {"edge": PAPER_EDGE, "gravity": -PAPER_GRAVITY},
         }
 
 

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.envelope import EarlyStop
+from cobra_ppm.core.envelope import EarlyStop, Scale
 from cobra_ppm.core.physics import (
     EARLY_STOP,
     FULL,
@@ -106,7 +106,11 @@ class PyBulletSimulator:
         steps = np.zeros(n, dtype=np.int64)
         route = np.full(n, UNDECIDED, dtype=np.int8)
         envelope = options.envelope
-        stop_rule = None if envelope is None else envelope.stop_rule
+        stop_rule = (
+            None
+            if envelope is None
+            else envelope.stop_rule.scaled(Scale.of_batch(batch, self.config.gravity))
+        )
         early = np.zeros(n, dtype=bool) if envelope is None else envelope.where("early_stop", batch)
         for i in options.share.indices(n):
             if options.interrupt is not None and options.interrupt():
@@ -218,7 +222,11 @@ class PyBulletSimulator:
         window = max(1, math.ceil(rule.rest_window / dt / rule.check_every))
         # the drop of a released block must be over before "at rest" means anything
         drop = float(np.max(batch.positions[index, :, 2] - batch.rest_positions[index, :, 2]))
-        min_steps = int(max(rule.min_time, math.sqrt(max(drop, 0.0) * 2 / 9.81) + 0.05) / dt)
+        g = max(abs(self.config.gravity), 1e-9)
+        min_steps = int(max(rule.min_time, math.sqrt(max(drop, 0.0) * 2 / g) + rule.settle) / dt)
+        # "unstable" is decided early only while a fall has time to reach the verdict's
+        # thresholds before the horizon; later ones go on to the horizon's own verdict
+        last_fall = total - int(rule.fall_time / dt)
         # no check can decide before min_steps: step straight to the first one that can
         # (the same check steps as checking all along, so the same verdicts)
         every = rule.check_every
@@ -234,7 +242,7 @@ class PyBulletSimulator:
             # before min_steps a released block is still falling, which is not toppling
             falling = not stable or tilt >= rule.fall_tilt or disp >= rule.fall_move
             # at the horizon the verdict is the full route's own (a 7-14° tilt stands)
-            if falling and min_steps <= step < total:
+            if falling and min_steps <= step <= last_fall:
                 return False, disp, tilt, step, True
             resting = True
             for body in bodies:

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.envelope import ScreenThresholds
+from cobra_ppm.core.envelope import Scale, ScreenThresholds
 from cobra_ppm.core.geometry import rotation_matrices
 from cobra_ppm.core.physics import (
     REFERENCE,
@@ -201,7 +201,7 @@ class ScreenedSimulator:
         envelope = options.envelope
         if envelope is None or batch.count == 0:
             return self.inner.rollout(batch, options)
-        t = envelope.screen_thresholds
+        t = envelope.screen_thresholds.scaled(Scale.of_batch(batch, self.config.gravity))
         per_contact = contact_margins(batch)
         margins = per_contact.min(axis=1)
         applies = screen_applies(batch, t)
