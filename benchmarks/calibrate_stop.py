@@ -12,9 +12,16 @@ full-horizon verdict on the same start state.
     python benchmarks/calibrate_stop.py record --towers 14 --seed 777 --out /tmp/a.npz  # ~7 min
     python benchmarks/calibrate_stop.py record --towers 12 --seed 999 --out /tmp/b.npz
     python benchmarks/calibrate_stop.py analyse /tmp/a.npz /tmp/b.npz
+    python benchmarks/calibrate_stop.py record --towers 12 --seed 4242 --edges 0.01 0.5 \
+        --out /tmp/r.npz                                  # random cube sizes
+    python benchmarks/calibrate_stop.py analyse /tmp/r.npz   # adds a table per band of edges
 
 The defaults of ``cobra_ppm.core.pybullet_engine.EarlyStop`` come from these tables
-(both recordings, seeds 777 and 999).
+(both recordings, seeds 777 and 999). ``--edges LO HI`` gives every tower its own cube
+edge (log-uniform), with the paper's offsets, masses (∝ edge³) and noise scaled to it,
+and the shortcuts open at every size (their thresholds scaled, ``envelope.Scale``); the
+analysis then replays each rule scaled to every state's blocks, per band of edges, beside
+the same rule unscaled.
 """
 
 from __future__ import annotations
@@ -25,8 +32,9 @@ from typing import Any
 
 import numpy as np
 
+from cobra_ppm.bench.envelope_fidelity import OPEN_DOMAIN, scale_tower, scaled_noise
 from cobra_ppm.bench.workload import action_towers, stability_towers
-from cobra_ppm.core.envelope import EarlyStop, Envelope
+from cobra_ppm.core.envelope import PAPER_EDGE, EarlyStop, Envelope, Scale
 from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult, up_axes
 from cobra_ppm.core.pybullet_engine import PyBulletSimulator
 from cobra_ppm.core.reasoner import Reasoner
@@ -36,7 +44,8 @@ from cobra_ppm.core.screen import (
     contact_margins,
     screen_applies,
 )
-from cobra_ppm.core.types import PhysicsConfig
+from cobra_ppm.core.queries import Defaults
+from cobra_ppm.core.types import Limits, PhysicsConfig
 
 
 class Recorder(PyBulletSimulator):
@@ -52,6 +61,7 @@ class Recorder(PyBulletSimulator):
         self.top_limited: list[bool] = []
         self.applies: list[bool] = []
         self.verdicts: list[bool] = []
+        self.edges: list[float] = []
 
     def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
         # every state the screen leaves is recorded over the full horizon (no early stop)
@@ -65,6 +75,7 @@ class Recorder(PyBulletSimulator):
         self.top_limited.extend(top.tolist())
         self.applies.extend(screen_applies(batch, ScreenThresholds()).tolist())
         self.kinds.extend([self.kind] * batch.count)
+        self.edges.extend([float(np.min(batch.sizes))] * batch.count)
         return super().rollout(batch)
 
     def _run_full(self, batch: RolloutBatch, index: int, bodies: list[int]) -> Any:
@@ -95,20 +106,39 @@ BASE_SCREEN = ScreenThresholds(
 
 
 def record(args: argparse.Namespace) -> None:
+    domain = OPEN_DOMAIN if args.edges else None
+    envelope = (
+        Envelope(domain, domain, domain, screen_thresholds=BASE_SCREEN)
+        if domain
+        else Envelope(screen_thresholds=BASE_SCREEN)
+    )
     fast = Reasoner(
+        defaults=Defaults(limits=Limits(max_samples=1000)),
         simulator=ScreenedSimulator(PyBulletSimulator()),
-        envelope=Envelope(screen_thresholds=BASE_SCREEN),
+        envelope=envelope,
     )
     recorder = Recorder()
     # the screen's ambiguous states go to the recorder instead of the early-stop engine
     fast.simulator.inner = recorder  # type: ignore[attr-defined]
+    rng = np.random.default_rng([args.seed, 0xED6E])
+
+    def sized(tower: Any) -> tuple[Any, dict[str, Any]]:
+        if not args.edges:
+            return tower, {}
+        lo, hi = np.log(args.edges)
+        edge = float(np.exp(rng.uniform(lo, hi)))
+        return scale_tower(tower, edge), {"noise": scaled_noise(edge), "block": _placed(edge)}
+
     recorder.kind = "action"
     for i, tower in enumerate(action_towers(args.towers, seed=args.seed)):
-        fast.next_best_action(tower, seed=10_000 + i)
+        tower, options = sized(tower)
+        fast.next_best_action(tower, seed=10_000 + i, **options)
         print(f"action tower {i}: {len(recorder.traces)} states so far", flush=True)
     recorder.kind = "stability"
     for i, tower in enumerate(stability_towers(args.towers * 4, seed=args.seed + 1)):
-        fast.stability(tower, seed=20_000 + i)
+        tower, options = sized(tower)
+        options.pop("block", None)
+        fast.stability(tower, seed=20_000 + i, **options)
     print(f"{len(recorder.traces)} states recorded", flush=True)
     np.savez_compressed(
         args.out,
@@ -119,7 +149,14 @@ def record(args: argparse.Namespace) -> None:
         drops=np.array(recorder.drops),
         margins=np.array(recorder.margins),
         top_limited=np.array(recorder.top_limited),
+        edges=np.array(recorder.edges),
     )
+
+
+def _placed(edge: float) -> Any:
+    from cobra_ppm.core.types import PlacedBlock
+
+    return PlacedBlock(size=(edge,) * 3, mass=0.1 * (edge / PAPER_EDGE) ** 3)
 
 
 def replay(
@@ -134,20 +171,29 @@ def replay(
     settle: float,
     fall_tilt: float = math.inf,
     fall_move: float = math.inf,
+    fall_time: float = 0.0,
     final: np.ndarray,
     config: PhysicsConfig | None = None,
+    edges: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Verdicts and steps of one stop rule on recorded traces (n, T, 4); mirrors ``_run_early``.
 
     ``final`` is each state's full-horizon verdict, returned where the rule never stops.
+    ``edges`` (n,): each state's smallest block edge; the rule is then scaled to it as the
+    engine scales it (``EarlyStop.scaled``); None: the rule as given, at every size.
     """
     config = config or PhysicsConfig()
     n, total, _ = traces.shape
     dt = 1.0 / config.rate_hz
     move_threshold, tilt_threshold = config.move_threshold, config.tilt_threshold_deg
-    window = max(1, math.ceil(rest_window / dt / check_every))
-    min_steps = np.maximum(min_time, np.sqrt(np.maximum(drops, 0) * 2 / 9.81) + settle) / dt
+    k = np.ones(n) if edges is None else np.asarray(edges) / PAPER_EDGE
+    t = np.sqrt(k)  # Scale.of at the paper's gravity
+    rest_linear, rest_angular = rest_linear * k / t, rest_angular / t
+    fall_move = fall_move * k
+    window = np.maximum(1, np.ceil(rest_window * t / dt / check_every)).astype(int)
+    min_steps = np.maximum(min_time * t, np.sqrt(np.maximum(drops, 0) * 2 / 9.81) + settle * t) / dt
     min_steps = min_steps.astype(int)
+    last_fall = total - (fall_time * t / dt).astype(int)
     verdict = final.copy()
     steps = np.full(n, total)
     open_ = np.ones(n, dtype=bool)
@@ -160,7 +206,7 @@ def replay(
         late = step >= min_steps
         falling = (disp >= move_threshold) | (tilt >= tilt_threshold)
         falling |= (tilt >= fall_tilt) | (disp >= fall_move)
-        stop = open_ & late & falling
+        stop = open_ & late & falling & (step <= last_fall)
         verdict[stop], steps[stop] = False, step
         open_ &= ~stop
         resting = (lin <= rest_linear) & (ang <= rest_angular) & late
@@ -191,9 +237,10 @@ CURRENT = dict(
     rest_angular=_rule.rest_angular,
     rest_window=_rule.rest_window,
     min_time=_rule.min_time,
-    settle=0.05,
+    settle=_rule.settle,
     fall_tilt=_rule.fall_tilt,
     fall_move=_rule.fall_move,
+    fall_time=_rule.fall_time,
 )
 
 
@@ -203,7 +250,7 @@ def analyse(args: argparse.Namespace) -> None:
     for path, data in zip(args.paths, loaded, strict=True):
         traces = data["traces"].astype(float)
         final = horizon_verdicts(data)
-        recordings.append((traces, data["drops"], final))
+        recordings.append((traces, data["drops"], final, data.get("edges")))
         print(
             f"{path}: {len(traces)} ambiguous states "
             f"({np.sum(data['kinds'] == 'action')} from placements), "
@@ -213,12 +260,14 @@ def analyse(args: argparse.Namespace) -> None:
 
     def row(label: str, **rule: Any) -> None:
         cells = []
-        for traces, drops, final in recordings:
-            verdict, steps = replay(traces, drops, final=final, **{**CURRENT, **rule})
+        for traces, drops, final, edges in recordings:
+            verdict, steps = replay(traces, drops, final=final, edges=edges, **{**CURRENT, **rule})
             cells.append(f"{steps.mean():5.1f} / {int(np.sum(verdict != final)):3d}")
         print(f"  {label:58s}", "   ".join(cells))
 
     screen_rules(loaded)
+    if any(edges is not None for *_, edges in recordings):
+        bands(recordings)
     row("first rule (0.08 s at 2 mm/s, 0.02 rad/s; no early fall)", **FIRST)
     row("current rule (EarlyStop defaults)")
     print("at rest (linear / angular speed, window), current fall rule:")
@@ -239,6 +288,37 @@ def analyse(args: argparse.Namespace) -> None:
                 fall_tilt=fall_tilt,
                 fall_move=fall_move,
             )
+
+
+BANDS = (0.01, 0.02, 0.04, 0.06, 0.1, 0.2, 0.35, 0.5)
+
+
+def bands(recordings: list[tuple[np.ndarray, np.ndarray, np.ndarray, Any]]) -> None:
+    """The current rule per band of edges, scaled to each state's blocks and unscaled."""
+    print("current rule per band of edges: states, mean steps / verdicts that differ")
+    print(f"  {'edges':14s} {'states':>7s}   {'scaled':>16s}   {'unscaled':>16s}")
+    for lo, hi in zip(BANDS[:-1], BANDS[1:], strict=True):
+        cells = {"scaled": [0, 0.0, 0], "unscaled": [0, 0.0, 0]}
+        for traces, drops, final, edges in recordings:
+            if edges is None:
+                continue
+            inside = (edges >= lo) & (edges < hi)
+            if not inside.any():
+                continue
+            for name, scaled in (("scaled", edges[inside]), ("unscaled", None)):
+                verdict, steps = replay(
+                    traces[inside], drops[inside], final=final[inside], edges=scaled, **CURRENT
+                )
+                cell = cells[name]
+                cell[0] += int(inside.sum())
+                cell[1] += float(steps.sum())
+                cell[2] += int(np.sum(verdict != final[inside]))
+        n = cells["scaled"][0]
+        if n:
+            text = [
+                f"{c[1] / n:6.1f} / {c[2]:3d} ({100 * c[2] / n:4.1f} %)" for c in cells.values()
+            ]
+            print(f"  {100 * lo:g}-{100 * hi:g} cm{'':8s} {n:7d}   " + "   ".join(text))
 
 
 def horizon_verdicts(data: Any) -> np.ndarray:
@@ -275,7 +355,9 @@ def screen_rules(recordings: list[dict[str, np.ndarray]]) -> None:
     for label, (rule, verdict) in rules.items():
         cells = []
         for k, (data, final) in enumerate(zip(recordings, finals, strict=True)):
-            chosen = rule(data["margins"], data["drops"], data["top_limited"])
+            # random sizes: margins and drops in paper-equivalent metres (the scaled rules)
+            unit = PAPER_EDGE / data["edges"] if "edges" in data else 1.0
+            chosen = rule(data["margins"] * unit, data["drops"] * unit, data["top_limited"])
             if "applies" in data:
                 chosen &= data["applies"]  # the screen decides only where it applies
             decided_by_any[k] |= chosen
@@ -292,6 +374,9 @@ def main() -> None:
     rec.add_argument("--towers", type=int, default=12)
     rec.add_argument("--seed", type=int, default=777)
     rec.add_argument("--out", default="stop-traces.npz")
+    rec.add_argument(
+        "--edges", type=float, nargs=2, metavar=("LO", "HI"), help="random cube edges, m"
+    )
     ana = sub.add_parser("analyse")
     ana.add_argument("paths", nargs="+")
     args = parser.parse_args()

@@ -96,10 +96,26 @@ def _column(
     return Tower(tuple(blocks))
 
 
-def _scaled_noise(edge: float) -> Noise:
+def scaled_noise(edge: float) -> Noise:
     """The paper's noise relative to its 7.5 cm cubes, scaled to blocks of ``edge``."""
     return Noise(
         observation_sigma=(0.00469 * edge / 0.075,) * 3, action_sigma=(0.0157 * edge / 0.075,) * 3
+    )
+
+
+def scale_tower(tower: Tower, edge: float) -> Tower:
+    """A tower of 7.5 cm cubes scaled to cubes of ``edge``: poses, sizes, masses ∝ edge³."""
+    k = edge / 0.075
+    return Tower(
+        tuple(
+            replace(
+                b,
+                position=tuple(k * c for c in b.position),  # type: ignore[arg-type]
+                size=tuple(k * c for c in b.size),  # type: ignore[arg-type]
+                mass=b.mass * k**3,
+            )
+            for b in tower.blocks
+        )
     )
 
 
@@ -120,7 +136,40 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         masses = np.full(n, 0.1 * (edge / 0.075) ** 3)
         tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.2)
         placed = PlacedBlock(size=(edge,) * 3, mass=float(masses[0]))
-        return Case(tower, placed, _scaled_noise(edge), paper)
+        return Case(tower, placed, scaled_noise(edge), paper)
+    if region == "medium":  # 4-15 cm cubes, the paper's masses and noise scaled with them
+        edge = float(np.exp(rng.uniform(math.log(0.04), math.log(0.15))))
+        sizes = _cubes(rng, n, edge)
+        masses = np.full(n, 0.1 * (edge / 0.075) ** 3)
+        tower = _column(rng, sizes, masses, np.full(n, 0.6), 0.2)
+        placed = PlacedBlock(size=(edge,) * 3, mass=float(masses[0]))
+        return Case(tower, placed, scaled_noise(edge), paper)
+    if region == "uniform_mass":  # every block of one mass, 10 g to 50 kg
+        mass = float(np.exp(rng.uniform(math.log(0.01), math.log(50.0))))
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, mass), np.full(n, 0.6), 0.2)
+        return Case(tower, PlacedBlock(mass=mass), Noise(), paper)
+    if region == "mass_ratio_3":  # 0.1 kg cubes' neighbours up to 3x heavier or lighter
+        masses = 0.1 * np.exp(np.cumsum(rng.uniform(-math.log(3.0), math.log(3.0), n + 1)))
+        tower = _column(rng, _cubes(rng, n, 0.075), masses[:n], np.full(n, 0.6), 0.2)
+        return Case(tower, PlacedBlock(mass=float(masses[n])), Noise(), paper)
+    if region == "grippy":  # friction 0.5-1
+        frictions = rng.uniform(0.5, 1.0, n)
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), frictions, 0.2)
+        return Case(tower, PlacedBlock(friction=float(rng.uniform(0.5, 1.0))), Noise(), paper)
+    if region == "long":  # horizons longer than the paper's 2 s
+        tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
+        physics = replace(paper, horizon=float(rng.choice([3.0, 5.0])))
+        return Case(tower, PlacedBlock(), Noise(), physics)
+    if region == "widened":  # everything the scaled thresholds were widened to, at once
+        n = int(rng.integers(2, 4))
+        edge = float(np.exp(rng.uniform(math.log(0.04), math.log(0.15))))
+        base = 0.1 * (edge / 0.075) ** 3 * float(np.exp(rng.uniform(-math.log(10), math.log(10))))
+        masses = base * np.exp(np.cumsum(rng.uniform(-math.log(3.0), math.log(3.0), n + 1)))
+        frictions = rng.uniform(0.5, 1.0, n + 1)
+        tower = _column(rng, _cubes(rng, n, edge), masses[:n], frictions[:n], 0.2)
+        placed = PlacedBlock(size=(edge,) * 3, mass=float(masses[n]), friction=float(frictions[n]))
+        physics = replace(paper, horizon=float(rng.choice([2.0, 3.0, 5.0])))
+        return Case(tower, placed, scaled_noise(edge), physics)
     if region == "boxes":
         sizes = rng.uniform(0.03, 0.15, (n, 3))
         masses = 0.1 * np.prod(sizes, axis=1) / 0.075**3
@@ -193,6 +242,13 @@ REGIONS = (
     "noise",
     "horizon",
     "rate",
+    # added with the scaled thresholds (the indices above keep their draws)
+    "medium",
+    "uniform_mass",
+    "mass_ratio_3",
+    "grippy",
+    "long",
+    "widened",
 )
 
 

@@ -109,7 +109,13 @@ class ScreenThresholds:
     min_friction: float = 0.3  # below this a block may slide instead of resting
 
     def scaled(self, scale: Scale) -> ScreenThresholds:
-        """The margins and drop heights in proportion to the block edge."""
+        """The margins and drop heights in proportion to the block edge.
+
+        One rule does not carry over: "the released block's own contact is the
+        narrowest, margin >= ``top_stable_margin``: stable" decided 4-16 % of its states
+        wrongly at 2-20 cm in the random-size recordings (``docs/calibration.md``), so
+        off the recorded cubes it is closed and those states are simulated.
+        """
         if scale == Scale():
             return self
         k = scale.length
@@ -120,7 +126,7 @@ class ScreenThresholds:
             unstable_margin=self.unstable_margin * k,
             fall_margin_drop=self.fall_margin_drop * k,
             fall_drop=self.fall_drop * k,
-            top_stable_margin=self.top_stable_margin * k,
+            top_stable_margin=math.inf,
             top_stable_drop=self.top_stable_drop * k,
             top_fall_margin=self.top_fall_margin * k,
         )
@@ -308,9 +314,7 @@ class Envelope:
             or (self.noise is not None and not domain.noise_holds(self.noise, edge))
         ):
             return np.zeros(batch.count, dtype=bool)
-        return domain.samples_hold(
-            batch.positions, batch.rest_positions, batch.orientations, edge
-        )
+        return domain.samples_hold(batch.positions, batch.rest_positions, batch.orientations, edge)
 
     def as_dict(self) -> dict[str, Any]:
         """What ``/v1/info`` reports."""
