@@ -21,6 +21,7 @@ band of edges, so one table says whether a threshold carries over in proportion.
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import numpy as np
 
@@ -121,7 +122,7 @@ def report_bands(
     name: str, measured: tuple[np.ndarray, np.ndarray, np.ndarray], thresholds: list[float]
 ) -> None:
     margins, stable, edges = measured
-    bands = [b for b in zip(BANDS[:-1], BANDS[1:], strict=True) if np.any(edges >= b[0])]
+    bands = [b for b in itertools.pairwise(BANDS) if np.any(edges >= b[0])]
     for lo, hi in bands:
         inside = (edges >= lo) & (edges < hi)
         if inside.any():

@@ -27,6 +27,7 @@ the same rule unscaled.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 from typing import Any
 
@@ -34,9 +35,10 @@ import numpy as np
 
 from cobra_ppm.bench.envelope_fidelity import OPEN_DOMAIN, scale_tower, scaled_noise
 from cobra_ppm.bench.workload import action_towers, stability_towers
-from cobra_ppm.core.envelope import PAPER_EDGE, EarlyStop, Envelope, Scale
+from cobra_ppm.core.envelope import PAPER_EDGE, EarlyStop, Envelope
 from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult, up_axes
 from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.screen import (
     ScreenedSimulator,
@@ -44,7 +46,6 @@ from cobra_ppm.core.screen import (
     contact_margins,
     screen_applies,
 )
-from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.types import Limits, PhysicsConfig
 
 
@@ -297,7 +298,7 @@ def bands(recordings: list[tuple[np.ndarray, np.ndarray, np.ndarray, Any]]) -> N
     """The current rule per band of edges, scaled to each state's blocks and unscaled."""
     print("current rule per band of edges: states, mean steps / verdicts that differ")
     print(f"  {'edges':14s} {'states':>7s}   {'scaled':>16s}   {'unscaled':>16s}")
-    for lo, hi in zip(BANDS[:-1], BANDS[1:], strict=True):
+    for lo, hi in itertools.pairwise(BANDS):
         cells = {"scaled": [0, 0.0, 0], "unscaled": [0, 0.0, 0]}
         for traces, drops, final, edges in recordings:
             if edges is None:

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from cobra_ppm.bench import envelope_fidelity as ef
-from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, PAPER_WORLD
+from cobra_ppm.core.envelope import (
+    DEFAULT_ENVELOPE,
+    MEASURED_WORLD,
+    EarlyStop,
+    Scale,
+    ScreenThresholds,
+)
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner
@@ -109,27 +116,47 @@ def test_the_domain_of_each_shortcut_is_checked_per_batch_and_per_sample():
 def test_info_reports_the_envelope_as_json():
     document = json.loads(json.dumps(DEFAULT_ENVELOPE.as_dict()))
     assert document["screen"]["block_size"] == [
-        PAPER_WORLD.block_size.low,
-        PAPER_WORLD.block_size.high,
+        MEASURED_WORLD.block_size.low,
+        MEASURED_WORLD.block_size.high,
     ]
-    assert document["early_stop"]["horizon"] == [2.0, 2.0]
+    assert document["early_stop"]["horizon"] == [2.0, 5.0]
     assert document["stop_rule"]["rest_window"] == 0.015
+    assert document["thresholds_recorded_at"] == {"edge": 0.075, "gravity": -9.81}
 
 
-# regions that lie wholly outside the envelope (sizes, masses, frictions, yaw, block
-# count or physics settings that no shortcut was measured on)
-OUTSIDE = (
-    "small",
-    "large",
-    "boxes",
-    "masses",
-    "friction",
-    "yaw",
-    "tall",
-    "single",
-    "horizon",
-    "rate",
-)
+def test_thresholds_scale_with_the_block_edge_and_are_the_recorded_ones_at_7_5_cm():
+    assert Scale.of(0.075) == Scale() and Scale.of_batch(_placement(0.01)) == Scale()
+    assert DEFAULT_ENVELOPE.stop_rule.scaled(Scale()) is DEFAULT_ENVELOPE.stop_rule
+    four = Scale.of(0.3)  # 4 edges: lengths x 4, times x 2
+    assert four.length == pytest.approx(4.0) and four.time == pytest.approx(2.0)
+    screen = ScreenThresholds().scaled(four)
+    assert screen.stable_margin == pytest.approx(0.01)
+    assert screen.stable_margin_drop == pytest.approx(0.024)
+    assert screen.top_stable_margin == math.inf  # measured not to carry over: closed
+    rule = EarlyStop().scaled(four)
+    assert rule.rest_window == pytest.approx(0.03) and rule.min_time == pytest.approx(0.1)
+    assert rule.rest_linear == pytest.approx(0.02) and rule.rest_angular == pytest.approx(0.015)
+    assert rule.fall_move == pytest.approx(0.032) and rule.fall_tilt == 7.0
+    assert Scale.of(0.3, gravity=-9.81 / 4).time == pytest.approx(4.0)  # √(L/g)
+
+
+def test_a_tower_of_30_cm_cubes_takes_the_scaled_shortcuts_and_agrees_with_the_reference():
+    k = 4.0
+    big = Tower(
+        tuple(
+            Block((0.01 * k * j, 0.0, 0.0375 * k * (2 * j + 1)), size=(0.3,) * 3, mass=6.4)
+            for j in range(3)
+        )
+    )
+    noise = Noise.isotropic(0.0047 * k, 0.0157 * k)
+    fast, ref = both(big, samples=60, seed=5, noise=noise, return_samples=True)
+    assert fast.routes.full == 0 and fast.routes.screen > 30
+    assert [d.stable for d in fast.samples_detail] == [d.stable for d in ref.samples_detail]
+
+
+# regions that lie wholly outside the envelope (sizes, mass ratios, yaw, block count or
+# physics settings that no shortcut was measured on)
+OUTSIDE = ("small", "boxes", "masses", "yaw", "tall", "single", "rate")
 
 
 @pytest.mark.parametrize("region", OUTSIDE)
@@ -141,7 +168,20 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
     assert result.routes["screen"] == result.routes["early_stop"] == 0  # no shortcut taken
 
 
-@pytest.mark.parametrize(("region", "towers"), [("paper", 4), ("drops", 1), ("noise", 1)])
+# regions inside the envelope, or partly inside it (friction 0.2-1, horizons 0.25-4 s)
+INSIDE = [
+    ("paper", 4),
+    ("drops", 1),
+    ("noise", 1),
+    ("large", 1),
+    ("widened", 1),
+    ("friction", 1),
+    ("horizon", 1),
+    ("long", 1),
+]
+
+
+@pytest.mark.parametrize(("region", "towers"), INSIDE)
 def test_where_shortcuts_apply_fast_agrees_with_reference(region, towers):
     """The issue's bar per region (>= 99.5 % of the per-sample verdicts, no query off by
     more than 0.03); one query alone can differ on 1 % (4 of 400 on the first paper tower)."""

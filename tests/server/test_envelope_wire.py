@@ -25,7 +25,8 @@ CENTIMETRE = {
 def test_info_states_the_envelope(live_server):
     info = httpx.get(f"{live_server.http_url}/v1/info", timeout=30).json()
     envelope = info["envelope"]
-    assert envelope["screen"]["block_size"] == [0.075, 0.075]
+    assert envelope["screen"]["block_size"] == [0.04, 0.5]
+    assert envelope["thresholds_recorded_at"] == {"edge": 0.075, "gravity": -9.81}
     assert envelope["early_stop"]["rate_hz"] == [240.0, 240.0]
     assert envelope["screen_thresholds"]["stable_margin"] == 0.0025
 

@@ -160,14 +160,13 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
         physics = replace(paper, horizon=float(rng.choice([3.0, 5.0])))
         return Case(tower, PlacedBlock(), Noise(), physics)
-    if region == "widened":  # everything the scaled thresholds were widened to, at once
+    if region == "widened":  # the widened domain, every factor drawn at once
         n = int(rng.integers(2, 4))
-        edge = float(np.exp(rng.uniform(math.log(0.04), math.log(0.15))))
-        base = 0.1 * (edge / 0.075) ** 3 * float(np.exp(rng.uniform(-math.log(10), math.log(10))))
-        masses = base * np.exp(np.cumsum(rng.uniform(-math.log(3.0), math.log(3.0), n + 1)))
+        edge = float(np.exp(rng.uniform(math.log(0.04), math.log(0.5))))
+        mass = float(np.exp(rng.uniform(math.log(0.01), math.log(50.0))))
         frictions = rng.uniform(0.5, 1.0, n + 1)
-        tower = _column(rng, _cubes(rng, n, edge), masses[:n], frictions[:n], 0.2)
-        placed = PlacedBlock(size=(edge,) * 3, mass=float(masses[n]), friction=float(frictions[n]))
+        tower = _column(rng, _cubes(rng, n, edge), np.full(n, mass), frictions[:n], 0.2)
+        placed = PlacedBlock(size=(edge,) * 3, mass=mass, friction=float(frictions[n]))
         physics = replace(paper, horizon=float(rng.choice([2.0, 3.0, 5.0])))
         return Case(tower, placed, scaled_noise(edge), physics)
     if region == "boxes":
@@ -360,6 +359,12 @@ def region_fidelity(
     return out
 
 
+def region_fidelity_of(region: str, towers: int, envelope: Envelope) -> RegionFidelity:
+    """:func:`region_fidelity` with its progress printed (a process pool's task)."""
+    torch.set_num_threads(1)
+    return region_fidelity(region, towers, envelope=envelope, progress=print)
+
+
 def envelope_table(results: list[RegionFidelity]) -> str:
     lines = [
         "| region | towers | per-sample verdicts compared | agree | max \\|Δp\\| "
@@ -374,19 +379,3 @@ def envelope_table(results: list[RegionFidelity]) -> str:
             f"/ {routes.get('full', 0)} |"
         )
     return "\n".join(lines)
-
-
-def run(
-    towers: int,
-    *,
-    regions: tuple[str, ...] = REGIONS,
-    open_envelope: bool = False,
-    seed: int = 0,
-    progress: Callable[[str], None] | None = None,
-) -> list[RegionFidelity]:
-    torch.set_num_threads(1)
-    envelope = OPEN_ENVELOPE if open_envelope else DEFAULT_ENVELOPE
-    return [
-        region_fidelity(region, towers, seed=seed, envelope=envelope, progress=progress)
-        for region in regions
-    ]

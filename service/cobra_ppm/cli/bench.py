@@ -71,6 +71,13 @@ def register(subparsers: Any) -> None:
         "--envelope-towers", type=int, default=4, help="random queries per region (envelope part)"
     )
     parser.add_argument(
+        "--envelope-regions",
+        nargs="*",
+        default=None,
+        metavar="REGION",
+        help="envelope part: only these regions (default: all of them)",
+    )
+    parser.add_argument(
         "--envelope",
         choices=["shipped", "open"],
         default="shipped",
@@ -281,9 +288,16 @@ def run(args: argparse.Namespace) -> int:
     if "envelope" not in args.skip:
         from cobra_ppm.bench import envelope_fidelity as ef
 
-        regions = ef.run(
-            args.envelope_towers, open_envelope=args.envelope == "open", progress=print
-        )
+        unknown = set(args.envelope_regions or ()) - set(ef.REGIONS)
+        if unknown:
+            raise SystemExit(f"unknown envelope regions {sorted(unknown)}; known: {ef.REGIONS}")
+        envelope = ef.OPEN_ENVELOPE if args.envelope == "open" else ef.DEFAULT_ENVELOPE
+        items = [
+            (region, args.envelope_towers, envelope)
+            for region in (args.envelope_regions or ef.REGIONS)
+        ]
+        # regions are independent: --jobs processes take them in turn
+        regions = _pool_map(ef.region_fidelity_of, items, args.jobs)
         report["envelope"] = {
             "envelope": args.envelope,
             "regions": [r.as_dict() for r in regions],

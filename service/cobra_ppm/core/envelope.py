@@ -263,12 +263,26 @@ class Domain:
         return out
 
 
-# The paper's world, where the thresholds were calibrated: 7.5 cm, 0.1 kg, friction-0.6
+# The paper's world, where the thresholds were recorded: 7.5 cm, 0.1 kg, friction-0.6
 # cubes in towers of 3 bodies (a placement adds the third), drops up to ~6 cm
-# (clearance + |w_z| at the paper's σ), 2 s at 240 Hz. Widened only where
-# ``cobra-ppm bench --only envelope --envelope open`` measured the shortcuts to agree with
-# the reference (4 bodies; docs/calibration.md).
+# (clearance + |w_z| at the paper's σ), 2 s at 240 Hz; 4 bodies measured since.
 PAPER_WORLD = Domain()
+
+# Where the scaled thresholds were measured to agree with the reference (random-size
+# recordings of calibrate_screen.py / calibrate_stop.py, and cobra-ppm bench --only
+# envelope --envelope open per region; docs/calibration.md): cubes of 4-50 cm (below
+# 4 cm PyBullet's contacts do not scale: towers at rest fell up to 6 mm-equivalent
+# inside the margin), any one mass for all blocks from 10 g to 50 kg (the dynamics do
+# not depend on a common mass; unequal masses measured off by up to 0.05), friction 0.5-1
+# (at 0.2-0.5 a block may slide instead of tipping), horizons of 2-5 s (a shorter one
+# cuts falls short of the verdict's thresholds), noise up to the paper's in block edges.
+MEASURED_WORLD = replace(
+    PAPER_WORLD,
+    horizon=Span(2.0, 5.0),
+    block_size=Span(0.04, 0.5),
+    mass=Span(0.01, 50.0),
+    friction=Span(0.5, 1.0),
+)
 
 
 @dataclass(frozen=True)
@@ -276,9 +290,9 @@ class Envelope:
     """The fast path's shortcuts, their thresholds, and the domain of each."""
 
     # None closes a shortcut
-    screen: Domain | None = PAPER_WORLD  # the static at-rest rules (no block released)
-    released: Domain | None = PAPER_WORLD  # the static rules for a block released above
-    early_stop: Domain | None = PAPER_WORLD
+    screen: Domain | None = MEASURED_WORLD  # the static at-rest rules (no block released)
+    released: Domain | None = MEASURED_WORLD  # the static rules for a block released above
+    early_stop: Domain | None = MEASURED_WORLD
     screen_thresholds: ScreenThresholds = field(default_factory=ScreenThresholds)
     stop_rule: EarlyStop = field(default_factory=EarlyStop)
     # the query's noise model, set by for_query and checked per batch against the blocks
