@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -251,6 +251,19 @@ REGIONS = (
 )
 
 
+def describe(case: Case) -> dict[str, Any]:
+    """A drawn query in a few numbers (the bench's per-tower rows)."""
+    blocks = case.tower.blocks
+    return {
+        "blocks": len(blocks),
+        "edges_m": sorted({round(e, 4) for b in blocks for e in b.size} | set(case.placed.size)),
+        "masses_kg": [round(b.mass, 4) for b in blocks] + [round(case.placed.mass, 4)],
+        "frictions": [round(b.friction, 3) for b in blocks] + [round(case.placed.friction, 3)],
+        "horizon_s": case.physics.horizon,
+        "rate_hz": case.physics.rate_hz,
+    }
+
+
 def _verdicts(
     reasoner: Reasoner, case: Case, samples: int, seed: int, grid: tuple[int, int]
 ) -> dict[str, Any]:
@@ -285,6 +298,8 @@ class RegionFidelity:
     agreeing: int = 0
     max_dp: float = 0.0
     routes: dict[str, int] | None = None
+    # per tower: what was drawn, its agreement and its largest |Δp|
+    cases: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def agreement(self) -> float:
@@ -298,6 +313,7 @@ class RegionFidelity:
             "agreement": self.agreement,
             "max_abs_dp": self.max_dp,
             "fast_routes": self.routes,
+            "cases": self.cases,
         }
 
 
@@ -343,6 +359,14 @@ def region_fidelity(
                 for a, b in zip(fast["action"].candidates, ref["action"].candidates, strict=True)
             ]
             out.max_dp = max(out.max_dp, *dps)
+            agree = [fast[k] == ref[k] for k in ("stability_verdicts", "action_verdicts")]
+            out.cases.append(
+                {
+                    **describe(case),
+                    "agreement": float(np.mean(np.concatenate([a.ravel() for a in agree]))),
+                    "max_abs_dp": max(dps),
+                }
+            )
             for name, value in fast["stability"].routes.to_dict().items():
                 out.routes[name] += value  # type: ignore[index]
             for name, value in fast["action"].routes.to_dict().items():
@@ -359,10 +383,12 @@ def region_fidelity(
     return out
 
 
-def region_fidelity_of(region: str, towers: int, envelope: Envelope) -> RegionFidelity:
+def region_fidelity_of(
+    region: str, towers: int, envelope: Envelope, samples: int = 40
+) -> RegionFidelity:
     """:func:`region_fidelity` with its progress printed (a process pool's task)."""
     torch.set_num_threads(1)
-    return region_fidelity(region, towers, envelope=envelope, progress=print)
+    return region_fidelity(region, towers, samples=samples, envelope=envelope, progress=print)
 
 
 def envelope_table(results: list[RegionFidelity]) -> str:

@@ -71,6 +71,12 @@ def register(subparsers: Any) -> None:
         "--envelope-towers", type=int, default=4, help="random queries per region (envelope part)"
     )
     parser.add_argument(
+        "--envelope-samples",
+        type=int,
+        default=40,
+        help="samples per query (envelope part); |Δp| moves in steps of 1/samples",
+    )
+    parser.add_argument(
         "--envelope-regions",
         nargs="*",
         default=None,
@@ -293,7 +299,7 @@ def run(args: argparse.Namespace) -> int:
             raise SystemExit(f"unknown envelope regions {sorted(unknown)}; known: {ef.REGIONS}")
         envelope = ef.OPEN_ENVELOPE if args.envelope == "open" else ef.DEFAULT_ENVELOPE
         items = [
-            (region, args.envelope_towers, envelope)
+            (region, args.envelope_towers, envelope, args.envelope_samples)
             for region in (args.envelope_regions or ef.REGIONS)
         ]
         # regions are independent: --jobs processes take them in turn
