@@ -112,8 +112,8 @@ class ScreenThresholds:
         """The margins and drop heights in proportion to the block edge.
 
         One rule does not carry over: "the released block's own contact is the
-        narrowest, margin >= ``top_stable_margin``: stable" decided 4-16 % of its states
-        wrongly at 2-20 cm in the random-size recordings (``docs/calibration.md``), so
+        narrowest, margin >= ``top_stable_margin``: stable" decided 4-11 % of its states
+        wrongly in each band of edges from 1 to 20 cm of the random-size recordings (``docs/calibration.md``), so
         off the recorded cubes it is closed and those states are simulated.
         """
         if scale == Scale():
