@@ -113,8 +113,9 @@ class ScreenThresholds:
 
         One rule does not carry over: "the released block's own contact is the
         narrowest, margin >= ``top_stable_margin``: stable" decided 4-11 % of its states
-        wrongly in each band of edges from 1 to 20 cm of the random-size recordings (``docs/calibration.md``), so
-        off the recorded cubes it is closed and those states are simulated.
+        wrongly in each band of edges from 1 to 20 cm of the random-size recordings
+        (``docs/calibration.md``), so off the recorded cubes it is closed and those
+        states are simulated.
         """
         if scale == Scale():
             return self
