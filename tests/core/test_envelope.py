@@ -106,6 +106,8 @@ def test_the_domain_of_each_shortcut_is_checked_per_batch_and_per_sample():
     assert DEFAULT_ENVELOPE.where("released", _placement(0.01, mass=5.0)).tolist() == [False]
     assert DEFAULT_ENVELOPE.where("released", _placement(0.01, yaw_deg=20)).tolist() == [False]
     assert DEFAULT_ENVELOPE.where("released", _placement(0.01, size=0.02)).tolist() == [False]
+    # inside the sizes, but cubes of two sizes in one tower were never measured
+    assert DEFAULT_ENVELOPE.where("released", _placement(0.01, size=0.1)).tolist() == [False]
     # a box turned a quarter turn has the same footprint only if square: a cube passes
     assert DEFAULT_ENVELOPE.where("released", _placement(0.01, yaw_deg=90)).tolist() == [False]
     tilted = Tower((Block((0.0, 0.0, 0.0375), orientation=(0.0, 0.0175, 0.0, 0.99985)),))

@@ -46,6 +46,7 @@ OPEN_DOMAIN = Domain(
     blocks=Span(0, INF),
     block_size=Span(0, INF),
     aspect=INF,
+    size_ratio=INF,
     mass=Span(0, INF),
     mass_ratio=Span(0, INF),
     friction=Span(0, INF),

@@ -196,6 +196,9 @@ class Domain:
     blocks: Span = Span(3, 4)
     block_size: Span = Span(0.075, 0.075)  # every edge, m
     aspect: float = 1.0  # longest / shortest edge of a block
+    # longest edge / shortest edge over all the blocks of a batch: every region measured
+    # drew one edge per tower, and the thresholds are scaled to the smallest
+    size_ratio: float = 1.0
     mass: Span = Span(0.1, 0.1)  # kg
     mass_ratio: Span = Span(1.0, 1.0)  # a block's mass / the mass of the block below it
     friction: Span = Span(0.6, 0.6)
@@ -233,6 +236,7 @@ class Domain:
             len(masses) in self.blocks
             and self.block_size.holds(sizes)
             and bool(np.all(aspect <= self.aspect * (1 + 1e-9)))
+            and sizes.max() / sizes.min() <= self.size_ratio * (1 + 1e-9)
             and self.mass.holds(masses)
             and self.mass_ratio.holds(ratio)
             and self.friction.holds(frictions)
