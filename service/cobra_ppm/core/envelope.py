@@ -275,9 +275,9 @@ PAPER_WORLD = Domain()
 
 # Where the scaled thresholds were measured to agree with the reference (random-size
 # recordings of calibrate_screen.py / calibrate_stop.py, and cobra-ppm bench --only
-# envelope --envelope open per region; docs/calibration.md): cubes of 4-50 cm (below
-# 4 cm PyBullet's contacts do not scale: towers at rest fell up to 6 mm-equivalent
-# inside the margin), any one mass for all blocks from 10 g to 50 kg (the dynamics do
+# envelope --envelope open per region; docs/calibration.md): cubes of 4-50 cm, one
+# edge per tower (below 4 cm PyBullet's contacts do not scale: towers at rest fell up
+# to 6 mm-equivalent inside the margin), any one mass for all blocks from 10 g to 50 kg (the dynamics do
 # not depend on a common mass; unequal masses measured off by up to 0.05), friction 0.5-1
 # (at 0.2-0.5 a block may slide instead of tipping), horizons of 2-5 s (a shorter one
 # cuts falls short of the verdict's thresholds), noise up to the paper's in block edges.
