@@ -188,8 +188,8 @@ class Domain:
     # the noise model of the query: its largest σ component, in block edges (the paper's
     # 0.469 and 1.57 cm at 7.5 cm; at 1-2 cm and 2-5 cm the shortcuts differed by up to
     # 0.05 in p_stable)
-    observation_sigma: Span = Span(0.0, 0.063)
-    action_sigma: Span = Span(0.0, 0.211)
+    observation_sigma_edges: Span = Span(0.0, 0.063)
+    action_sigma_edges: Span = Span(0.0, 0.211)
     # the blocks of a batch, the placed one included
     # bodies simulated: calibrated on 3 (3-block towers; 2 blocks + the placed one),
     # measured to agree on 4 as well (cobra-ppm bench --only envelope --envelope open)
@@ -207,7 +207,7 @@ class Domain:
     # as the paper's σ_z draws it (0.8 edges = 6 cm at 7.5 cm: the calibration recordings
     # and the 62,500-sample fidelity run hold draws up to ~6 cm; one draw beyond 4.5 cm
     # sent all 26 candidates of a query to the full route)
-    max_drop: float = 0.8
+    max_drop_edges: float = 0.8
     max_tilt_deg: float = 0.5  # of a block's up axis from vertical
     max_relative_yaw_deg: float = 0.5  # between a block and the one below it
 
@@ -224,8 +224,8 @@ class Domain:
 
     def noise_holds(self, noise: Noise, edge: float) -> bool:
         """The noise, in edges of the smallest block of a batch."""
-        return max(noise.observation_sigma) / edge in self.observation_sigma and (
-            max(noise.action_sigma) / edge in self.action_sigma
+        return max(noise.observation_sigma) / edge in self.observation_sigma_edges and (
+            max(noise.action_sigma) / edge in self.action_sigma_edges
         )
 
     def blocks_hold(self, sizes: np.ndarray, masses: np.ndarray, frictions: np.ndarray) -> bool:
@@ -250,7 +250,7 @@ class Domain:
         edge: float = PAPER_EDGE,
     ) -> np.ndarray:
         """Which start states (M,) lie inside: arrays (M, B, 3), (M, B, 3), (M, B, 4);
-        ``edge``: the batch's smallest block edge, the unit of ``max_drop``."""
+        ``edge``: the batch's smallest block edge, the unit of ``max_drop_edges``."""
         drop = (positions[..., 2] - rest_positions[..., 2]).max(axis=1) / edge
         rot = rotation_matrices(orientations)
         flat = np.all(rot[..., 2, 2] >= math.cos(math.radians(self.max_tilt_deg)), axis=1)
@@ -259,7 +259,7 @@ class Domain:
         # only when it is square, so compare modulo a half turn for boxes in general
         turn = np.abs(np.angle(np.exp(2j * np.diff(yaw, axis=1)))) / 2
         aligned = np.all(np.degrees(turn) <= self.max_relative_yaw_deg, axis=1)
-        return np.asarray((drop <= self.max_drop) & flat & aligned)
+        return np.asarray((drop <= self.max_drop_edges) & flat & aligned)
 
     def as_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
