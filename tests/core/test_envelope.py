@@ -158,7 +158,7 @@ def test_a_tower_of_30_cm_cubes_takes_the_scaled_shortcuts_and_agrees_with_the_r
 
 # regions that lie wholly outside the envelope (sizes, mass ratios, yaw, block count or
 # physics settings that no shortcut was measured on)
-OUTSIDE = ("small", "boxes", "masses", "yaw", "tall", "single", "rate")
+OUTSIDE = ("small", "boxes", "masses", "friction", "yaw", "tall", "single", "rate")
 
 
 @pytest.mark.parametrize("region", OUTSIDE)
@@ -170,14 +170,13 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
     assert result.routes["screen"] == result.routes["early_stop"] == 0  # no shortcut taken
 
 
-# regions inside the envelope, or partly inside it (friction 0.2-1, horizons 0.25-4 s)
+# regions inside the envelope, or partly inside it (horizons 0.25-4 s)
 INSIDE = [
     ("paper", 4),
     ("drops", 1),
     ("noise", 1),
     ("large", 1),
     ("widened", 1),
-    ("friction", 1),
     ("horizon", 1),
     ("long", 1),
 ]

@@ -161,13 +161,12 @@ def draw(region: str, rng: np.random.Generator) -> Case:
         tower = _column(rng, _cubes(rng, n, 0.075), np.full(n, 0.1), np.full(n, 0.6), 0.2)
         physics = replace(paper, horizon=float(rng.choice([3.0, 5.0])))
         return Case(tower, PlacedBlock(), Noise(), physics)
-    if region == "widened":  # the widened domain, every factor drawn at once
+    if region == "widened":  # the widened domain (sizes, masses, horizons) drawn at once
         n = int(rng.integers(2, 4))
         edge = float(np.exp(rng.uniform(math.log(0.04), math.log(0.5))))
         mass = float(np.exp(rng.uniform(math.log(0.01), math.log(50.0))))
-        frictions = rng.uniform(0.5, 1.0, n + 1)
-        tower = _column(rng, _cubes(rng, n, edge), np.full(n, mass), frictions[:n], 0.2)
-        placed = PlacedBlock(size=(edge,) * 3, mass=mass, friction=float(frictions[n]))
+        tower = _column(rng, _cubes(rng, n, edge), np.full(n, mass), np.full(n, 0.6), 0.2)
+        placed = PlacedBlock(size=(edge,) * 3, mass=mass)
         physics = replace(paper, horizon=float(rng.choice([2.0, 3.0, 5.0])))
         return Case(tower, placed, scaled_noise(edge), physics)
     if region == "boxes":
@@ -257,7 +256,7 @@ def describe(case: Case) -> dict[str, Any]:
     blocks = case.tower.blocks
     return {
         "blocks": len(blocks),
-        "edges_m": sorted({round(e, 4) for b in blocks for e in b.size} | set(case.placed.size)),
+        "edges_m": sorted({round(e, 4) for b in (*blocks, case.placed) for e in b.size}),
         "masses_kg": [round(b.mass, 4) for b in blocks] + [round(case.placed.mass, 4)],
         "frictions": [round(b.friction, 3) for b in blocks] + [round(case.placed.friction, 3)],
         "horizon_s": case.physics.horizon,

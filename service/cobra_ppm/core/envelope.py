@@ -275,18 +275,18 @@ PAPER_WORLD = Domain()
 
 # Where the scaled thresholds were measured to agree with the reference (random-size
 # recordings of calibrate_screen.py / calibrate_stop.py, and cobra-ppm bench --only
-# envelope --envelope open per region; docs/calibration.md): cubes of 4-50 cm, one
-# edge per tower (below 4 cm PyBullet's contacts do not scale: towers at rest fell up
-# to 6 mm-equivalent inside the margin), any one mass for all blocks from 10 g to 50 kg (the dynamics do
-# not depend on a common mass; unequal masses measured off by up to 0.05), friction 0.5-1
-# (at 0.2-0.5 a block may slide instead of tipping), horizons of 2-5 s (a shorter one
-# cuts falls short of the verdict's thresholds), noise up to the paper's in block edges.
+# envelope per region; docs/calibration.md): cubes of 4-50 cm, one edge per tower
+# (below 4 cm PyBullet's contacts do not scale: towers at rest fell up to 6 mm-equivalent
+# inside the margin), any one mass for all blocks from 10 g to 50 kg (the dynamics do not
+# depend on a common mass; unequal masses measured off by up to 0.05), horizons of 2-5 s
+# (a shorter one cuts falls short of the verdict's thresholds), noise up to the paper's
+# in block edges. Friction stays the recorded 0.6: at 0.5-1 the shipped run agreed on
+# 99.44 % of the per-sample verdicts, under the 99.5 % bar.
 MEASURED_WORLD = replace(
     PAPER_WORLD,
     horizon=Span(2.0, 5.0),
     block_size=Span(0.04, 0.5),
     mass=Span(0.01, 50.0),
-    friction=Span(0.5, 1.0),
 )
 
 
