@@ -47,7 +47,7 @@ def query(samples: int = 50, seed: int = 1, **extra: object):
 def crn_sampler(true_p: dict[float, float]):
     """Stable iff u_i < Φ(point): one uniform per sample, shared by every point."""
 
-    def sample(batch_query, points: np.ndarray) -> Outcomes:
+    def sample(batch_query, points: np.ndarray, triage=None) -> Outcomes:
         u = np.random.default_rng(batch_query.seed).random(batch_query.samples)
         p = np.array([true_p[float(x)] for x in points[:, 0]])
         stable = u[None, :] < p[:, None]
@@ -109,7 +109,7 @@ def test_no_candidate_gets_more_than_the_maximum_and_batches_share_draws() -> No
     calls: list[tuple[int, int, int]] = []
     sampler = crn_sampler(true_p)
 
-    def recording(batch_query, pts):
+    def recording(batch_query, pts, triage):
         calls.append((batch_query.seed, batch_query.samples, len(pts)))
         return sampler(batch_query, pts)
 

@@ -39,6 +39,7 @@ the same object from its event loop over the worker pool.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -211,11 +212,14 @@ def upper_bound(successes: float, n: float, alpha: float) -> float:
 class Outcomes:
     """Per-sample verdicts of one batch: ``stable`` (P_k, n) for the points asked, in
     order; ``weights`` (n,) the normalised importance weights (the same for every
-    point); ``routes`` how many samples each route (screen, early stop, full) decided."""
+    point); ``routes`` how many samples each route (screen, early stop, full) decided;
+    ``unknown`` (P_k, n), if given, the samples left unsimulated because the triage
+    (:class:`Triage`) settled their point without them (``stable`` is False there)."""
 
     stable: np.ndarray
     weights: np.ndarray
     routes: Routes
+    unknown: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -234,6 +238,7 @@ class Estimate:
     p_stable: np.ndarray  # (P,)
     samples: np.ndarray  # (P,) samples each point got
     settled: np.ndarray  # (P,) bool: settled at the confidence (else stopped at the cap)
+    unknown: np.ndarray  # (P,) samples of each point left unsimulated by the triage
     ess: float  # effective sample size of the most-sampled point's samples
     routes: Routes
     batch_sizes: tuple[int, ...]  # samples of batch 0, 1, ...
@@ -251,8 +256,13 @@ class Estimate:
 @dataclass
 class _Batch:
     points: np.ndarray  # (P_k,) indices
-    stable: np.ndarray  # (P_k, n) float
+    surely: np.ndarray  # (P_k, n) float: stable (an unknown sample counts as unstable)
+    maybe: np.ndarray  # (P_k, n) float: stable or unknown
     weights: np.ndarray  # (n,) normalised × n, so a batch counts by its size
+
+    @property
+    def size(self) -> int:
+        return int(self.surely.shape[1])
 
 
 class Allocation:
@@ -261,6 +271,11 @@ class Allocation:
     ``points`` (P, 2); ``in_rule`` (P,) marks the points the decision rule ranges
     over (the grid; the baseline, when it is a separate point, gets the first
     batch only).
+
+    A sample may be recorded as unknown (a triaged one, see :class:`Triage`): it
+    counts as unstable in every lower bound and as stable in every upper bound, and
+    half in the point estimate. Without unknown samples every bound and estimate is
+    the plain one.
     """
 
     def __init__(
@@ -274,7 +289,9 @@ class Allocation:
         self.active = np.ones(count, dtype=bool)
         self.settled = np.zeros(count, dtype=bool)
         self.samples = np.zeros(count, dtype=np.int64)
-        self.successes = np.zeros(count)  # Σ w̃ s
+        self.unknown = np.zeros(count, dtype=np.int64)
+        self.surely = np.zeros(count)  # Σ w̃ s, an unknown sample counted unstable
+        self.maybe = np.zeros(count)  # Σ w̃ s, an unknown sample counted stable
         self.weight = np.zeros(count)  # Σ w̃
         self.weight_sq = np.zeros(count)  # Σ w̃²
         self.batches: list[_Batch] = []
@@ -300,38 +317,59 @@ class Allocation:
             return None
         return BatchRequest(index, batch_query(self.query, index, size), live)
 
+    def triage(self, request: BatchRequest) -> Triage:
+        """What the sampler of ``request`` needs to skip the ambiguous samples of the
+        points that its screened verdicts already settle."""
+        return Triage(self, request)
+
     def record(self, request: BatchRequest, outcomes: Outcomes) -> None:
-        """Take one batch's verdicts; settle what it settles."""
+        """Take one batch's verdicts; settle what it settles. A point with unknown
+        samples was settled by the triage: it is settled here too."""
+        unknown = self._add(request, outcomes)
+        if self.plan.stop:
+            self._settle(forced=request.point_indices[unknown.any(axis=1)])
+        else:
+            self.active &= self.samples < self.plan.max_samples
+
+    def _add(self, request: BatchRequest, outcomes: Outcomes) -> np.ndarray:
         assert request.index == len(self.batches), "batches are recorded in order"
         stable = np.asarray(outcomes.stable, dtype=float)
         n = stable.shape[1]
         assert stable.shape == (len(request.point_indices), n)
+        unknown = (
+            np.zeros(stable.shape, dtype=bool)
+            if outcomes.unknown is None
+            else np.asarray(outcomes.unknown, dtype=bool)
+        )
         weights = np.asarray(outcomes.weights, dtype=float) * n
-        self.batches.append(_Batch(request.point_indices, stable, weights))
+        if unknown.any() and not np.allclose(weights, 1.0, rtol=0.0, atol=1e-9):
+            # the triage decides before the weights exist; the model's proposal makes
+            # them equal (model.py), and an unequal set would make its bounds wrong
+            raise RuntimeError("triaged samples need equal importance weights")
+        surely = np.where(unknown, 0.0, stable)
+        maybe = np.where(unknown, 1.0, stable)
+        self.batches.append(_Batch(request.point_indices, surely, maybe, weights))
         idx = request.point_indices
         self.samples[idx] += n
-        self.successes[idx] += stable @ weights
+        self.unknown[idx] += unknown.sum(axis=1)
+        self.surely[idx] += surely @ weights
+        self.maybe[idx] += maybe @ weights
         self.weight[idx] += weights.sum()
         self.weight_sq[idx] += (weights * weights).sum()
         self.routes = self.routes + outcomes.routes
         self.spent += n * len(idx)
-        if self.plan.stop:
-            self._settle()
-        else:
-            self.active &= self.samples < self.plan.max_samples
+        return unknown
 
     def estimate(self) -> Estimate:
-        p = np.divide(
-            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
-        )
         most = int(np.argmax(self.samples))
         return Estimate(
-            p_stable=p,
+            p_stable=self._point_estimates(),
             samples=self.samples.copy(),
             settled=self.settled.copy(),
+            unknown=self.unknown.copy(),
             ess=float(self._n_eff()[most]),
             routes=self.routes,
-            batch_sizes=tuple(int(b.stable.shape[1]) for b in self.batches),
+            batch_sizes=tuple(b.size for b in self.batches),
             confidence=self.plan.confidence,
         )
 
@@ -339,41 +377,54 @@ class Allocation:
 
     def _n_eff(self) -> np.ndarray:
         return np.divide(
-            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight_sq > 0
+            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight > 0
         )
+
+    def _share(self, successes: np.ndarray) -> np.ndarray:
+        return np.divide(
+            successes, self.weight, out=np.zeros_like(successes), where=self.weight > 0
+        )
+
+    def _point_estimates(self) -> np.ndarray:
+        return self._share(0.5 * (self.surely + self.maybe))
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_eff = self._n_eff()
-        p = np.divide(
-            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
-        )
+        surely, maybe = self._share(self.surely), self._share(self.maybe)
         alpha = self.plan.alpha
-        lo = np.array([lower_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
-        hi = np.array([upper_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
-        return p, lo, hi
+        lo = np.array(
+            [lower_bound(pi * ni, ni, alpha) for pi, ni in zip(surely, n_eff, strict=True)]
+        )
+        hi = np.array(
+            [upper_bound(pi * ni, ni, alpha) for pi, ni in zip(maybe, n_eff, strict=True)]
+        )
+        return self._point_estimates(), lo, hi
 
     def paired_difference(self, j: int, a: int) -> tuple[float, float]:
         """(LB, UB) of Φ_j - Φ_a on the batches both received (CRN pairs)."""
-        only_j = only_a = total = total_sq = 0.0
+        # discordant proportions, each counted at least (low) and at most (high)
+        j_low = j_high = a_low = a_high = total = total_sq = 0.0
         for batch in self.batches:
             rows = np.flatnonzero(batch.points == j), np.flatnonzero(batch.points == a)
             if rows[0].size == 0 or rows[1].size == 0:
                 continue
-            sj, sa, w = batch.stable[rows[0][0]], batch.stable[rows[1][0]], batch.weights
-            only_j += float(np.sum(w * sj * (1 - sa)))
-            only_a += float(np.sum(w * sa * (1 - sj)))
+            rj, ra, w = rows[0][0], rows[1][0], batch.weights
+            j_low += float(np.sum(w * batch.surely[rj] * (1 - batch.maybe[ra])))
+            j_high += float(np.sum(w * batch.maybe[rj] * (1 - batch.surely[ra])))
+            a_low += float(np.sum(w * batch.surely[ra] * (1 - batch.maybe[rj])))
+            a_high += float(np.sum(w * batch.maybe[ra] * (1 - batch.surely[rj])))
             total += float(w.sum())
             total_sq += float((w * w).sum())
         if total <= 0:
             return -1.0, 1.0
         n = total * total / total_sq
         half = self.plan.alpha / 2
-        pj, pa = only_j / total * n, only_a / total * n
-        low = lower_bound(pj, n, half) - upper_bound(pa, n, half)
-        high = upper_bound(pj, n, half) - lower_bound(pa, n, half)
+        scale = n / total
+        low = lower_bound(j_low * scale, n, half) - upper_bound(a_high * scale, n, half)
+        high = upper_bound(j_high * scale, n, half) - lower_bound(a_low * scale, n, half)
         return low, high
 
-    def _settle(self) -> None:
+    def _settle(self, forced: np.ndarray | None = None) -> None:
         tau_s, tau_c = self.query.tau_stable, self.query.tau_cluster
         p, lo, hi = self._bounds()
         rule = self.in_rule
@@ -393,7 +444,9 @@ class Allocation:
         p_m = float(p[best])
         eps = self.plan.margin
         settled = self.settled.copy()
-        for a in np.flatnonzero(self.active):
+        if forced is not None:
+            settled[forced] = True
+        for a in np.flatnonzero(self.active & ~settled):
             if not rule[a]:
                 settled[a] = True  # the baseline: reported, not part of the decision
                 continue
@@ -435,14 +488,52 @@ class Allocation:
         return bool(below or close)
 
 
-Sampler = Callable[[ActionQuery, np.ndarray], Outcomes]
+@dataclass(frozen=True)
+class Triage:
+    """Which points of one batch still need their ambiguous samples simulated.
+
+    The screen decides most samples for free; before the physics engine runs, the
+    sampler asks :meth:`settled` which points the screened verdicts already settle,
+    an undecided sample counted as unstable in the lower bounds and as stable in the
+    upper ones. Those bounds enclose the ones the simulated verdicts would give, so
+    a verdict they settle is one the full batch would settle at no lower confidence,
+    and the ambiguous samples of those points are left unsimulated (unknown).
+
+    It carries the allocation as it stood before the batch, so a worker computes the
+    same answer as the driver from the same screened verdicts: every share of a deal
+    leaves the same samples to the engine, and the answer does not depend on which
+    worker did what. The screen runs before the importance weights are known; the
+    model's weights are equal by construction, and :meth:`Allocation.record` refuses
+    unknown samples with unequal weights.
+    """
+
+    allocation: Allocation
+    request: BatchRequest
+
+    def settled(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+        """(P_k,) bool from the screened verdicts (P_k, n): ``surely`` stable, ``maybe``
+        stable or undecided."""
+        if not self.allocation.plan.stop:
+            return np.zeros(len(self.request.point_indices), dtype=bool)
+        trial = copy.deepcopy(self.allocation)
+        surely = np.asarray(surely, dtype=bool)
+        unknown = np.asarray(maybe, dtype=bool) & ~surely
+        n = surely.shape[1]
+        trial._add(self.request, Outcomes(surely, np.full(n, 1.0 / n), Routes(), unknown))
+        trial._settle()
+        return np.asarray(trial.settled[self.request.point_indices])
+
+
+# sample(batch query, points (P_k, 2), triage or None) -> the batch's verdicts
+Sampler = Callable[[ActionQuery, np.ndarray, "Triage | None"], Outcomes]
 
 
 def allocate(
     query: ActionQuery, points: np.ndarray, in_rule: np.ndarray, plan: Plan, sample: Sampler
 ) -> Estimate:
-    """Run an allocation to the end with a synchronous ``sample(batch_query, points)``."""
+    """Run an allocation to the end with a synchronous ``sample``."""
     allocation = Allocation(query, points, in_rule, plan)
     while (request := allocation.request()) is not None:
-        allocation.record(request, sample(request.query, allocation.points[request.point_indices]))
+        points_k = allocation.points[request.point_indices]
+        allocation.record(request, sample(request.query, points_k, allocation.triage(request)))
     return allocation.estimate()

@@ -75,8 +75,10 @@ class RolloutBatch:
 
 # How a sample's verdict was reached (``RolloutResult.route``): decided statically by
 # the screen, simulated until its verdict was known, or simulated for the full horizon
-# (the reference's own computation); UNDECIDED where another share of the work holds it.
-UNDECIDED, SCREEN, EARLY_STOP, FULL = -1, 0, 1, 2
+# (the reference's own computation); UNDECIDED where another share of the work holds it;
+# SKIPPED where the screen left it undecided and the triage (``RolloutOptions.triage``)
+# left it unsimulated: its verdict is unknown, and no route counts it.
+UNDECIDED, SCREEN, EARLY_STOP, FULL, SKIPPED = -1, 0, 1, 2, 3
 ROUTE_NAMES = {SCREEN: "screen", EARLY_STOP: "early_stop", FULL: "full"}
 
 
@@ -193,12 +195,15 @@ class RolloutOptions:
     ``envelope``: where the fast path's shortcuts apply (:mod:`cobra_ppm.core.envelope`);
     None runs every sample for the full horizon (the reference). ``share``: which of the
     samples left to the physics engine it simulates itself. ``interrupt``: checked
-    between rollouts; True stops the computation with DeadlineExceeded.
+    between rollouts; True stops the computation with DeadlineExceeded. ``triage``:
+    given the screen's verdicts (``sure_stable`` (M,), ``ambiguous`` (M,)), which of the
+    ambiguous start states to simulate (M,); the others are SKIPPED. None simulates all.
     """
 
     envelope: Envelope | None = None
     share: Share = WHOLE
     interrupt: Callable[[], bool] | None = None
+    triage: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 
 
 REFERENCE = RolloutOptions()

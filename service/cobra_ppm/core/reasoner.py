@@ -34,6 +34,7 @@ from cobra_ppm.core.adaptive import (
     Outcomes,
     Plan,
     Sampler,
+    Triage,
     adaptive_plan,
     allocate,
     batch_query,
@@ -52,6 +53,7 @@ from cobra_ppm.core.inference import (
 from cobra_ppm.core.model import FlatPrior, GaussianPositionPrior, Prior, TowerModel
 from cobra_ppm.core.physics import (
     SCREEN,
+    SKIPPED,
     UNDECIDED,
     WHOLE,
     RolloutOptions,
@@ -116,14 +118,18 @@ class Reasoner:
         self.interrupt = interrupt
 
     def rollout_options(
-        self, mode: Mode | None, noise: Noise, share: Share = WHOLE
+        self,
+        mode: Mode | None,
+        noise: Noise,
+        share: Share = WHOLE,
+        triage: ScreenTriage | None = None,
     ) -> RolloutOptions:
         """What every rollout of a query gets: the envelope of its shortcuts (none in
         reference mode, or where the physics settings or the noise lie outside every
-        shortcut's domain), its share of the work and the cancel check."""
+        shortcut's domain), its share of the work, the cancel check and the triage."""
         fast = (mode or self.mode) == "fast"
         envelope = self.envelope.for_query(self.simulator.config, noise) if fast else None
-        return RolloutOptions(envelope, share, self.interrupt)
+        return RolloutOptions(envelope, share, self.interrupt, triage)
 
     def close(self) -> None:
         close = getattr(self.simulator, "close", None)
@@ -271,7 +277,11 @@ class Reasoner:
     # -- next-best action --------------------------------------------------------
 
     def candidate_part(
-        self, query: ActionQuery, candidates: np.ndarray, share: Share = WHOLE
+        self,
+        query: ActionQuery,
+        candidates: np.ndarray,
+        share: Share = WHOLE,
+        triage: Triage | None = None,
     ) -> CandidatePart:
         """One share of the work of scoring ``candidates`` (C, 2).
 
@@ -280,9 +290,12 @@ class Reasoner:
         that hands the next state to whichever worker asks first), so the shares cost
         about the same however the ambiguous states fall among the candidates.
         :func:`merge_parts` of all the shares of a deal is the unsplit answer, bit
-        for bit.
+        for bit. With a ``triage`` (an adaptive batch) the ambiguous samples of the
+        candidates the screened verdicts settle are left unsimulated (``unknown``);
+        every share leaves the same ones.
         """
-        options = self.rollout_options(query.mode, query.noise, share)
+        screen_triage = None if triage is None else _screen_triage(triage, len(candidates))
+        options = self.rollout_options(query.mode, query.noise, share, screen_triage)
         model = self.model_for(query, query.block, options=options)
         actions = torch.as_tensor(np.asarray(candidates, dtype=float)).reshape(-1, 1, 2)
         with seeded(query.seed):
@@ -299,12 +312,18 @@ class Reasoner:
         # a screened verdict is decided by every share: count it once, in the lead share
         counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
         return CandidatePart(
-            stable & decided, decided, weighted.weights.numpy(), Routes.count(counted)
+            stable & decided,
+            decided,
+            weighted.weights.numpy(),
+            Routes.count(counted),
+            route == SKIPPED,
         )
 
-    def batch_outcomes(self, query: ActionQuery, candidates: np.ndarray) -> Outcomes:
+    def batch_outcomes(
+        self, query: ActionQuery, candidates: np.ndarray, triage: Triage | None = None
+    ) -> Outcomes:
         """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed."""
-        return merge_outcomes([self.candidate_part(query, candidates)])
+        return merge_outcomes([self.candidate_part(query, candidates, WHOLE, triage)])
 
     def candidate_probabilities(
         self, query: ActionQuery, candidates: np.ndarray
@@ -358,6 +377,23 @@ def _perceived(
     return body
 
 
+# what a rollout's triage is called with: (sure_stable (M,), ambiguous (M,)) -> simulate (M,)
+ScreenTriage = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _screen_triage(triage: Triage, candidates: int) -> ScreenTriage:
+    """The rollout's view of an adaptive batch's triage: the start states come
+    candidate-major (C × N, model.py); simulate the ambiguous ones of unsettled points."""
+
+    def simulate(sure_stable: np.ndarray, ambiguous: np.ndarray) -> np.ndarray:
+        surely = sure_stable.reshape(candidates, -1)
+        maybe = (sure_stable | ambiguous).reshape(candidates, -1)
+        unsettled = ~triage.settled(surely, maybe)
+        return np.repeat(unsettled, surely.shape[1])
+
+    return simulate
+
+
 @dataclass(frozen=True)
 class CandidatePart:
     """One share of a candidate evaluation: verdicts it decided, and the shared weights."""
@@ -366,6 +402,8 @@ class CandidatePart:
     decided: np.ndarray  # (C, N) bool
     weights: np.ndarray  # (N,) normalised importance weights (the same in every share)
     routes: Routes  # samples decided here, by route (screened ones in the lead share only)
+    # (C, N) bool: left unsimulated by the triage (the same in every share); None: none
+    unknown: np.ndarray | None = None
 
     @property
     def rollouts(self) -> int:
@@ -385,7 +423,10 @@ def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
         raise RuntimeError("the shares of a candidate evaluation left samples undecided")
     stable = np.logical_or.reduce([p.stable for p in parts])
     routes = sum((part.routes for part in parts), Routes())
-    return Outcomes(stable, np.asarray(parts[0].weights), routes)
+    unknown = np.logical_or.reduce(
+        [np.zeros_like(stable) if p.unknown is None else p.unknown for p in parts]
+    )
+    return Outcomes(stable, np.asarray(parts[0].weights), routes, unknown)
 
 
 def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
@@ -574,7 +615,7 @@ def decide_adaptive(query: ActionQuery, sample: Sampler, plan: Plan) -> NextBest
     routes = estimate.routes
     if p_action is None:
         xy = np.array([selection.action_xy])
-        outcomes = [sample(q, xy) for q in centroid_queries(query, estimate)]
+        outcomes = [sample(q, xy, None) for q in centroid_queries(query, estimate)]
         p_action = pooled_mean(outcomes)
         routes = sum((o.routes for o in outcomes), routes)
     return assemble_adaptive(

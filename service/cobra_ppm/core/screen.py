@@ -12,7 +12,8 @@ each sub-stack to the edge of its support polygon, minimised over the contacts.
 * a released block: three rules on its drop and on which contact is the narrowest
   (``ScreenThresholds``);
 * otherwise, or outside the screen's domain (``envelope.py``: physics settings,
-  blocks, drop, tilt), the start state goes to the wrapped simulator.
+  blocks, drop, tilt), the start state goes to the wrapped simulator, unless the
+  rollout's ``triage`` (adaptive next-best action) says its verdict is not needed.
 
 Static equilibrium is exact physics; the margins are not: PyBullet's contacts let a
 tower at rest stand a little outside the ideal polygon and topple a released block a
@@ -30,6 +31,7 @@ from cobra_ppm.core.geometry import rotation_matrices
 from cobra_ppm.core.physics import (
     REFERENCE,
     SCREEN,
+    SKIPPED,
     RolloutBatch,
     RolloutOptions,
     RolloutResult,
@@ -227,12 +229,17 @@ class ScreenedSimulator:
             | ((drop >= t.fall_drop) & (margins < t.fall_margin_drop))
             | (top & (margins < t.top_fall_margin))
         )
-        ambiguous = np.flatnonzero(~(sure_stable | sure_unstable))
+        undecided = ~(sure_stable | sure_unstable)
+        route = np.full(batch.count, SCREEN, dtype=np.int8)
+        if options.triage is not None and undecided.any():
+            simulate = undecided & np.asarray(options.triage(sure_stable, undecided), dtype=bool)
+            route[undecided & ~simulate] = SKIPPED
+            undecided = simulate
+        ambiguous = np.flatnonzero(undecided)
         stable = sure_stable.copy()
         displacement = np.where(sure_stable, 0.0, np.inf)
         tilt = np.zeros(batch.count)
         steps = np.zeros(batch.count, dtype=np.int64)
-        route = np.full(batch.count, SCREEN, dtype=np.int8)
         if ambiguous.size:
             simulated = self.inner.rollout(batch.subset(ambiguous), options)
             stable[ambiguous] = simulated.stable

@@ -8,14 +8,16 @@ from what comes back, not from state left on an object.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.adaptive import Allocation, Outcomes
+from cobra_ppm.core.adaptive import Allocation, Outcomes, Triage
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, StabilityQuery
 from cobra_ppm.core.reasoner import (
@@ -89,12 +91,32 @@ async def stability(call: PoolCall, query: StabilityQuery, spent: Spent) -> dict
     return answer
 
 
+# one evaluation of a job: a query's draws for some points, with an adaptive batch's
+# triage (None: simulate every ambiguous sample)
+Evaluation = tuple[ActionQuery, np.ndarray, Triage | None]
+
+
 async def _run_shares(
-    call: PoolCall, query: ActionQuery, points: np.ndarray, shares: list[Any], spent: Spent
-) -> list[CandidatePart]:
+    call: PoolCall,
+    evaluations: Sequence[Evaluation],
+    shares: Sequence[Sequence[Any]],
+    spent: Spent,
+) -> list[list[CandidatePart]]:
+    """One job per worker (``shares[k]``: its share of each evaluation); the parts of
+    each evaluation, in order."""
     tasks = [
-        asyncio.ensure_future(run_job(call, "candidates", (query, points, share), spent))
-        for share in shares
+        asyncio.ensure_future(
+            run_job(
+                call,
+                "candidates",
+                tuple(
+                    (q, points, share, triage)
+                    for (q, points, triage), share in zip(evaluations, mine, strict=True)
+                ),
+                spent,
+            )
+        )
+        for mine in shares
     ]
     try:
         # the first failure fails the request: cancel the other parts at once, so
@@ -107,41 +129,46 @@ async def _run_shares(
     failed = [t for t in tasks if not t.cancelled() and t.exception() is not None]
     if failed:  # the first real failure, not the CancelledError of a sibling we stopped
         raise failed[0].exception()  # type: ignore[misc]
-    return [task.result().result for task in tasks]
+    per_job = [task.result().result for task in tasks]
+    return [[parts[e] for parts in per_job] for e in range(len(evaluations))]
 
 
 async def candidates(
     call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
 ) -> tuple[np.ndarray, float, Routes]:
     """Φ of every point, its ESS and routes (see :func:`_parts`)."""
-    return merge_parts(await _parts(call, query, points, spent))
+    return merge_parts((await _parts(call, [(query, points, None)], spent))[0])
 
 
 async def outcomes(
-    call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
-) -> Outcomes:
-    """Per-sample verdicts of every point (one adaptive batch), over the pool."""
-    return merge_outcomes(await _parts(call, query, points, spent))
+    call: PoolCall, evaluations: Sequence[Evaluation], spent: Spent
+) -> list[Outcomes]:
+    """Per-sample verdicts of each evaluation (adaptive batches), in one pass over the pool."""
+    return [merge_outcomes(parts) for parts in await _parts(call, evaluations, spent)]
 
 
 async def _parts(
-    call: PoolCall, query: ActionQuery, points: np.ndarray, spent: Spent
-) -> list[CandidatePart]:
-    """Every point scored, the work spread over the pool (same draws in every share).
+    call: PoolCall, evaluations: Sequence[Evaluation], spent: Spent
+) -> list[list[CandidatePart]]:
+    """Every point of every evaluation scored in one job per worker (same draws in
+    every share of an evaluation).
 
     Every worker draws the same samples and screens all of them (cheap); the start
-    states left to PyBullet go to whichever worker asks next (``deal.py``), so the
-    workers finish together wherever the costly states fall among the points.
+    states left to PyBullet go to whichever worker asks next (``deal.py``, one deal per
+    evaluation), so the workers finish together wherever the costly states fall.
     """
     parts = call.pool.size
-    with call.pool.counters.deal(parts) as shares:
-        results = await _run_shares(call, query, points, shares, spent)
-    if not covers(results):
+    with contextlib.ExitStack() as stack:
+        deals = [stack.enter_context(call.pool.counters.deal(parts)) for _ in evaluations]
+        shares = [[deal[k] for deal in deals] for k in range(parts)]
+        results = await _run_shares(call, evaluations, shares, spent)
+    if not all(covers(r) for r in results):
         # a worker crashed under its share and the retry found the deal taken (the
         # states that worker had taken are lost), or a dead worker left the slot's
         # lock taken: score the whole evaluation again with a fixed deal
         log.warning("a share was lost with its worker; scoring again with a fixed deal")
-        results = await _run_shares(call, query, points, fixed_deal(parts), spent)
+        fixed = [[spec] * len(evaluations) for spec in fixed_deal(parts)]
+        results = await _run_shares(call, evaluations, fixed, spent)
     return results
 
 
@@ -173,18 +200,17 @@ async def adaptive_next_best_action(
     grid, points, unique, inverse, in_rule = adaptive_points(query)
     allocation = Allocation(query, unique, in_rule, query_plan(query))
     while (request := allocation.request()) is not None:
-        batch = unique[request.point_indices]
-        allocation.record(request, await outcomes(call, request.query, batch, spent))
+        batch = (request.query, unique[request.point_indices], allocation.triage(request))
+        allocation.record(request, (await outcomes(call, [batch], spent))[0])
     estimate = allocation.estimate()
     p_points = estimate.p_stable[inverse]
     selection, p_action = choose(query, grid, points, p_points)
     routes = estimate.routes
     if p_action is None:
-        # the centroid on the candidates' batches up to N, evaluated concurrently
+        # the centroid on the candidates' batches up to N, every batch in one pass
         xy = np.array([selection.action_xy])
-        found = await asyncio.gather(
-            *(outcomes(call, q, xy, spent) for q in centroid_queries(query, estimate))
-        )
+        evaluations = [(q, xy, None) for q in centroid_queries(query, estimate)]
+        found = await outcomes(call, evaluations, spent)
         p_action = pooled_mean(found)
         routes = sum((o.routes for o in found), routes)
     result = assemble_adaptive(

@@ -5,7 +5,9 @@ limited to one thread. It talks to the server over a pipe in three messages:
 
     server -> worker   Job(job_id, kind, payload, request_id)
                        kind: "stability" | "candidates" | "ping" | "stop"
-                       ("candidates" payload: query, points, share spec; see deal.py)
+                       ("candidates" payload: one or more evaluations, each
+                        (query, points, share spec, adaptive triage or None); the
+                        reply holds one part per evaluation; see deal.py)
     worker -> server   Ready(pid)          once, after a warm-up query
                        Reply(job_id, ...)  one per job: a result or an error
 
@@ -165,10 +167,11 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: A
             result: Any = reasoner.run_stability(job.payload)
             return result, result.rollouts
         if job.kind == "candidates":
-            query, points, spec = job.payload
-            share = share_from_spec(spec, counters)
-            result = reasoner.candidate_part(query, points, share)
-            return result, result.rollouts
+            parts = tuple(
+                reasoner.candidate_part(query, points, share_from_spec(spec, counters), triage)
+                for query, points, spec, triage in job.payload
+            )
+            return parts, sum(part.rollouts for part in parts)
         if job.kind == "ping":
             return os.getpid(), 0
         raise ValueError(f"unknown job kind {job.kind!r}")
