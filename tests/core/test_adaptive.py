@@ -44,15 +44,34 @@ def query(samples: int = 50, seed: int = 1, **extra: object):
     return action_query({"tower": two_cubes().to_dict(), "samples": samples, "seed": seed, **extra})
 
 
-def crn_sampler(true_p: dict[float, float]):
-    """Stable iff u_i < Φ(point): one uniform per sample, shared by every point."""
+def crn_sampler(true_p: dict[float, float], ambiguous: float = 0.0, *, optimistic: bool = False):
+    """Stable iff u_i < Φ(point): one uniform per sample, shared by every point.
+
+    ``ambiguous``: the chance that the screen leaves a sample to the physics engine (a
+    second uniform per point and sample); the triage then skips the ambiguous samples
+    of the points their screened verdicts settle. ``optimistic`` is a deliberately
+    wrong triage (an undecided sample taken as stable), to show the test can fail.
+    """
 
     def sample(batch_query, points: np.ndarray, triage=None) -> Outcomes:
-        u = np.random.default_rng(batch_query.seed).random(batch_query.samples)
+        rng = np.random.default_rng(batch_query.seed)
+        n = batch_query.samples
+        u = rng.random(n)
         p = np.array([true_p[float(x)] for x in points[:, 0]])
         stable = u[None, :] < p[:, None]
-        n = batch_query.samples
-        return Outcomes(stable, np.full(n, 1.0 / n), Routes(full=stable.size))
+        undecided = rng.random((len(points), n)) < ambiguous
+        unknown = np.zeros_like(stable)
+        if triage is not None and undecided.any():
+            if optimistic:
+                skip = triage.settled(stable | undecided, stable | undecided)
+                stable = stable | (undecided & skip[:, None])
+            else:
+                skip = triage.settled(stable & ~undecided, stable | undecided)
+                unknown = undecided & skip[:, None]
+                stable = stable & ~unknown
+        simulated = int((undecided & ~unknown).sum())
+        routes = Routes(screen=stable.size - int(undecided.sum()), full=simulated)
+        return Outcomes(stable, np.full(n, 1.0 / n), routes, unknown)
 
     return sample
 
@@ -95,10 +114,9 @@ def test_clear_candidates_stop_early_and_close_ones_get_the_maximum() -> None:
     points, true_p = line([0.0, 1.0, 1.0, 0.0, 0.8])
     plan = adaptive_plan(50)
     estimate = allocate(query(), points, np.ones(5, dtype=bool), plan, crn_sampler(true_p))
-    assert plan.first == 10 and plan.looks == 4
-    # never stable: out after 10; always stable: 10/10 bounds Φ only above 0.63, 20/20
-    # above 0.803 > tau_stable at the level 0.05 / 4
-    assert estimate.samples.tolist()[:4] == [10, 20, 20, 10]
+    assert plan.first == 20 and plan.step == 30 and plan.looks == 1
+    # never stable: out after 20; always stable: 20/20 bounds Φ above 0.05^(1/20) = 0.861
+    assert estimate.samples.tolist()[:4] == [20, 20, 20, 20]
     assert estimate.samples[4] == 50 and not estimate.settled[4]  # on the threshold: capped
     assert estimate.settled[:4].all()
     assert estimate.confidence == 0.95
@@ -120,26 +138,66 @@ def test_no_candidate_gets_more_than_the_maximum_and_batches_share_draws() -> No
     assert sum(n * k for _, n, k in calls) == int(estimate.samples.sum())
 
 
-def test_stopping_verdicts_are_wrong_less_often_than_the_confidence_allows() -> None:
-    # candidates spread around tau_stable = 0.8; a settled verdict must be right
-    ps = [0.55, 0.65, 0.7, 0.9, 0.95, 0.98, 1.0, 0.3]
+def stopping_errors(ambiguous: float, *, optimistic: bool = False, runs: int = 400):
+    """Per candidate (Φ spread around tau_stable = 0.8): how often, over ``runs`` seeds,
+    it was settled with the wrong verdict, and how many verdicts were settled."""
+    ps = [0.55, 0.65, 0.7, 0.78, 0.82, 0.9, 0.95, 0.98, 1.0, 0.3]
     points, true_p = line(ps)
     truth = np.array(ps) >= 0.8
-    wrong = settled = 0
-    for seed in range(400):
+    wrong = np.zeros(len(ps))
+    settled = unknown = 0
+    sampler = crn_sampler(true_p, ambiguous, optimistic=optimistic)
+    for seed in range(runs):
         estimate = allocate(
-            query(seed=seed),
-            points,
-            np.ones(len(ps), dtype=bool),
-            adaptive_plan(50),
-            crn_sampler(true_p),
+            query(seed=seed), points, np.ones(len(ps), dtype=bool), adaptive_plan(50), sampler
         )
         member = estimate.p_stable >= 0.8
         settled += int(estimate.settled.sum())
-        wrong += int((estimate.settled & (member != truth)).sum())
-    # per settled verdict the union bound allows 5 %; the bound is loose, expect far less
-    assert settled > 1000
-    assert wrong / settled <= 0.05, (wrong, settled)
+        unknown += int(estimate.unknown.sum())
+        wrong += estimate.settled & (member != truth)
+    return wrong / runs, settled, unknown
+
+
+@pytest.mark.parametrize("ambiguous", [0.0, 0.3])
+def test_stopping_verdicts_are_wrong_less_often_than_the_confidence_allows(ambiguous) -> None:
+    # each candidate's settled verdict may be wrong with probability 1 - confidence at
+    # most, whatever its Φ (the worst cases sit just beside tau_stable); with 30 % of
+    # the samples left undecided by the screen, the triage skips many of them
+    error, settled, unknown = stopping_errors(ambiguous)
+    assert settled > 1500
+    assert error.max() <= 0.05, error
+    if ambiguous:
+        assert unknown > 2000  # the triage did leave samples unsimulated
+
+
+def test_the_stopping_check_catches_a_triage_that_takes_undecided_samples_as_stable() -> None:
+    # the same harness fails a wrong triage: counted stable, the undecided samples of
+    # candidates just below tau_stable settle them in far more often than 5 %
+    error, _, _ = stopping_errors(0.3, optimistic=True)
+    assert error.max() > 0.05, error
+
+
+def test_triage_changes_no_decision_only_the_samples_simulated() -> None:
+    # the screened bounds enclose the simulated ones: the same points settle, at the
+    # same batch; at the cap only points whose side no unknown sample can change skip
+    ps = [0.0, 0.05, 0.3, 0.7, 0.78, 0.82, 0.9, 1.0, 1.0, 0.6]
+    points, true_p = line(ps)
+    for seed in range(40):
+        runs = {}
+        for name, sampler in (
+            ("plain", crn_sampler(true_p, 0.25)),
+            ("untriaged", lambda q, pts, triage: crn_sampler(true_p, 0.25)(q, pts)),
+        ):
+            runs[name] = allocate(
+                query(seed=seed), points, np.ones(len(ps), dtype=bool), adaptive_plan(50), sampler
+            )
+        triaged, full = runs["plain"], runs["untriaged"]
+        assert triaged.samples.tolist() == full.samples.tolist()
+        assert ((triaged.p_stable >= 0.8) == (full.p_stable >= 0.8)).all()
+        assert full.unknown.sum() == 0 and triaged.routes.full < full.routes.full
+        # a point with unknown samples reports the midpoint of what they allow
+        half = triaged.unknown / (2 * triaged.samples)
+        assert (np.abs(triaged.p_stable - full.p_stable) <= half + 1e-12).all()
 
 
 def test_budget_variant_spends_at_most_the_fixed_total_and_at_most_4n_per_candidate() -> None:
@@ -220,7 +278,7 @@ def test_adaptive_answer_reports_samples_per_candidate_and_the_confidence() -> N
     body = answer.to_dict()
     assert body["confidence"] == 0.95
     counts = [c["samples"] for c in body["candidates"]]
-    assert min(counts) == 10 and max(counts) <= 50
+    assert min(counts) == 20 and max(counts) <= 50
     assert sum(counts) < 25 * 50
     assert answer.rollouts < 25 * 50
 

@@ -53,6 +53,9 @@ from cobra_ppm.core.queries import ActionQuery
 
 DEFAULT_CONFIDENCE = 0.95
 BUDGET_FACTOR = 4  # the budget variant's per-candidate maximum, in units of N
+# the first batch's share of N; the rest is the second and last round (benchmarks/
+# adaptive_plans.py measures the choices)
+FIRST_SHARE = 0.4
 
 
 @dataclass(frozen=True)
@@ -98,9 +101,10 @@ class Plan:
 def adaptive_plan(
     samples: int, confidence: float = DEFAULT_CONFIDENCE, margin: float = 0.0
 ) -> Plan:
-    """``samples`` is the most any candidate gets; batches of 1/5 of it (10 of 50)."""
-    step = max(1, math.ceil(0.2 * samples))
-    return Plan(samples, step, step, confidence, margin=margin)
+    """``samples`` is the most any candidate gets: a first batch of 2/5 of it (20 of
+    50) for every candidate, then the rest for the unsettled ones (two rounds)."""
+    first = max(1, math.ceil(FIRST_SHARE * samples))
+    return Plan(samples, first, max(1, samples - first), confidence, margin=margin)
 
 
 def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
@@ -327,7 +331,8 @@ class Allocation:
         samples was settled by the triage: it is settled here too."""
         unknown = self._add(request, outcomes)
         if self.plan.stop:
-            self._settle(forced=request.point_indices[unknown.any(axis=1)])
+            triaged = request.point_indices[unknown.any(axis=1)]
+            self._settle(forced=triaged[self.samples[triaged] < self.plan.max_samples])
         else:
             self.active &= self.samples < self.plan.max_samples
 
@@ -478,6 +483,27 @@ class Allocation:
         capped = self.samples >= self.plan.max_samples
         self.active &= ~settled & ~capped
 
+    def _determined(self) -> np.ndarray:
+        """(P,) the points at the cap whose place in the decision no unknown sample can
+        change: surely out of A_τ, or surely in it and surely not the argmax, in an
+        answer another point makes feasible. Only where the band follows from A_τ
+        (τ_stable + τ_cluster ≥ 1), so membership is A_τ's alone."""
+        tau_s = self.query.tau_stable
+        determined = np.zeros(len(self.points), dtype=bool)
+        if tau_s + self.query.tau_cluster < 1.0:
+            return determined
+        low, high = self._share(self.surely), self._share(self.maybe)
+        surely_in = self.in_rule & (low >= tau_s)
+        for a in np.flatnonzero(self.in_rule & (self.samples >= self.plan.max_samples)):
+            others = surely_in.copy()
+            others[a] = False
+            if not others.any():
+                continue  # feasibility or the argmax fallback may hinge on a
+            out = high[a] < tau_s
+            in_not_best = low[a] >= tau_s and high[a] < low[others].max()
+            determined[a] = out or in_not_best
+        return determined
+
     def _settled_for_best(self, best: int, a: int, tau_c: float) -> bool:
         """Infeasible answers fall back to the argmax: is ``a`` out of that contest?"""
         if a == best:
@@ -497,7 +523,12 @@ class Triage:
     an undecided sample counted as unstable in the lower bounds and as stable in the
     upper ones. Those bounds enclose the ones the simulated verdicts would give, so
     a verdict they settle is one the full batch would settle at no lower confidence,
-    and the ambiguous samples of those points are left unsimulated (unknown).
+    and the ambiguous samples of those points are left unsimulated (unknown). At the
+    cap, where no bound decides any more, a point is also left so when its place in
+    the decision is the same whatever its unknown samples say
+    (:meth:`Allocation._determined`): the decision is then exactly the one the
+    simulated verdicts would give. A point with unknown samples reports the midpoint
+    of the range they allow as its Φ.
 
     It carries the allocation as it stood before the batch, so a worker computes the
     same answer as the driver from the same screened verdicts: every share of a deal
@@ -521,7 +552,9 @@ class Triage:
         n = surely.shape[1]
         trial._add(self.request, Outcomes(surely, np.full(n, 1.0 / n), Routes(), unknown))
         trial._settle()
-        return np.asarray(trial.settled[self.request.point_indices])
+        # the baseline's Φ is reported in full; the grid's is needed only for the rule
+        skip = (trial.settled | trial._determined()) & trial.in_rule
+        return np.asarray(skip[self.request.point_indices])
 
 
 # sample(batch query, points (P_k, 2), triage or None) -> the batch's verdicts
