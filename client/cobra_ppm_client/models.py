@@ -245,27 +245,33 @@ class NextBestActionRequest:
 @dataclass(frozen=True)
 class Action:
     """A placement (x, y) in the world frame (m) with its success probability ``p_stable``;
-    for a candidate, ``samples`` is how many samples that estimate rests on."""
+    for a candidate, ``samples`` is how many samples that estimate rests on, and on an
+    adaptive answer ``unsimulated`` how many of them the screen left undecided and the
+    decision did not need simulated (``p_stable`` counts them as half)."""
 
     x: float
     y: float
     p_stable: float
     samples: Optional[int] = None
+    unsimulated: Optional[int] = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Action:
-        samples = data.get("samples")
+        samples, unsimulated = data.get("samples"), data.get("unsimulated")
         return cls(
             float(data["x"]),
             float(data["y"]),
             float(data["p_stable"]),
             None if samples is None else int(samples),
+            None if unsimulated is None else int(unsimulated),
         )
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
         if self.samples is not None:
             out["samples"] = self.samples
+        if self.unsimulated is not None:
+            out["unsimulated"] = self.unsimulated
         return out
 
 

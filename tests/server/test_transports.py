@@ -77,10 +77,13 @@ def test_adaptive_answers_agree_on_every_transport_and_spend_fewer_samples(live_
     assert rest["confidence"] == 0.95
     counts = [c["samples"] for c in rest["candidates"]]
     assert max(counts) <= 30 and min(counts) < 30
+    skipped = [c["unsimulated"] for c in rest["candidates"]]
+    assert all(0 <= u <= k for u, k in zip(skipped, counts, strict=True))
     fixed = httpx.post(
         f"{live_server.http_url}/v1/next-best-action", json={**body, "adaptive": False}, timeout=60
     ).json()
     assert "confidence" not in fixed
+    assert not any("unsimulated" in c for c in fixed["candidates"])
     assert {c["samples"] for c in fixed["candidates"]} == {30}
 
 

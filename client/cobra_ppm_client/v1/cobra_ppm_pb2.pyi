@@ -145,16 +145,18 @@ class NextBestActionRequest(_message.Message):
     def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ...) -> None: ...
 
 class Action(_message.Message):
-    __slots__ = ("x", "y", "p_stable", "samples")
+    __slots__ = ("x", "y", "p_stable", "samples", "unsimulated")
     X_FIELD_NUMBER: _ClassVar[int]
     Y_FIELD_NUMBER: _ClassVar[int]
     P_STABLE_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    UNSIMULATED_FIELD_NUMBER: _ClassVar[int]
     x: float
     y: float
     p_stable: float
     samples: int
-    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ..., samples: _Optional[int] = ...) -> None: ...
+    unsimulated: int
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ..., samples: _Optional[int] = ..., unsimulated: _Optional[int] = ...) -> None: ...
 
 class NextBestActionResponse(_message.Message):
     __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by", "confidence")

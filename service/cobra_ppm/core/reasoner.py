@@ -480,6 +480,7 @@ def assemble(
     started: float,
     samples: np.ndarray | None = None,
     confidence: float | None = None,
+    unsimulated: np.ndarray | None = None,
 ) -> NextBestActionResult:
     """The answer, with SPEC §3's rule and its one edge case settled.
 
@@ -491,12 +492,13 @@ def assemble(
     infeasible answer falls back to the best cell as before (``"best"``).
 
     ``samples`` (C,): the samples of each grid candidate (default N each, fixed-N);
-    ``confidence``: set on adaptive answers.
+    ``confidence`` and ``unsimulated`` (C,): set on adaptive answers.
     """
     counts = np.full(len(grid), query.samples) if samples is None else samples
+    skipped = [None] * len(grid) if unsimulated is None else [int(u) for u in unsimulated]
     candidates = tuple(
-        ScoredAction(float(x), float(y), float(p), int(k))
-        for (x, y), p, k in zip(grid, p_points[:-1], counts, strict=True)
+        ScoredAction(float(x), float(y), float(p), int(k), u)
+        for (x, y), p, k, u in zip(grid, p_points[:-1], counts, skipped, strict=True)
     )
     best = candidates[selection.best_index]
     action = ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action)
@@ -599,6 +601,7 @@ def assemble_adaptive(
         started=started,
         samples=estimate.samples[inverse][:-1],
         confidence=estimate.confidence,
+        unsimulated=estimate.unknown[inverse][:-1],
     )
 
 

@@ -63,17 +63,23 @@ class ScoredAction:
     """A placement (x, y) in the world frame, m, and its success probability.
 
     ``samples``: the samples a grid candidate's Φ rests on (all N unless adaptive).
+    ``unsimulated`` (adaptive answers): how many of them the screen left undecided and
+    the decision did not need simulated; Φ counts them as half, so the Φ of every
+    verdict they could have had lies within ± unsimulated / (2 samples).
     """
 
     x: float
     y: float
     p_stable: float
     samples: int | None = None
+    unsimulated: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"x": self.x, "y": self.y, "p_stable": self.p_stable}
         if self.samples is not None:
             out["samples"] = self.samples
+        if self.unsimulated is not None:
+            out["unsimulated"] = self.unsimulated
         return out
 
 

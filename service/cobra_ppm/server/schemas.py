@@ -157,6 +157,11 @@ class ActionModel(BaseModel):
     y: float
     p_stable: float
     samples: int | None = Field(None, description="samples this candidate's p_stable rests on")
+    unsimulated: int | None = Field(
+        None,
+        description="adaptive answers: samples of this candidate the screen left undecided "
+        "and the decision did not need simulated (p_stable counts them as half)",
+    )
 
 
 class NextBestActionResponse(BaseModel):
