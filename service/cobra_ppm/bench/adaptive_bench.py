@@ -84,14 +84,22 @@ def _distance_mm(a: Any, b: Any) -> float:
     return 1e3 * math.hypot(a.action.x - b.action.x, a.action.y - b.action.y)
 
 
+def _cells_agreeing(answer: Any, reference: Any) -> float:
+    """Fraction of grid cells on the same side of the stable set in both answers."""
+    mine, theirs = set(answer.stable_set), set(reference.stable_set)
+    cells = range(len(answer.candidates))
+    return float(np.mean([(c in mine) == (c in theirs) for c in cells]))
+
+
 def agreement_one(
     tower: Tower, samples: int, seed: int, grid: tuple[int, int], margin: float = 0.1
 ) -> dict[str, Any]:
     """Each variant's decision against fixed-N at 4 × N, on one tower (one process).
 
-    ``truth``: the plain fixed-N estimator at 4N. ``stopping``: the adaptive run capped
-    at 4N against every candidate taking all its batches (fixed-N at 4N on the same
-    draws), so that every disagreement there is a stopping error.
+    ``truth``: the plain fixed-N estimator at 4N. ``stopping_n`` and ``stopping_4n``:
+    the adaptive run (capped at N, and at 4N) against every candidate taking all its
+    batches (fixed-N on the same draws), so that every disagreement there is a
+    stopping error.
     """
     from cobra_ppm.evaluation.pool import reasoner
 
@@ -100,9 +108,12 @@ def agreement_one(
     truth = r.next_best_action(tower, samples=4 * samples, **options)
     plan = adaptive_plan(4 * samples)
     wide = r.action_query(tower, samples=4 * samples, **options)
+    narrow = r.action_query(tower, samples=samples, adaptive=True, **options)
+    adaptive = r.run_next_best_action(narrow)
+    every_batch = dataclasses.replace(adaptive_plan(samples), stop=False)
     answers = {
         "fixed": (r.next_best_action(tower, samples=samples, **options), truth),
-        "adaptive": (r.next_best_action(tower, samples=samples, adaptive=True, **options), truth),
+        "adaptive": (adaptive, truth),
         f"adaptive_margin_{margin:g}": (
             r.next_best_action(
                 tower, samples=samples, plan=adaptive_plan(samples, margin=margin), **options
@@ -115,6 +126,7 @@ def agreement_one(
             ),
             truth,
         ),
+        "stopping_n": (adaptive, r.run_next_best_action(narrow, plan=every_batch)),
         "stopping_4n": (
             r.run_next_best_action(wide, plan=plan),
             r.run_next_best_action(wide, plan=dataclasses.replace(plan, stop=False)),
@@ -123,6 +135,7 @@ def agreement_one(
     return {
         kind: {
             "same_set": answer.stable_set == reference.stable_set,
+            "cells_agreeing": _cells_agreeing(answer, reference),
             "same_feasible": answer.feasible == reference.feasible,
             "action_mm": _distance_mm(answer, reference),
             "candidate_samples": sum(c.samples or 0 for c in answer.candidates),
@@ -139,6 +152,7 @@ def agreement_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
         distances = [p["action_mm"] for p in part]
         out[kind] = {
             "same_stable_set": float(np.mean([p["same_set"] for p in part])),
+            "cells_agreeing": float(np.mean([p["cells_agreeing"] for p in part])),
             "same_feasibility": float(np.mean([p["same_feasible"] for p in part])),
             "action_within_3mm": float(np.mean(np.asarray(distances) <= 3.0)),
             "action_mm_p50": percentile(distances, 50),
@@ -225,14 +239,15 @@ def render(report: dict[str, Any]) -> list[str]:
     if agreement:
         lines.append(
             f"  decision agreement with fixed-N at 4N, {agreement['towers']} towers "
-            f"(confidence {report.get('confidence', 0.95)}; stopping_4n: adaptive capped at 4N "
-            "vs fixed-N at 4N on the same draws):"
+            f"(confidence {report.get('confidence', 0.95)}; stopping_n, stopping_4n: adaptive "
+            "capped at N, 4N vs fixed-N at N, 4N on the same draws):"
         )
         for kind, a in agreement.items():
             if kind == "towers":
                 continue
             lines.append(
-                f"    {kind:<16} same stable set {100 * a['same_stable_set']:5.1f} %   "
+                f"    {kind:<18} same stable set {100 * a['same_stable_set']:5.1f} %   "
+                f"cells agreeing {100 * a['cells_agreeing']:5.1f} %   "
                 f"action within 3 mm {100 * a['action_within_3mm']:5.1f} %   "
                 f"candidate-samples/query {a['candidate_samples_per_query']:7.1f}   "
                 f"rollouts/query {a['rollouts_per_query']:7.1f}"
