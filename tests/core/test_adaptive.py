@@ -93,6 +93,15 @@ def test_clopper_pearson_bounds_match_their_closed_forms() -> None:
     assert lo < 7 / 20 < hi
 
 
+def test_bounds_take_a_weighted_count_a_hair_off_an_integer_as_that_integer() -> None:
+    # several looks give weights equal only to rounding: all 50 stable can come out as
+    # 50 - 1e-13 successes in 50.00000000000003 effective samples
+    n = 50.00000000000003
+    assert upper_bound(n - 1e-13, n, 0.05) == 1.0
+    assert lower_bound(1e-13, n, 0.05) == 0.0
+    assert lower_bound(n - 1e-13, n, 0.05) == pytest.approx(0.05 ** (1 / 50), abs=1e-9)
+
+
 def test_beta_cdf_is_the_binomial_tail() -> None:
     # I_p(x, n - x + 1) = P(Binomial(n, p) >= x)
     for n, x, p in ((20, 7, 0.3), (50, 45, 0.85), (200, 3, 0.01)):

@@ -195,17 +195,18 @@ def _beta_quantile(q: float, a: float, b: float) -> float:
 
 def lower_bound(successes: float, n: float, alpha: float) -> float:
     """One-sided Clopper-Pearson lower bound of a proportion at level ``alpha``."""
-    if n <= 0 or successes <= 0:
+    # rounded first: a weighted count a hair off an integer is that integer
+    n, x = round(n, 9), round(min(successes, n), 9)
+    if n <= 0 or x <= 0:
         return 0.0
-    x = min(successes, n)
-    return _beta_quantile(alpha, round(x, 9), round(n - x + 1.0, 9))
+    return _beta_quantile(alpha, x, round(n - x + 1.0, 9))
 
 
 def upper_bound(successes: float, n: float, alpha: float) -> float:
     """One-sided Clopper-Pearson upper bound of a proportion at level ``alpha``."""
-    if n <= 0 or successes >= n:
+    n, x = round(n, 9), round(max(successes, 0.0), 9)
+    if n <= 0 or x >= n:
         return 1.0
-    x = max(successes, 0.0)
     return _beta_quantile(1.0 - alpha, round(x + 1.0, 9), round(n - x, 9))
 
 
