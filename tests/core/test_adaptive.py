@@ -324,3 +324,16 @@ def test_adaptive_decision_agrees_with_fixed_4n_on_many_towers() -> None:
     assert same_set / towers >= plan.confidence, same_set
     assert within / towers >= 0.95, within
     assert spent < 0.7 * towers * 25 * 4 * n
+
+
+def test_the_triage_tries_a_batch_on_a_copy_and_leaves_the_allocation_as_it_was() -> None:
+    points, _ = line([0.0, 1.0, 0.8])
+    allocation = Allocation(query(), points, np.ones(3, dtype=bool), adaptive_plan(50))
+    request = allocation.request()
+    before = {k: v.copy() for k, v in vars(allocation).items() if isinstance(v, np.ndarray)}
+    surely = np.array([[False] * 20, [True] * 20, [True] * 18 + [False] * 2])
+    settled = allocation.triage(request).settled(surely, surely)
+    assert settled.tolist() == [True, True, False]  # 0/20 and 20/20 settle, 18/20 does not
+    after = {k: v for k, v in vars(allocation).items() if isinstance(v, np.ndarray)}
+    assert all((before[k] == after[k]).all() for k in before)
+    assert allocation.batches == [] and allocation.spent == 0

@@ -183,14 +183,24 @@ def beta_cdf(x: float, a: float, b: float) -> float:
 
 @functools.lru_cache(maxsize=65536)
 def _beta_quantile(q: float, a: float, b: float) -> float:
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if beta_cdf(mid, a, b) < q:
-            lo = mid
+    """x with I_x(a, b) = q: Newton steps on the density, kept inside a bisection
+    bracket (a step that leaves it bisects instead), to 1e-15 in x."""
+    log_norm = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+    lo, hi, x = 0.0, 1.0, a / (a + b)
+    for _ in range(200):
+        f = beta_cdf(x, a, b) - q
+        if f < 0:
+            lo = x
         else:
-            hi = mid
-    return 0.5 * (lo + hi)
+            hi = x
+        if f == 0 or hi - lo < 1e-15:
+            break
+        density = math.exp(log_norm + (a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x))
+        step = x - f / density if density > 0 else -1.0
+        if abs(step - x) < 1e-15:
+            break
+        x = step if lo < step < hi else 0.5 * (lo + hi)
+    return x
 
 
 def lower_bound(successes: float, n: float, alpha: float) -> float:
@@ -270,6 +280,10 @@ class _Batch:
         return int(self.surely.shape[1])
 
 
+# the per-point arrays an allocation updates as it records and settles
+_STATE = ("active", "settled", "samples", "unknown", "surely", "maybe", "weight", "weight_sq")
+
+
 class Allocation:
     """Sequential allocation of batches over the points of one query (no I/O).
 
@@ -321,6 +335,15 @@ class Allocation:
             self.active[:] = False
             return None
         return BatchRequest(index, batch_query(self.query, index, size), live)
+
+    def fork(self) -> Allocation:
+        """A copy to try a batch on: what recording and settling change is copied, the
+        rest (the query, the points, the recorded batches) shared."""
+        trial = copy.copy(self)
+        for name in _STATE:
+            setattr(trial, name, getattr(self, name).copy())
+        trial.batches = list(self.batches)
+        return trial
 
     def triage(self, request: BatchRequest) -> Triage:
         """What the sampler of ``request`` needs to skip the ambiguous samples of the
@@ -547,7 +570,7 @@ class Triage:
         stable or undecided."""
         if not self.allocation.plan.stop:
             return np.zeros(len(self.request.point_indices), dtype=bool)
-        trial = copy.deepcopy(self.allocation)
+        trial = self.allocation.fork()
         surely = np.asarray(surely, dtype=bool)
         unknown = np.asarray(maybe, dtype=bool) & ~surely
         n = surely.shape[1]
