@@ -17,7 +17,7 @@ later deal. A worker killed while it holds a slot's lock (a window of microsecon
 leaves that lock taken: the others give up on it after ``LOCK_TIMEOUT_S``, and when
 the deal ends the server finds the lock taken (a try that does not wait) and
 retires the slot. A deal that left states undecided, whatever the cause, is scored
-again in full with a fixed deal (``InferenceService._evaluate``).
+again in full with a fixed deal (``evaluation._parts``).
 """
 
 from __future__ import annotations
