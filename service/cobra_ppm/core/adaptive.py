@@ -39,6 +39,7 @@ the same object from its event loop over the worker pool.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -52,6 +53,9 @@ from cobra_ppm.core.queries import ActionQuery
 
 DEFAULT_CONFIDENCE = 0.95
 BUDGET_FACTOR = 4  # the budget variant's per-candidate maximum, in units of N
+# the first batch's share of N; the rest is the second and last round (benchmarks/
+# adaptive_plans.py measures the choices)
+FIRST_SHARE = 0.4
 
 
 @dataclass(frozen=True)
@@ -97,9 +101,10 @@ class Plan:
 def adaptive_plan(
     samples: int, confidence: float = DEFAULT_CONFIDENCE, margin: float = 0.0
 ) -> Plan:
-    """``samples`` is the most any candidate gets; batches of 1/5 of it (10 of 50)."""
-    step = max(1, math.ceil(0.2 * samples))
-    return Plan(samples, step, step, confidence, margin=margin)
+    """``samples`` is the most any candidate gets: a first batch of 2/5 of it (20 of
+    50) for every candidate, then the rest for the unsettled ones (two rounds)."""
+    first = max(1, math.ceil(FIRST_SHARE * samples))
+    return Plan(samples, first, max(1, samples - first), confidence, margin=margin)
 
 
 def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFIDENCE) -> Plan:
@@ -178,29 +183,40 @@ def beta_cdf(x: float, a: float, b: float) -> float:
 
 @functools.lru_cache(maxsize=65536)
 def _beta_quantile(q: float, a: float, b: float) -> float:
-    lo, hi = 0.0, 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if beta_cdf(mid, a, b) < q:
-            lo = mid
+    """x with I_x(a, b) = q: Newton steps on the density, kept inside a bisection
+    bracket (a step that leaves it bisects instead), to 1e-15 in x."""
+    log_norm = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+    lo, hi, x = 0.0, 1.0, a / (a + b)
+    for _ in range(200):
+        f = beta_cdf(x, a, b) - q
+        if f < 0:
+            lo = x
         else:
-            hi = mid
-    return 0.5 * (lo + hi)
+            hi = x
+        if f == 0 or hi - lo < 1e-15:
+            break
+        density = math.exp(log_norm + (a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x))
+        step = x - f / density if density > 0 else -1.0
+        if abs(step - x) < 1e-15:
+            break
+        x = step if lo < step < hi else 0.5 * (lo + hi)
+    return x
 
 
 def lower_bound(successes: float, n: float, alpha: float) -> float:
     """One-sided Clopper-Pearson lower bound of a proportion at level ``alpha``."""
-    if n <= 0 or successes <= 0:
+    # rounded first: a weighted count a hair off an integer is that integer
+    n, x = round(n, 9), round(min(successes, n), 9)
+    if n <= 0 or x <= 0:
         return 0.0
-    x = min(successes, n)
-    return _beta_quantile(alpha, round(x, 9), round(n - x + 1.0, 9))
+    return _beta_quantile(alpha, x, round(n - x + 1.0, 9))
 
 
 def upper_bound(successes: float, n: float, alpha: float) -> float:
     """One-sided Clopper-Pearson upper bound of a proportion at level ``alpha``."""
-    if n <= 0 or successes >= n:
+    n, x = round(n, 9), round(max(successes, 0.0), 9)
+    if n <= 0 or x >= n:
         return 1.0
-    x = max(successes, 0.0)
     return _beta_quantile(1.0 - alpha, round(x + 1.0, 9), round(n - x, 9))
 
 
@@ -211,11 +227,14 @@ def upper_bound(successes: float, n: float, alpha: float) -> float:
 class Outcomes:
     """Per-sample verdicts of one batch: ``stable`` (P_k, n) for the points asked, in
     order; ``weights`` (n,) the normalised importance weights (the same for every
-    point); ``routes`` how many samples each route (screen, early stop, full) decided."""
+    point); ``routes`` how many samples each route (screen, early stop, full) decided;
+    ``unknown`` (P_k, n), if given, the samples left unsimulated because the triage
+    (:class:`Triage`) settled their point without them (``stable`` is False there)."""
 
     stable: np.ndarray
     weights: np.ndarray
     routes: Routes
+    unknown: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -234,6 +253,7 @@ class Estimate:
     p_stable: np.ndarray  # (P,)
     samples: np.ndarray  # (P,) samples each point got
     settled: np.ndarray  # (P,) bool: settled at the confidence (else stopped at the cap)
+    unknown: np.ndarray  # (P,) samples of each point left unsimulated by the triage
     ess: float  # effective sample size of the most-sampled point's samples
     routes: Routes
     batch_sizes: tuple[int, ...]  # samples of batch 0, 1, ...
@@ -251,8 +271,17 @@ class Estimate:
 @dataclass
 class _Batch:
     points: np.ndarray  # (P_k,) indices
-    stable: np.ndarray  # (P_k, n) float
+    surely: np.ndarray  # (P_k, n) float: stable (an unknown sample counts as unstable)
+    maybe: np.ndarray  # (P_k, n) float: stable or unknown
     weights: np.ndarray  # (n,) normalised × n, so a batch counts by its size
+
+    @property
+    def size(self) -> int:
+        return int(self.surely.shape[1])
+
+
+# the per-point arrays an allocation updates as it records and settles
+_STATE = ("active", "settled", "samples", "unknown", "surely", "maybe", "weight", "weight_sq")
 
 
 class Allocation:
@@ -261,6 +290,11 @@ class Allocation:
     ``points`` (P, 2); ``in_rule`` (P,) marks the points the decision rule ranges
     over (the grid; the baseline, when it is a separate point, gets the first
     batch only).
+
+    A sample may be recorded as unknown (a triaged one, see :class:`Triage`): it
+    counts as unstable in every lower bound and as stable in every upper bound, and
+    half in the point estimate. Without unknown samples every bound and estimate is
+    the plain one.
     """
 
     def __init__(
@@ -274,7 +308,9 @@ class Allocation:
         self.active = np.ones(count, dtype=bool)
         self.settled = np.zeros(count, dtype=bool)
         self.samples = np.zeros(count, dtype=np.int64)
-        self.successes = np.zeros(count)  # Σ w̃ s
+        self.unknown = np.zeros(count, dtype=np.int64)
+        self.surely = np.zeros(count)  # Σ w̃ s, an unknown sample counted unstable
+        self.maybe = np.zeros(count)  # Σ w̃ s, an unknown sample counted stable
         self.weight = np.zeros(count)  # Σ w̃
         self.weight_sq = np.zeros(count)  # Σ w̃²
         self.batches: list[_Batch] = []
@@ -300,38 +336,69 @@ class Allocation:
             return None
         return BatchRequest(index, batch_query(self.query, index, size), live)
 
+    def fork(self) -> Allocation:
+        """A copy to try a batch on: what recording and settling change is copied, the
+        rest (the query, the points, the recorded batches) shared."""
+        trial = copy.copy(self)
+        for name in _STATE:
+            setattr(trial, name, getattr(self, name).copy())
+        trial.batches = list(self.batches)
+        return trial
+
+    def triage(self, request: BatchRequest) -> Triage:
+        """What the sampler of ``request`` needs to skip the ambiguous samples of the
+        points that its screened verdicts already settle."""
+        return Triage(self, request)
+
     def record(self, request: BatchRequest, outcomes: Outcomes) -> None:
-        """Take one batch's verdicts; settle what it settles."""
+        """Take one batch's verdicts; settle what it settles. A point with unknown
+        samples was settled by the triage: it is settled here too."""
+        unknown = self._add(request, outcomes)
+        if self.plan.stop:
+            triaged = request.point_indices[unknown.any(axis=1)]
+            self._settle(forced=triaged[self.samples[triaged] < self.plan.max_samples])
+        else:
+            self.active &= self.samples < self.plan.max_samples
+
+    def _add(self, request: BatchRequest, outcomes: Outcomes) -> np.ndarray:
         assert request.index == len(self.batches), "batches are recorded in order"
         stable = np.asarray(outcomes.stable, dtype=float)
         n = stable.shape[1]
         assert stable.shape == (len(request.point_indices), n)
+        unknown = (
+            np.zeros(stable.shape, dtype=bool)
+            if outcomes.unknown is None
+            else np.asarray(outcomes.unknown, dtype=bool)
+        )
         weights = np.asarray(outcomes.weights, dtype=float) * n
-        self.batches.append(_Batch(request.point_indices, stable, weights))
+        if unknown.any() and not np.allclose(weights, 1.0, rtol=0.0, atol=1e-9):
+            # the triage decides before the weights exist; the model's proposal makes
+            # them equal (model.py), and an unequal set would make its bounds wrong
+            raise RuntimeError("triaged samples need equal importance weights")
+        surely = np.where(unknown, 0.0, stable)
+        maybe = np.where(unknown, 1.0, stable)
+        self.batches.append(_Batch(request.point_indices, surely, maybe, weights))
         idx = request.point_indices
         self.samples[idx] += n
-        self.successes[idx] += stable @ weights
+        self.unknown[idx] += unknown.sum(axis=1)
+        self.surely[idx] += surely @ weights
+        self.maybe[idx] += maybe @ weights
         self.weight[idx] += weights.sum()
         self.weight_sq[idx] += (weights * weights).sum()
         self.routes = self.routes + outcomes.routes
         self.spent += n * len(idx)
-        if self.plan.stop:
-            self._settle()
-        else:
-            self.active &= self.samples < self.plan.max_samples
+        return unknown
 
     def estimate(self) -> Estimate:
-        p = np.divide(
-            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
-        )
         most = int(np.argmax(self.samples))
         return Estimate(
-            p_stable=p,
+            p_stable=self._point_estimates(),
             samples=self.samples.copy(),
             settled=self.settled.copy(),
+            unknown=self.unknown.copy(),
             ess=float(self._n_eff()[most]),
             routes=self.routes,
-            batch_sizes=tuple(int(b.stable.shape[1]) for b in self.batches),
+            batch_sizes=tuple(b.size for b in self.batches),
             confidence=self.plan.confidence,
         )
 
@@ -339,41 +406,54 @@ class Allocation:
 
     def _n_eff(self) -> np.ndarray:
         return np.divide(
-            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight_sq > 0
+            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight > 0
         )
+
+    def _share(self, successes: np.ndarray) -> np.ndarray:
+        return np.divide(
+            successes, self.weight, out=np.zeros_like(successes), where=self.weight > 0
+        )
+
+    def _point_estimates(self) -> np.ndarray:
+        return self._share(0.5 * (self.surely + self.maybe))
 
     def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n_eff = self._n_eff()
-        p = np.divide(
-            self.successes, self.weight, out=np.zeros_like(self.successes), where=self.weight > 0
-        )
+        surely, maybe = self._share(self.surely), self._share(self.maybe)
         alpha = self.plan.alpha
-        lo = np.array([lower_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
-        hi = np.array([upper_bound(pi * ni, ni, alpha) for pi, ni in zip(p, n_eff, strict=True)])
-        return p, lo, hi
+        lo = np.array(
+            [lower_bound(pi * ni, ni, alpha) for pi, ni in zip(surely, n_eff, strict=True)]
+        )
+        hi = np.array(
+            [upper_bound(pi * ni, ni, alpha) for pi, ni in zip(maybe, n_eff, strict=True)]
+        )
+        return self._point_estimates(), lo, hi
 
     def paired_difference(self, j: int, a: int) -> tuple[float, float]:
         """(LB, UB) of Φ_j - Φ_a on the batches both received (CRN pairs)."""
-        only_j = only_a = total = total_sq = 0.0
+        # discordant proportions, each counted at least (low) and at most (high)
+        j_low = j_high = a_low = a_high = total = total_sq = 0.0
         for batch in self.batches:
             rows = np.flatnonzero(batch.points == j), np.flatnonzero(batch.points == a)
             if rows[0].size == 0 or rows[1].size == 0:
                 continue
-            sj, sa, w = batch.stable[rows[0][0]], batch.stable[rows[1][0]], batch.weights
-            only_j += float(np.sum(w * sj * (1 - sa)))
-            only_a += float(np.sum(w * sa * (1 - sj)))
+            rj, ra, w = rows[0][0], rows[1][0], batch.weights
+            j_low += float(np.sum(w * batch.surely[rj] * (1 - batch.maybe[ra])))
+            j_high += float(np.sum(w * batch.maybe[rj] * (1 - batch.surely[ra])))
+            a_low += float(np.sum(w * batch.surely[ra] * (1 - batch.maybe[rj])))
+            a_high += float(np.sum(w * batch.maybe[ra] * (1 - batch.surely[rj])))
             total += float(w.sum())
             total_sq += float((w * w).sum())
         if total <= 0:
             return -1.0, 1.0
         n = total * total / total_sq
         half = self.plan.alpha / 2
-        pj, pa = only_j / total * n, only_a / total * n
-        low = lower_bound(pj, n, half) - upper_bound(pa, n, half)
-        high = upper_bound(pj, n, half) - lower_bound(pa, n, half)
+        scale = n / total
+        low = lower_bound(j_low * scale, n, half) - upper_bound(a_high * scale, n, half)
+        high = upper_bound(j_high * scale, n, half) - lower_bound(a_low * scale, n, half)
         return low, high
 
-    def _settle(self) -> None:
+    def _settle(self, forced: np.ndarray | None = None) -> None:
         tau_s, tau_c = self.query.tau_stable, self.query.tau_cluster
         p, lo, hi = self._bounds()
         rule = self.in_rule
@@ -393,7 +473,9 @@ class Allocation:
         p_m = float(p[best])
         eps = self.plan.margin
         settled = self.settled.copy()
-        for a in np.flatnonzero(self.active):
+        if forced is not None:
+            settled[forced] = True
+        for a in np.flatnonzero(self.active & ~settled):
             if not rule[a]:
                 settled[a] = True  # the baseline: reported, not part of the decision
                 continue
@@ -425,6 +507,27 @@ class Allocation:
         capped = self.samples >= self.plan.max_samples
         self.active &= ~settled & ~capped
 
+    def _determined(self) -> np.ndarray:
+        """(P,) the points at the cap whose place in the decision no unknown sample can
+        change: surely out of A_τ, or surely in it and surely not the argmax, in an
+        answer another point makes feasible. Only where the band follows from A_τ
+        (τ_stable + τ_cluster ≥ 1), so membership is A_τ's alone."""
+        tau_s = self.query.tau_stable
+        determined = np.zeros(len(self.points), dtype=bool)
+        if tau_s + self.query.tau_cluster < 1.0:
+            return determined
+        low, high = self._share(self.surely), self._share(self.maybe)
+        surely_in = self.in_rule & (low >= tau_s)
+        for a in np.flatnonzero(self.in_rule & (self.samples >= self.plan.max_samples)):
+            others = surely_in.copy()
+            others[a] = False
+            if not others.any():
+                continue  # feasibility or the argmax fallback may hinge on a
+            out = high[a] < tau_s
+            in_not_best = low[a] >= tau_s and high[a] < low[others].max()
+            determined[a] = out or in_not_best
+        return determined
+
     def _settled_for_best(self, best: int, a: int, tau_c: float) -> bool:
         """Infeasible answers fall back to the argmax: is ``a`` out of that contest?"""
         if a == best:
@@ -435,14 +538,59 @@ class Allocation:
         return bool(below or close)
 
 
-Sampler = Callable[[ActionQuery, np.ndarray], Outcomes]
+@dataclass(frozen=True)
+class Triage:
+    """Which points of one batch still need their ambiguous samples simulated.
+
+    The screen decides most samples for free; before the physics engine runs, the
+    sampler asks :meth:`settled` which points the screened verdicts already settle,
+    an undecided sample counted as unstable in the lower bounds and as stable in the
+    upper ones. Those bounds enclose the ones the simulated verdicts would give, so
+    a verdict they settle is one the full batch would settle at no lower confidence,
+    and the ambiguous samples of those points are left unsimulated (unknown). At the
+    cap, where no bound decides any more, a point is also left so when its place in
+    the decision is the same whatever its unknown samples say
+    (:meth:`Allocation._determined`): the decision is then exactly the one the
+    simulated verdicts would give. A point with unknown samples reports the midpoint
+    of the range they allow as its Φ.
+
+    It carries the allocation as it stood before the batch, so a worker computes the
+    same answer as the driver from the same screened verdicts: every share of a deal
+    leaves the same samples to the engine, and the answer does not depend on which
+    worker did what. The screen runs before the importance weights are known; the
+    model's weights are equal by construction, and :meth:`Allocation.record` refuses
+    unknown samples with unequal weights.
+    """
+
+    allocation: Allocation
+    request: BatchRequest
+
+    def settled(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+        """(P_k,) bool from the screened verdicts (P_k, n): ``surely`` stable, ``maybe``
+        stable or undecided."""
+        if not self.allocation.plan.stop:
+            return np.zeros(len(self.request.point_indices), dtype=bool)
+        trial = self.allocation.fork()
+        surely = np.asarray(surely, dtype=bool)
+        unknown = np.asarray(maybe, dtype=bool) & ~surely
+        n = surely.shape[1]
+        trial._add(self.request, Outcomes(surely, np.full(n, 1.0 / n), Routes(), unknown))
+        trial._settle()
+        # the baseline's Φ is reported in full; the grid's is needed only for the rule
+        skip = (trial.settled | trial._determined()) & trial.in_rule
+        return np.asarray(skip[self.request.point_indices])
+
+
+# sample(batch query, points (P_k, 2), triage or None) -> the batch's verdicts
+Sampler = Callable[[ActionQuery, np.ndarray, "Triage | None"], Outcomes]
 
 
 def allocate(
     query: ActionQuery, points: np.ndarray, in_rule: np.ndarray, plan: Plan, sample: Sampler
 ) -> Estimate:
-    """Run an allocation to the end with a synchronous ``sample(batch_query, points)``."""
+    """Run an allocation to the end with a synchronous ``sample``."""
     allocation = Allocation(query, points, in_rule, plan)
     while (request := allocation.request()) is not None:
-        allocation.record(request, sample(request.query, allocation.points[request.point_indices]))
+        points_k = allocation.points[request.point_indices]
+        allocation.record(request, sample(request.query, points_k, allocation.triage(request)))
     return allocation.estimate()
