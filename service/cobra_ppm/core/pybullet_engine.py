@@ -19,8 +19,11 @@ Two routes for a start state, chosen per sample by the rollout's options:
   has landed, a block tilted past ``fall_tilt`` or moved past ``fall_move`` (or past
   the verdict's own thresholds) decides "unstable"; every block at rest for
   ``rest_window`` seconds decides "stable" and the current pose is taken as the end
-  pose. The rule's thresholds live with their domain in ``envelope.py``; the
-  recordings they were calibrated on are described in ``docs/calibration.md``.
+  pose. The rule's thresholds live with their domain in ``envelope.py``, recorded for
+  7.5 cm cubes and scaled to each batch's blocks (``EarlyStop.scaled``: lengths with
+  the edge, times with √(edge/g)); an early "unstable" also needs ``fall_time`` left
+  before the horizon. The recordings they were calibrated on are described in
+  ``docs/calibration.md``.
 """
 
 from __future__ import annotations

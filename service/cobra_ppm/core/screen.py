@@ -18,8 +18,10 @@ each sub-stack to the edge of its support polygon, minimised over the contacts.
 Static equilibrium is exact physics; the margins are not: PyBullet's contacts let a
 tower at rest stand a little outside the ideal polygon and topple a released block a
 little inside it. The margins and the released-block rules were calibrated against
-the full-horizon reference in the envelope's domain (``docs/calibration.md`` has the
-recorded tables), and outside it the screen steps aside.
+the full-horizon reference on 7.5 cm cubes and are applied scaled to each batch's
+blocks (``ScreenThresholds.scaled``), inside the envelope's domain, where the scaled
+rules were measured too (``docs/calibration.md`` has the recorded tables); outside it
+the screen steps aside.
 """
 
 from __future__ import annotations
