@@ -96,7 +96,10 @@ def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refu
     )
     assert len(outcomes) == CLIENTS
     assert statuses == [200, 429]  # no 504: nothing accepted runs past its deadline
-    assert accepted[-1] < DEADLINE_S
+    # measured by the client, whose 40 threads share this process (and its GIL) with the
+    # server: the server's own deadline (the 504 check above) is the guarantee, and the
+    # client's clock may run a scheduling slice past it
+    assert accepted[-1] < DEADLINE_S + 0.5
     assert all(o.retry_after is not None and int(o.retry_after) >= 1 for o in refused)
     assert max(o.seconds for o in refused) < 0.5  # refused at once, not after queueing
     assert server.service.admission.inflight == 0

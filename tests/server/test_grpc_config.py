@@ -73,9 +73,13 @@ def test_the_documented_retry_policy_retries_refusals_after_the_pushback(
         ("grpc.keepalive_timeout_ms", 10_000),
         ("grpc.keepalive_permit_without_calls", 1),
     ]
-    request = pb.NextBestActionRequest(
-        tower=pb.Tower(blocks=[pb.Block(position=[0.0, 0.0, 0.0375])]), samples=30, grid=[4, 4]
+    # a query of under a second on the fast path (two blocks and the placed one lie in the
+    # shortcuts' envelope; a single block would take the full route, ~10x longer per
+    # sample, so that no call could finish inside its 8 s)
+    tower = pb.Tower(
+        blocks=[pb.Block(position=[0.0, 0.0, 0.0375]), pb.Block(position=[0.02, 0.005, 0.1125])]
     )
+    request = pb.NextBestActionRequest(tower=tower, samples=100, grid=[5, 5])
     codes: list[grpc.StatusCode] = []
     lock = threading.Lock()
     with grpc.insecure_channel(server.grpc_target, options=options) as channel:
