@@ -35,7 +35,7 @@ import numpy as np
 
 from cobra_ppm.bench.envelope_fidelity import OPEN_DOMAIN, scale_tower, scaled_noise
 from cobra_ppm.bench.workload import action_towers, stability_towers
-from cobra_ppm.core.envelope import PAPER_EDGE, EarlyStop, Envelope
+from cobra_ppm.core.envelope import PAPER_EDGE, EarlyStop, Envelope, Scale
 from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, RolloutResult, up_axes
 from cobra_ppm.core.pybullet_engine import PyBulletSimulator
 from cobra_ppm.core.queries import Defaults
@@ -187,14 +187,34 @@ def replay(
     n, total, _ = traces.shape
     dt = 1.0 / config.rate_hz
     move_threshold, tilt_threshold = config.move_threshold, config.tilt_threshold_deg
-    k = np.ones(n) if edges is None else np.asarray(edges) / PAPER_EDGE
-    t = np.sqrt(k)  # Scale.of at the paper's gravity
-    rest_linear, rest_angular = rest_linear * k / t, rest_angular / t
-    fall_move = fall_move * k
-    window = np.maximum(1, np.ceil(rest_window * t / dt / check_every)).astype(int)
-    min_steps = np.maximum(min_time * t, np.sqrt(np.maximum(drops, 0) * 2 / 9.81) + settle * t) / dt
-    min_steps = min_steps.astype(int)
-    last_fall = total - (fall_time * t / dt).astype(int)
+    rule = EarlyStop(
+        check_every=check_every,
+        rest_linear=rest_linear,
+        rest_angular=rest_angular,
+        rest_window=rest_window,
+        min_time=min_time,
+        fall_tilt=fall_tilt,
+        fall_move=fall_move,
+        settle=settle,
+        fall_time=fall_time,
+    )
+    # the engine's own scaling (EarlyStop.scaled), once per distinct edge
+    sizes, inverse = np.unique(
+        np.full(n, PAPER_EDGE) if edges is None else edges, return_inverse=True
+    )
+    rules = [
+        rule if edges is None else rule.scaled(Scale.of(float(e), config.gravity)) for e in sizes
+    ]
+
+    def per_state(name: str) -> np.ndarray:
+        return np.array([getattr(r, name) for r in rules], dtype=float)[inverse]
+
+    rest_linear, rest_angular = per_state("rest_linear"), per_state("rest_angular")
+    fall_move = per_state("fall_move")
+    window = np.maximum(1, np.ceil(per_state("rest_window") / dt / check_every)).astype(int)
+    fallen = np.sqrt(np.maximum(drops, 0) * 2 / abs(config.gravity))
+    min_steps = (np.maximum(per_state("min_time"), fallen + per_state("settle")) / dt).astype(int)
+    last_fall = total - (per_state("fall_time") / dt).astype(int)
     verdict = final.copy()
     steps = np.full(n, total)
     open_ = np.ones(n, dtype=bool)
@@ -203,7 +223,7 @@ def replay(
     if total % check_every:
         checks.append(total)  # the engine checks at the horizon too
     for step in checks:
-        disp, tilt, lin, ang = (traces[:, step - 1, k] for k in range(4))
+        disp, tilt, lin, ang = (traces[:, step - 1, j] for j in range(4))
         late = step >= min_steps
         falling = (disp >= move_threshold) | (tilt >= tilt_threshold)
         falling |= (tilt >= fall_tilt) | (disp >= fall_move)
