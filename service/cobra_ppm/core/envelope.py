@@ -169,6 +169,83 @@ class EarlyStop:
 
 
 @dataclass(frozen=True)
+class Lengths:
+    """The lengths that govern a batch's motion: its smallest and largest block edge.
+
+    Each general threshold is scaled by the one that makes it stricter: a rest speed by
+    the smallest edge (a small block at rest is slower), a rest window and a settling
+    time by the largest (a tall or long block rocks slowly), a margin by the smallest.
+    """
+
+    smallest: float
+    largest: float
+
+    @classmethod
+    def of_batch(cls, batch: Any) -> Lengths:
+        sizes = np.asarray(batch.sizes, dtype=float)
+        return cls(float(sizes.min()), float(sizes.max()))
+
+
+@dataclass(frozen=True)
+class GeneralRule:
+    """The shortcuts of the robot's world, from the physics rather than a calibration.
+
+    Stated for 7.5 cm blocks under 9.81 m/s² and scaled per batch (:class:`Lengths`):
+
+    * **at rest**: every body slower than ``rest_linear`` / ``rest_angular`` for
+      ``rest_window``, after a released block's fall and ``settle``, and the pose it
+      rests in a single column whose every sub-stack has its centre of mass at least
+      ``rest_margin`` inside the face it stands on: with no force but gravity it stays
+      there, so the verdict of that pose is the horizon's (unless it lies within
+      ``verdict_margin`` of the verdict's thresholds, where a creep could cross them);
+      at rest out of the column (blocks on the table) with the verdict "moved" by the
+      margin, "unstable";
+    * **fallen**: a block whose centre is ``fall_drop`` × the move threshold below its
+      reference height has lost its support; nothing lifts it back: "unstable";
+    * **screen** (no simulation): a start state whose sub-stack has its centre of mass
+      outside its support polygon falls (static equilibrium); one that stands with
+      every margin at least ``stable_margin`` plus a tower-height and an impact term
+      (``height_margin`` × the sub-stack's centre-of-mass height, and the margin a
+      released block's fall energy could tip: √(2 η h drop m / M)) stands.
+    """
+
+    check_every: int = 4
+    rest_linear: float = 1e-2  # m/s
+    rest_angular: float = 3e-2  # rad/s
+    rest_window: float = 0.03  # s
+    min_time: float = 0.05  # s
+    settle: float = 0.05  # s after a released block's free fall
+    rest_margin: float = 0.001  # m
+    verdict_margin: float = 0.1  # fraction of the verdict's thresholds
+    fall_drop: float = 1.25  # x move_threshold
+    # the screen
+    # the screen's "stands" (docs/calibration.md, "The general rule"): fitted on 13,240
+    # start states of 11 robot-scene families, where it decided 25 % of them with no
+    # verdict wrong; without the height term heavy-on-light towers and crossed bricks
+    # fell with margins of 3-8 mm, without the impact term released blocks from 1-4 cm
+    stable_margin: float = 0.0025  # m
+    height_margin: float = 0.06  # x the sub-stack's centre-of-mass height
+    impact: float = 0.05  # η: the share of a released block's fall energy that tips
+    max_drop_edges: float = 0.8  # the screen's released-block rules stop here
+
+    def scaled(self, lengths: Lengths, gravity: float = -PAPER_GRAVITY) -> GeneralRule:
+        small = Scale.of(lengths.smallest, gravity)
+        large = Scale.of(lengths.largest, gravity)
+        if math.isinf(large.time):
+            return replace(self, rest_window=math.inf)  # nothing falls: never "at rest"
+        return replace(
+            self,
+            rest_linear=self.rest_linear * small.length / small.time,
+            rest_angular=self.rest_angular / large.time,
+            rest_window=self.rest_window * large.time,
+            min_time=self.min_time * large.time,
+            settle=self.settle * large.time,
+            rest_margin=self.rest_margin * small.length,
+            stable_margin=self.stable_margin * small.length,
+        )
+
+
+@dataclass(frozen=True)
 class Domain:
     """The region where one shortcut was measured to agree with the reference.
 
@@ -290,6 +367,30 @@ MEASURED_WORLD = replace(
 )
 
 
+# The robot's world, where the general rule (GeneralRule) was measured to agree with the
+# reference family by family (cobra-ppm bench --only scenes; docs/calibration.md): 1-10
+# bodies, blocks of any heading and aspect, edges 2-50 cm, masses in the accepted
+# ratios, friction 0.3-1; the noise is not judged at all (every start state is, as it
+# was drawn: its drop, tilt and margins).
+ROBOT_WORLD = replace(
+    PAPER_WORLD,
+    horizon=Span(2.0, 5.0),
+    observation_sigma_edges=Span(0.0, math.inf),
+    action_sigma_edges=Span(0.0, math.inf),
+    blocks=Span(1, 10),
+    block_size=Span(0.02, 0.5),
+    aspect=math.inf,
+    size_ratio=math.inf,
+    mass=Span(0.01, 50.0),
+    mass_ratio=Span(0.01, 100.0),
+    friction=Span(0.3, 1.0),
+    max_drop_edges=math.inf,
+    max_tilt_deg=0.5,
+    max_relative_yaw_deg=90.0,
+)
+SHORTCUTS = ("screen", "released", "early_stop", "general")
+
+
 @dataclass(frozen=True)
 class Envelope:
     """The fast path's shortcuts, their thresholds, and the domain of each."""
@@ -298,10 +399,13 @@ class Envelope:
     screen: Domain | None = MEASURED_WORLD  # the static at-rest rules (no block released)
     released: Domain | None = MEASURED_WORLD  # the static rules for a block released above
     early_stop: Domain | None = MEASURED_WORLD
+    # the general rule, wherever a sample lies outside the calibrated domains above
+    general: Domain | None = ROBOT_WORLD
     screen_thresholds: ScreenThresholds = field(default_factory=ScreenThresholds)
     stop_rule: EarlyStop = field(default_factory=EarlyStop)
     # the query's noise model, set by for_query and checked per batch against the blocks
     noise: Noise | None = None
+    general_rule: GeneralRule = field(default_factory=GeneralRule)
 
     def for_query(self, config: PhysicsConfig, noise: Noise) -> Envelope | None:
         """This envelope for one query: the domains its physics settings fall outside of
@@ -309,19 +413,12 @@ class Envelope:
         noise kept, to be judged against each batch's blocks."""
         open_ = {
             name: domain
-            for name in ("screen", "released", "early_stop")
+            for name in SHORTCUTS
             if (domain := getattr(self, name)) is not None and domain.physics_holds(config)
         }
         if not open_:
             return None
-        return Envelope(
-            open_.get("screen"),
-            open_.get("released"),
-            open_.get("early_stop"),
-            self.screen_thresholds,
-            self.stop_rule,
-            noise,
-        )
+        return replace(self, **{name: open_.get(name) for name in SHORTCUTS}, noise=noise)
 
     def where(self, name: str, batch: Any) -> np.ndarray:
         """Which start states of ``batch`` (M,) lie in shortcut ``name``'s domain."""
@@ -341,8 +438,10 @@ class Envelope:
             "screen": None if self.screen is None else self.screen.as_dict(),
             "released": None if self.released is None else self.released.as_dict(),
             "early_stop": None if self.early_stop is None else self.early_stop.as_dict(),
+            "general": None if self.general is None else self.general.as_dict(),
             "screen_thresholds": asdict(self.screen_thresholds),
             "stop_rule": asdict(self.stop_rule),
+            "general_rule": asdict(self.general_rule),
             # the thresholds above are for these blocks; each batch uses them scaled to its
             # smallest block edge L (lengths ∝ L, times ∝ √(L/g))
             "thresholds_recorded_at": {"edge": PAPER_EDGE, "gravity": -PAPER_GRAVITY},

@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.envelope import EarlyStop, Scale
+from cobra_ppm.core.envelope import EarlyStop, GeneralRule, Lengths, Scale
+from cobra_ppm.core.geometry import vertical_half_extents
 from cobra_ppm.core.physics import (
     EARLY_STOP,
     FULL,
@@ -45,6 +46,7 @@ from cobra_ppm.core.physics import (
     RolloutResult,
     up_axes,
 )
+from cobra_ppm.core.support import contact_margins
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
 
@@ -115,10 +117,20 @@ class PyBulletSimulator:
             else envelope.stop_rule.scaled(Scale.of_batch(batch, self.config.gravity))
         )
         early = np.zeros(n, dtype=bool) if envelope is None else envelope.where("early_stop", batch)
+        general = (
+            np.zeros(n, dtype=bool) if envelope is None else envelope.where("general", batch) & ~early
+        )
+        general_rule = (
+            None
+            if envelope is None or not general.any()
+            else envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
+        )
         for i in options.share.indices(n):
             if options.interrupt is not None and options.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
-            rule = stop_rule if early[i] else None
+            rule: EarlyStop | GeneralRule | None = (
+                stop_rule if early[i] else general_rule if general[i] else None
+            )
             stable[i], displacement[i], tilt[i], steps[i], stopped = self._simulate(batch, i, rule)
             route[i] = EARLY_STOP if stopped else FULL
         return RolloutResult(stable, displacement, tilt, steps, route)
@@ -191,13 +203,15 @@ class PyBulletSimulator:
         return disp < cfg.move_threshold and tilt < cfg.tilt_threshold_deg, disp, tilt
 
     def _simulate(
-        self, batch: RolloutBatch, index: int, rule: EarlyStop | None
+        self, batch: RolloutBatch, index: int, rule: EarlyStop | GeneralRule | None
     ) -> tuple[bool, float, float, int, bool]:
         """One start state: (stable, displacement, tilt, steps, stopped early)."""
         bodies = self._build(batch, index)
         try:
             if rule is None:
                 return (*self._run_full(batch, index, bodies), False)
+            if isinstance(rule, GeneralRule):
+                return self._run_general(batch, index, bodies, rule)
             return self._run_early(batch, index, bodies, rule)
         finally:
             self._clear(bodies)
@@ -258,3 +272,79 @@ class PyBulletSimulator:
                 return True, disp, tilt, step, step < total
         stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
         return stable, disp, tilt, total, False
+
+    def _run_general(
+        self, batch: RolloutBatch, index: int, bodies: list[int], rule: GeneralRule
+    ) -> tuple[bool, float, float, int, bool]:
+        """The general rule (``envelope.GeneralRule``): stop once the tower has come to
+        rest in a pose that stays (a column with every sub-stack inside its support),
+        or once a block has fallen below its reference by more than it could climb."""
+        p, cid = self._p, self._client
+        cfg = self.config
+        total = cfg.steps
+        rest = batch.rest_positions[index]
+        reference = [tuple(map(float, r)) for r in rest]
+        up0 = [tuple(map(float, u)) for u in up_axes(batch.orientations[index])]
+        dt = 1.0 / cfg.rate_hz
+        window = max(2, math.ceil(rule.rest_window / dt / rule.check_every))
+        drop = float(np.max(batch.positions[index, :, 2] - rest[:, 2]))
+        g = max(abs(cfg.gravity), 1e-9)
+        min_steps = int(max(rule.min_time, math.sqrt(max(drop, 0.0) * 2 / g) + rule.settle) / dt)
+        floor = [r[2] - rule.fall_drop * cfg.move_threshold for r in reference]
+        move_lo, move_hi = (1 - rule.verdict_margin, 1 + rule.verdict_margin)
+        every = rule.check_every
+        step = min(total, max(0, math.ceil(min_steps / every) - 1) * every)
+        for _ in range(step):
+            p.stepSimulation(physicsClientId=cid)
+        quiet = 0
+        while step < total:
+            for _ in range(min(every, total - step)):
+                p.stepSimulation(physicsClientId=cid)
+            step = min(step + every, total)
+            poses = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
+            if any(pos[2] < low for (pos, _), low in zip(poses, floor, strict=True)):
+                stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
+                return False, disp, tilt, step, step < total
+            resting = step >= min_steps
+            for body in bodies if resting else ():
+                lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
+                if math.hypot(*lin) > rule.rest_linear or math.hypot(*ang) > rule.rest_angular:
+                    resting = False
+                    break
+            quiet = quiet + 1 if resting else 0
+            if quiet < window:
+                continue
+            stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
+            near = (
+                move_lo <= disp / cfg.move_threshold <= move_hi
+                or move_lo <= tilt / cfg.tilt_threshold_deg <= move_hi
+            )
+            if near:
+                continue
+            if self._stays(batch, poses, rule):
+                return stable, disp, tilt, step, step < total
+            if not stable:  # at rest off the column, moved past the verdict's thresholds
+                return False, disp, tilt, step, step < total
+        stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
+        return stable, disp, tilt, total, False
+
+    @staticmethod
+    def _stays(batch: RolloutBatch, poses: list[Any], rule: GeneralRule) -> bool:
+        """Whether a pose at rest stays put: a single column of blocks lying on the face
+        they started on, every sub-stack's centre of mass ``rest_margin`` inside the
+        face below it (static equilibrium with no force but gravity)."""
+        positions = np.array([pos for pos, _ in poses], dtype=float)[None]
+        orientations = np.array([orn for _, orn in poses], dtype=float)[None]
+        ups = up_axes(orientations[0])
+        if np.any(ups[:, 2] < math.cos(math.radians(2.0))):
+            return False
+        half = vertical_half_extents(batch.sizes, orientations)[0]
+        bottoms = positions[0, :, 2] - half
+        tops = positions[0, :, 2] + half
+        below = np.concatenate([[0.0], tops[:-1]])
+        if np.any(np.abs(bottoms - below) > 0.05 * float(np.min(batch.sizes))):
+            return False
+        column = RolloutBatch(
+            batch.sizes, batch.masses, batch.frictions, positions, orientations, positions
+        )
+        return bool(np.min(contact_margins(column)) >= rule.rest_margin)

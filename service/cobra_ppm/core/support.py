@@ -1,0 +1,166 @@
+"""Support polygons of a single column of boxes: how far each sub-stack's centre of mass
+lies inside the face it rests on.
+
+A single column of flat rigid boxes at rest stands exactly when, at every contact, the
+centre of mass of the blocks above lies inside the contact polygon (the overlap of the
+two touching faces, for boxes of any heading). Both the static screen (``screen.py``,
+on the start state) and the early stop (``pybullet_engine.py``, on the pose a rollout
+came to rest in) judge a tower by these margins.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cobra_ppm.core.geometry import rotation_matrices
+from cobra_ppm.core.physics import RolloutBatch
+
+__all__ = ["contact_margins", "static_margins"]
+
+
+def _footprints(positions: np.ndarray, sizes: np.ndarray, orientations: np.ndarray) -> np.ndarray:
+    """Corners (M, B, 4, 2) of each block's horizontal footprint (flat blocks)."""
+    rot = rotation_matrices(orientations)  # (M, B, 3, 3)
+    ex = rot[..., :2, 0] * (sizes[None, :, 0:1] / 2)  # (M, B, 2) half x axis
+    ey = rot[..., :2, 1] * (sizes[None, :, 1:2] / 2)
+    c = positions[..., :2]
+    return np.stack([c - ex - ey, c + ex - ey, c + ex + ey, c - ex + ey], axis=-2)
+
+
+def _clip(subject: list[np.ndarray], clipper: np.ndarray) -> list[np.ndarray]:
+    """Sutherland–Hodgman: the part of polygon ``subject`` inside convex CCW ``clipper``."""
+    output = subject
+    n = len(clipper)
+    for i in range(n):
+        a, b = clipper[i], clipper[(i + 1) % n]
+        edge = b - a
+        inputs, output = output, []
+        if not inputs:
+            break
+
+        def inside(p: np.ndarray, a: np.ndarray = a, edge: np.ndarray = edge) -> bool:
+            return bool(edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0]) >= 0.0)
+
+        prev = inputs[-1]
+        for cur in inputs:
+            if inside(cur):
+                if not inside(prev):
+                    output.append(_intersect(prev, cur, a, b))
+                output.append(cur)
+            elif inside(prev):
+                output.append(_intersect(prev, cur, a, b))
+            prev = cur
+    return output
+
+
+def _intersect(p: np.ndarray, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    r, s = q - p, b - a
+    denom = r[0] * s[1] - r[1] * s[0]
+    if abs(denom) < 1e-15:
+        return q
+    t = ((a[0] - p[0]) * s[1] - (a[1] - p[1]) * s[0]) / denom
+    return p + t * r
+
+
+def _signed_distance(point: np.ndarray, polygon: list[np.ndarray]) -> float:
+    """Distance from ``point`` to the boundary of convex CCW ``polygon``; negative outside."""
+    if len(polygon) < 3:
+        return -np.inf
+    n = len(polygon)
+    inside = True
+    best = np.inf
+    for i in range(n):
+        a, b = polygon[i], polygon[(i + 1) % n]
+        edge = b - a
+        length = float(np.hypot(*edge))
+        if length < 1e-12:
+            continue
+        cross = edge[0] * (point[1] - a[1]) - edge[1] * (point[0] - a[0])
+        if cross < 0:
+            inside = False
+        t = np.clip(np.dot(point - a, edge) / (length * length), 0.0, 1.0)
+        best = min(best, float(np.hypot(*(point - (a + t * edge)))))
+    return best if inside else -best
+
+
+def _ccw(corners: np.ndarray) -> np.ndarray:
+    area = np.sum(
+        corners[:, 0] * np.roll(corners[:, 1], -1) - np.roll(corners[:, 0], -1) * corners[:, 1]
+    )
+    return corners if area > 0 else corners[::-1]
+
+
+def static_margins(batch: RolloutBatch) -> np.ndarray:
+    """Smallest support margin (M,) of every start state, m; from the rest poses."""
+    return np.asarray(contact_margins(batch).min(axis=1))
+
+
+def contact_margins(batch: RolloutBatch) -> np.ndarray:
+    """Support margin (M, B) of every contact, m: column k is block k on block k - 1
+    (k = 0: on the table), measured for the sub-stack k..top; from the rest poses."""
+    pos, orn, masses = batch.rest_positions, batch.orientations, batch.masses
+    # centre of mass of each sub-stack k..top, per sample: (M, B, 2)
+    weighted = pos[..., :2] * masses[None, :, None]
+    totals = np.cumsum(masses[::-1])[::-1]
+    above = np.cumsum(weighted[:, ::-1], axis=1)[:, ::-1] / totals[None, :, None]
+    rot = rotation_matrices(orn)
+    yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])  # (M, B)
+    if np.allclose(yaw, yaw[:, :1], atol=1e-9):
+        return _margins_common_frame(pos, batch.sizes, yaw[:, 0], above)
+    return _margins_general(pos, batch.sizes, orn, above)
+
+
+def _margins_common_frame(
+    pos: np.ndarray, sizes: np.ndarray, yaw: np.ndarray, above: np.ndarray
+) -> np.ndarray:
+    """Vectorised margins when every block of a sample shares one heading."""
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+
+    def to_frame(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return c * xy[..., 0] + s * xy[..., 1], -s * xy[..., 0] + c * xy[..., 1]
+
+    u, v = to_frame(pos[..., :2])  # block centres in the shared frame, (M, B)
+    cu, cv = to_frame(above)
+    half_u, half_v = sizes[None, :, 0] / 2, sizes[None, :, 1] / 2
+    lo_u, hi_u = u - half_u, u + half_u
+    lo_v, hi_v = v - half_v, v + half_v
+    # support of block k: its own footprint, cut by the top face of block k-1
+    lo_u[:, 1:] = np.maximum(lo_u[:, 1:], (u - half_u)[:, :-1])
+    hi_u[:, 1:] = np.minimum(hi_u[:, 1:], (u + half_u)[:, :-1])
+    lo_v[:, 1:] = np.maximum(lo_v[:, 1:], (v - half_v)[:, :-1])
+    hi_v[:, 1:] = np.minimum(hi_v[:, 1:], (v + half_v)[:, :-1])
+    inside = np.minimum.reduce([cu - lo_u, hi_u - cu, cv - lo_v, hi_v - cv])
+    du = np.maximum.reduce([lo_u - cu, np.zeros_like(cu), cu - hi_u])
+    dv = np.maximum.reduce([lo_v - cv, np.zeros_like(cv), cv - hi_v])
+    margin = np.where(inside >= 0, inside, -np.hypot(du, dv))
+    margin = np.where((lo_u > hi_u) | (lo_v > hi_v), -np.inf, margin)  # no contact at all
+    return np.asarray(margin)
+
+
+def _margins_general(
+    pos: np.ndarray, sizes: np.ndarray, orn: np.ndarray, above: np.ndarray
+) -> np.ndarray:
+    """Margins with polygon clipping, for blocks of different headings."""
+    corners = _footprints(pos, sizes, orn)
+    m, b = pos.shape[:2]
+    margins = np.empty((m, b))
+    for i in range(m):
+        for k in range(b):
+            foot = _ccw(corners[i, k])
+            support = list(foot) if k == 0 else _clip(list(foot), _ccw(corners[i, k - 1]))
+            margins[i, k] = _signed_distance(above[i, k], support)
+    return margins
+
+
+def substacks(batch: RolloutBatch) -> tuple[np.ndarray, np.ndarray]:
+    """Per contact k (block k on what is below it), from the rest poses: the height
+    (M, B) of the sub-stack k..top's centre of mass above the face it stands on, m, and
+    the sub-stack's mass (B,), kg."""
+    from cobra_ppm.core.geometry import vertical_half_extents
+
+    z = batch.rest_positions[..., 2]
+    masses = batch.masses
+    totals = np.cumsum(masses[::-1])[::-1]
+    centre = np.cumsum((z * masses)[:, ::-1], axis=1)[:, ::-1] / totals
+    bottoms = z - vertical_half_extents(batch.sizes, batch.orientations)
+    return centre - bottoms, totals

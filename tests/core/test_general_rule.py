@@ -1,0 +1,154 @@
+"""The general rule: the shortcuts of the robot's world, from the physics of a tower at rest."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cobra_ppm.core.envelope import (
+    DEFAULT_ENVELOPE,
+    ROBOT_WORLD,
+    Envelope,
+    GeneralRule,
+    Lengths,
+    ScreenThresholds,
+)
+from cobra_ppm.core.geometry import placement_batch, stability_batch
+from cobra_ppm.core.physics import EARLY_STOP, FULL, REFERENCE, RolloutOptions
+from cobra_ppm.core.pybullet_engine import PyBulletSimulator
+from cobra_ppm.core.screen import ScreenedSimulator, contact_margins, general_verdicts
+from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
+
+# only the general rule: the calibrated shortcuts closed
+GENERAL = Envelope(screen=None, released=None, early_stop=None, general=ROBOT_WORLD)
+ENGINE_ONLY = RolloutOptions(envelope=GENERAL.for_query(PhysicsConfig(), None))  # type: ignore[arg-type]
+
+
+def _yaw(deg: float) -> tuple[float, float, float, float]:
+    half = math.radians(deg) / 2
+    return (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def _brick(x: float, z: float, yaw: float = 0.0, mass: float = 0.16) -> Block:
+    return Block((x, 0.0, z), _yaw(yaw), (0.15, 0.05, 0.03), mass)
+
+
+@pytest.fixture(scope="module")
+def engine():
+    with PyBulletSimulator() as sim:
+        yield sim
+
+
+def _both(engine, batch):
+    return engine.rollout(batch, ENGINE_ONLY), engine.rollout(batch, REFERENCE)
+
+
+@pytest.mark.parametrize(
+    "tower",
+    [
+        Tower((Block((0.0, 0.0, 0.0375)),)),  # one cube
+        Tower((_brick(0.0, 0.015), _brick(0.01, 0.045, 90.0), _brick(0.0, 0.075, 3.0))),
+        Tower((Block((0.0, 0.0, 0.05), size=(0.1,) * 3, mass=0.3), Block((0.01, 0.0, 0.1375)))),
+        Tower(tuple(Block((0.002 * (k % 2), 0.0, 0.0375 + 0.075 * k)) for k in range(7))),
+    ],
+    ids=["one-cube", "crossed-bricks", "7.5-on-10cm", "seven-cubes"],
+)
+def test_a_tower_at_rest_stops_early_with_the_horizon_verdict(engine, tower):
+    batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
+    fast, ref = _both(engine, batch)
+    assert fast.routes.tolist() == [EARLY_STOP]
+    assert fast.stable.tolist() == ref.stable.tolist() == [True]
+    assert fast.steps[0] < ref.steps[0] / 5
+
+
+def test_a_toppling_tower_is_decided_unstable_once_a_block_has_fallen(engine):
+    # the top cube's centre of mass 1 cm past the edge of the one below
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.0475, 0.0, 0.1125))))
+    batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
+    fast, ref = _both(engine, batch)
+    assert fast.stable.tolist() == ref.stable.tolist() == [False]
+    assert fast.routes.tolist() == [EARLY_STOP] and fast.steps[0] < ref.steps[0] / 2
+
+
+def test_a_single_cube_tipped_over_is_unstable_at_rest_off_its_face(engine):
+    # a cube balanced on an edge tips onto a side face: at rest, but not where it started
+    tilted = (0.0, math.sin(math.radians(40) / 2), 0.0, math.cos(math.radians(40) / 2))
+    tower = Tower((Block((0.0, 0.0, 0.06), tilted),))
+    batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
+    general = GENERAL.general
+    assert general is not None
+    wide = Envelope(None, None, None, general=_any_tilt(general))
+    fast = engine.rollout(batch, RolloutOptions(envelope=wide))
+    ref = engine.rollout(batch, REFERENCE)
+    assert fast.stable.tolist() == ref.stable.tolist() == [False]
+
+
+def _any_tilt(domain):
+    from dataclasses import replace
+
+    return replace(domain, max_tilt_deg=90.0)
+
+
+def test_the_pose_at_rest_must_stand_by_statics_before_it_is_taken_as_the_end():
+    rule = GeneralRule().scaled(Lengths(0.075, 0.075))
+    tower = Tower((Block((0.0, 0.0, 0.0375)), Block((0.03, 0.0, 0.1125))))
+    sizes = np.full((2, 3), 0.075)
+    masses = np.full(2, 0.1)
+    flat = (0.0, 0.0, 0.0, 1.0)
+    poses = [(b.position, flat) for b in tower.blocks]
+    batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
+    assert PyBulletSimulator._stays(batch, poses, rule)
+    # the same blocks with the top one's centre past the edge below: not a pose that stays
+    past = [(tower.blocks[0].position, flat), ((0.04, 0.0, 0.1125), flat)]
+    assert not PyBulletSimulator._stays(batch, past, rule)
+    # the top block on the table beside the other: not a column
+    apart = [(tower.blocks[0].position, flat), ((0.2, 0.0, 0.0375), flat)]
+    assert not PyBulletSimulator._stays(batch, apart, rule)
+    assert sizes.shape == (2, 3) and masses.sum() == pytest.approx(0.2)
+
+
+def _released(offset: float, drop: float, mass: float = 0.1) -> object:
+    tower = Tower((Block((0.0, 0.0, 0.0375)),))
+    placed = PlacedBlock(mass=mass)
+    positions = np.array([[tower.blocks[0].position]])
+    return placement_batch(
+        positions, tower, placed, np.array([[offset, 0.0, drop]]), PhysicsConfig()
+    )
+
+
+def test_the_general_screen_asks_more_margin_of_a_harder_fall():
+    rule = GeneralRule().scaled(Lengths(0.075, 0.075))
+    thresholds = ScreenThresholds()
+
+    def verdicts(offset: float, drop: float, mass: float = 0.1) -> tuple[bool, bool]:
+        batch = _released(offset, drop, mass)
+        lift = batch.positions[..., 2] - batch.rest_positions[..., 2]
+        stands, falls = general_verdicts(
+            batch, contact_margins(batch), lift.max(axis=1), rule, thresholds
+        )
+        return bool(stands[0]), bool(falls[0])
+
+    assert verdicts(0.0, 0.0) == (True, False)  # centred, set down gently
+    assert verdicts(0.045, 0.0) == (False, True)  # centre of mass past the edge
+    # the margin needed grows with the drop: some offset stands from low, not from high
+    stands_low = [o for o in np.linspace(0, 0.0375, 76) if verdicts(o, 0.001)[0]]
+    stands_high = [o for o in np.linspace(0, 0.0375, 76) if verdicts(o, 0.04)[0]]
+    assert max(stands_high) < max(stands_low)
+    # ... and with the released block's mass relative to what it lands on
+    heavy = [o for o in np.linspace(0, 0.0375, 76) if verdicts(o, 0.04, mass=1.0)[0]]
+    assert max(heavy) < max(stands_high)
+
+
+def test_the_default_envelope_sends_the_robot_world_to_the_general_rule():
+    assert DEFAULT_ENVELOPE.general == ROBOT_WORLD
+    envelope = DEFAULT_ENVELOPE.for_query(PhysicsConfig(), None)  # type: ignore[arg-type]
+    assert envelope is not None
+    bricks = Tower((_brick(0.0, 0.015), _brick(0.0, 0.045, 90.0)))
+    batch = stability_batch(np.array([[b.position for b in bricks.blocks]]), bricks)
+    assert not envelope.where("early_stop", batch).any()  # not a calibrated world
+    assert envelope.where("general", batch).all()
+    with PyBulletSimulator() as sim:
+        result = ScreenedSimulator(sim).rollout(batch, RolloutOptions(envelope=envelope))
+    assert result.routes[0] != FULL
