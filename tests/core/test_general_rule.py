@@ -13,7 +13,6 @@ from cobra_ppm.core.envelope import (
     Envelope,
     GeneralRule,
     Lengths,
-    ScreenThresholds,
 )
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import EARLY_STOP, FULL, REFERENCE, RolloutOptions
@@ -120,14 +119,11 @@ def _released(offset: float, drop: float, mass: float = 0.1) -> object:
 
 def test_the_general_screen_asks_more_margin_of_a_harder_fall():
     rule = GeneralRule().scaled(Lengths(0.075, 0.075))
-    thresholds = ScreenThresholds()
 
     def verdicts(offset: float, drop: float, mass: float = 0.1) -> tuple[bool, bool]:
         batch = _released(offset, drop, mass)
         lift = batch.positions[..., 2] - batch.rest_positions[..., 2]
-        stands, falls = general_verdicts(
-            batch, contact_margins(batch), lift.max(axis=1), rule, thresholds
-        )
+        stands, falls = general_verdicts(batch, contact_margins(batch), lift.max(axis=1), rule)
         return bool(stands[0]), bool(falls[0])
 
     assert verdicts(0.0, 0.0) == (True, False)  # centred, set down gently
@@ -152,3 +148,21 @@ def test_the_default_envelope_sends_the_robot_world_to_the_general_rule():
     with PyBulletSimulator() as sim:
         result = ScreenedSimulator(sim).rollout(batch, RolloutOptions(envelope=envelope))
     assert result.routes[0] != FULL
+
+
+def test_margins_of_boxes_of_any_heading_equal_polygon_clipping():
+    from cobra_ppm.core.support import _margins_general, _margins_rotated
+
+    rng = np.random.default_rng(4)
+    m, b = 300, 4
+    sizes = rng.uniform(0.02, 0.2, (b, 3))
+    pos = np.cumsum(rng.normal(0, 0.03, (m, b, 3)), axis=1)
+    yaw = rng.uniform(-np.pi, np.pi, (m, b))
+    orn = np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], -1)
+    above = pos[..., :2] + rng.normal(0, 0.01, (m, b, 2))
+    exact = _margins_general(pos, sizes, orn, above)
+    fast = _margins_rotated(pos, sizes, orn, above)
+    assert np.array_equal(np.isinf(exact), np.isinf(fast))
+    assert np.isinf(exact).any() and (exact > 0).any() and (exact[np.isfinite(exact)] < 0).any()
+    finite = np.isfinite(exact)
+    np.testing.assert_allclose(fast[finite], exact[finite], rtol=0, atol=1e-12)

@@ -16,8 +16,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-# "envelope" (fast against reference region by region over the accepted input space) is
-# long: it runs when asked for with --only envelope
+# "envelope" (fast against reference region by region over the accepted input space) and
+# "scenes" (the robot's towers, family by family: fidelity and speed against the paper
+# world) are long: they run when asked for with --only
 PARTS = [
     "python",
     "reference",
@@ -25,6 +26,7 @@ PARTS = [
     "server",
     "scaling",
     "envelope",
+    "scenes",
     "overload",
     "adaptive",
     "task2",
@@ -90,6 +92,25 @@ def register(subparsers: Any) -> None:
         help="envelope part: the shipped envelope, or every shortcut everywhere (calibration)",
     )
     parser.add_argument(
+        "--scene-families",
+        nargs="*",
+        default=None,
+        metavar="FAMILY",
+        help="scenes part: only these families (default: all of them)",
+    )
+    parser.add_argument(
+        "--scene-towers", type=int, default=5, help="scenes part: random towers per family"
+    )
+    parser.add_argument(
+        "--scene-samples", type=int, default=100, help="scenes part: samples per fidelity query"
+    )
+    parser.add_argument(
+        "--scene-speed-towers",
+        type=int,
+        default=6,
+        help="scenes part: towers per family timed over REST (0: no speed run)",
+    )
+    parser.add_argument(
         "--overload-factor", type=float, default=3.0, help="offered load / saturation"
     )
     parser.add_argument("--overload-seconds", type=float, default=20.0)
@@ -112,6 +133,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.overload_seconds = 3.0
     args.adaptive_towers, args.agreement_towers = 2, 2
     args.task2_towers, args.task2_trials = 1, 2
+    args.scene_towers, args.scene_samples, args.scene_speed_towers = 1, 8, 1
 
 
 def _stats(times: list[float]) -> dict[str, float]:
@@ -143,8 +165,8 @@ def run(args: argparse.Namespace) -> int:
         _quick(args)
     if args.only is not None:
         args.skip = [part for part in PARTS if part not in args.only]
-    elif "envelope" not in args.skip:
-        args.skip = [*args.skip, "envelope"]
+    else:
+        args.skip = [*args.skip, *(p for p in ("envelope", "scenes") if p not in args.skip)]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     n = args.samples
@@ -311,9 +333,45 @@ def run(args: argparse.Namespace) -> int:
         table = ef.envelope_table(regions)
         (out / f"envelope-{args.envelope}.md").write_text(table + "\n")
         print(table)
+    if "scenes" not in args.skip:
+        report["scenes"] = _scenes(args, out)
     (out / "bench.json").write_text(json.dumps(report, indent=2))
     print(render(report))
     return 0
+
+
+def _scenes(args: argparse.Namespace, out: Path) -> dict[str, Any]:
+    """The robot's towers family by family: fast against reference on the same samples,
+    then next-best action and stability p50 over REST beside the paper world."""
+    from cobra_ppm.bench import scenes
+    from cobra_ppm.bench import service_bench as sb
+
+    families = list(args.scene_families or scenes.FAMILIES)
+    unknown = set(families) - set(scenes.FAMILIES)
+    if unknown:
+        raise SystemExit(f"unknown scene families {sorted(unknown)}; known: {scenes.FAMILIES}")
+    part: dict[str, Any] = {}
+    if args.scene_towers > 0:
+        items = [
+            (family, args.scene_towers, scenes.DEFAULT_ENVELOPE, args.scene_samples)
+            for family in families
+        ]
+        fidelity = _pool_map(scenes.family_fidelity_of, items, args.jobs)
+        part["fidelity"] = [r.as_dict() for r in fidelity]
+        table = scenes.fidelity_table(fidelity)
+        (out / "scenes-fidelity.md").write_text(table + "\n")
+        print(table, flush=True)
+    if args.scene_speed_towers > 0:
+        drawn = scenes.speed_scenes(families, args.scene_speed_towers)
+        with sb.running_server(args.workers) as server:
+            warm = {name: rows[:1] for name, rows in drawn.items()}
+            scenes.measure_speed(server.http_url, warm, adaptive=False)
+            speed = scenes.measure_speed(server.http_url, drawn, progress=print)
+        part["speed"] = speed
+        table = scenes.speed_table(speed)
+        (out / "scenes-speed.md").write_text(table + "\n")
+        print(table, flush=True)
+    return part
 
 
 def _adaptive(args: argparse.Namespace, n: int) -> dict[str, Any]:

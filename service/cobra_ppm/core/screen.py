@@ -57,12 +57,12 @@ def general_verdicts(
     per_contact: np.ndarray,
     drop: np.ndarray,
     rule: GeneralRule,
-    t: ScreenThresholds,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The general rule's static verdicts (M,) each: (stands, falls).
 
     Falls: a sub-stack's centre of mass outside its support polygon (static
-    equilibrium), or a released block's rules (``ScreenThresholds``, scaled). Stands:
+    equilibrium; the calibrated released-block rules decided 2 of 178 wrongly on the
+    robot's scenes, so they stay with the calibrated world). Stands:
     at every contact k the margin is at least ``stable_margin`` + ``height_margin`` ×
     h_k + √(2 η h_k · drop · m / M_k) — the margin a released block of mass m falling
     ``drop`` onto the sub-stack of mass M_k and centre-of-mass height h_k could tip if a
@@ -77,9 +77,7 @@ def general_verdicts(
     needed = rule.stable_margin + rule.height_margin * heights + np.sqrt(energy)
     lowest = float(np.min(batch.sizes))
     stands = np.all(per_contact >= needed, axis=1) & (drop <= rule.max_drop_edges * lowest)
-    falls = (margins < -t.unstable_margin) | (
-        dropped & (drop >= t.fall_drop) & (margins < t.fall_margin_drop)
-    )
+    falls = margins < 0.0
     return stands & ~falls, falls
 
 
@@ -132,7 +130,7 @@ class ScreenedSimulator:
         general = screen_applies(batch, t) & ~in_domain & envelope.where("general", batch)
         if general.any():
             rule = envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
-            stands, falls = general_verdicts(batch, per_contact, drop, rule, t)
+            stands, falls = general_verdicts(batch, per_contact, drop, rule)
             sure_stable |= general & stands
             sure_unstable |= general & falls
         undecided = ~(sure_stable | sure_unstable)

@@ -107,7 +107,7 @@ def contact_margins(batch: RolloutBatch) -> np.ndarray:
     yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])  # (M, B)
     if np.allclose(yaw, yaw[:, :1], atol=1e-9):
         return _margins_common_frame(pos, batch.sizes, yaw[:, 0], above)
-    return _margins_general(pos, batch.sizes, orn, above)
+    return _margins_rotated(pos, batch.sizes, orn, above)
 
 
 def _margins_common_frame(
@@ -164,3 +164,90 @@ def substacks(batch: RolloutBatch) -> tuple[np.ndarray, np.ndarray]:
     centre = np.cumsum((z * masses)[:, ::-1], axis=1)[:, ::-1] / totals
     bottoms = z - vertical_half_extents(batch.sizes, batch.orientations)
     return centre - bottoms, totals
+
+
+def _half_planes(corners: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Signed distances (..., 4) of ``point`` (..., 2) to the edge lines of rectangles
+    given by their corners (..., 4, 2) in order; all >= 0 inside."""
+    a = corners
+    b = np.roll(corners, -1, axis=-2)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=-1)
+    rel = point[..., None, :] - a
+    cross = edge[..., 0] * rel[..., 1] - edge[..., 1] * rel[..., 0]
+    # orientation-independent: inside is the side of the rectangle's own centre
+    centre = corners.mean(axis=-2)
+    side = edge[..., 0] * (centre[..., None, 1] - a[..., 1]) - edge[..., 1] * (
+        centre[..., None, 0] - a[..., 0]
+    )
+    return np.asarray(np.sign(side) * cross / np.maximum(length, 1e-15))
+
+
+def _segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (...) from ``point`` (..., 2) to the segments a-b (..., 2)."""
+    edge = b - a
+    denom = np.maximum(np.sum(edge * edge, axis=-1), 1e-30)
+    t = np.clip(np.sum((point - a) * edge, axis=-1) / denom, 0.0, 1.0)
+    return np.asarray(np.linalg.norm(point - (a + t[..., None] * edge), axis=-1))
+
+
+def _margins_rotated(
+    pos: np.ndarray, sizes: np.ndarray, orn: np.ndarray, above: np.ndarray
+) -> np.ndarray:
+    """The margins of :func:`_margins_general` for blocks of any heading, vectorised.
+
+    A point inside a convex polygon is as far from its boundary as from the nearest of
+    the lines that cut it out (here the 4 + 4 edge lines of two rectangles); a point
+    outside is as far as from the nearest segment between two of its vertices, which
+    are the corners of either rectangle inside the other and the crossings of their
+    edges.
+    """
+    corners = _footprints(pos, sizes, orn)  # (M, B, 4, 2)
+    m, b = pos.shape[:2]
+    margins = np.empty((m, b))
+    own = _half_planes(corners, above)  # (M, B, 4)
+    # the bottom block stands on the table: its own footprint
+    inside0 = own[:, 0].min(axis=-1)
+    rect = corners[:, 0]
+    outside0 = _segment_distance(
+        above[:, 0, None, :], rect, np.roll(rect, -1, axis=-2)
+    ).min(axis=-1)
+    margins[:, 0] = np.where(inside0 >= 0, inside0, -outside0)
+    if b == 1:
+        return margins
+    upper, lower = corners[:, 1:], corners[:, :-1]  # (M, B-1, 4, 2)
+    point = above[:, 1:]
+    under = _half_planes(lower, point)
+    inside = np.minimum(own[:, 1:].min(axis=-1), under.min(axis=-1))
+    # the vertices of the overlap, with a mask of the valid ones
+    eps = 1e-12
+    up_in = np.all(_half_planes(lower[..., None, :, :], upper) >= -eps, axis=-1)  # (M,B-1,4)
+    low_in = np.all(_half_planes(upper[..., None, :, :], lower) >= -eps, axis=-1)
+    p1, p2 = upper, np.roll(upper, -1, axis=-2)  # edges of the upper rectangle
+    q1, q2 = lower, np.roll(lower, -1, axis=-2)
+    r = (p2 - p1)[..., :, None, :]  # (M, B-1, 4, 1, 2)
+    s_ = (q2 - q1)[..., None, :, :]  # (M, B-1, 1, 4, 2)
+    qp = q1[..., None, :, :] - p1[..., :, None, :]  # (M, B-1, 4, 4, 2)
+    denom = r[..., 0] * s_[..., 1] - r[..., 1] * s_[..., 0]
+    safe = np.where(np.abs(denom) < 1e-15, 1.0, denom)
+    t = (qp[..., 0] * s_[..., 1] - qp[..., 1] * s_[..., 0]) / safe
+    u = (qp[..., 0] * r[..., 1] - qp[..., 1] * r[..., 0]) / safe
+    crossing_ok = (np.abs(denom) >= 1e-15) & (t >= -eps) & (t <= 1 + eps) & (u >= -eps)
+    crossing_ok &= u <= 1 + eps
+    crossings = p1[..., :, None, :] + t[..., None] * r  # (M, B-1, 4, 4, 2)
+    vertices = np.concatenate(
+        [upper, lower, crossings.reshape(*crossings.shape[:2], 16, 2)], axis=-2
+    )  # (M, B-1, 24, 2)
+    valid = np.concatenate([up_in, low_in, crossing_ok.reshape(*crossing_ok.shape[:2], 16)], -1)
+    count = valid.sum(axis=-1)
+    # only the points outside need the distance to the overlap's boundary
+    out = (inside < 0) & (count >= 3)
+    dist = np.zeros(inside.shape)
+    if out.any():
+        i, j = np.triu_indices(24, k=1)
+        v, ok = vertices[out], valid[out]
+        pair = _segment_distance(point[out][:, None, :], v[:, i, :], v[:, j, :])
+        dist[out] = np.where(ok[:, i] & ok[:, j], pair, np.inf).min(axis=-1)
+    margins[:, 1:] = np.where(inside >= 0, inside, -dist)
+    margins[:, 1:] = np.where(count >= 3, margins[:, 1:], -np.inf)  # no overlap at all
+    return margins

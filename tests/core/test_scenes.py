@@ -1,0 +1,48 @@
+"""The robot-scene families: a bounded version of ``cobra-ppm bench --only scenes``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cobra_ppm.bench import scenes
+from cobra_ppm.core.queries import action_query, stability_query
+
+
+@pytest.mark.parametrize("family", scenes.FAMILIES)
+def test_every_family_draws_queries_the_api_accepts(family):
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        scene = scenes.draw(family, rng)
+        body = scene.body()
+        stability_query({**body, "samples": 10})
+        action_query({**body, "block": scene.block_body(), "samples": 10, "grid": [3, 3]})
+
+
+# families whose every query used to take the full route (the robot-scene issue's table)
+@pytest.mark.parametrize("family", [f for f in scenes.FAMILIES if f != "paper"])
+def test_each_family_takes_the_shortcuts_and_agrees_with_the_reference(family):
+    """One random query per family, 16 samples on a 2 x 2 grid: fast against reference on
+    the same samples. The bar of the bench is 99.5 % over >= 4,000 verdicts per family;
+    one query of 96 verdicts may differ on one or two."""
+    result = scenes.family_fidelity(family, 1, samples=16, grid=(2, 2), seed=11)
+    assert result.compared == 16 + 5 * 16
+    assert result.agreement >= 0.97, result.cases
+    assert result.max_dp <= 0.13
+    shortcuts = result.routes["screen"] + result.routes["early_stop"]
+    assert shortcuts > 0.9 * result.compared, result.routes
+
+
+def test_the_speed_table_puts_every_family_beside_the_paper_world():
+    speed = {
+        scenes.BASELINE: {
+            "p50_ms": {"next_best_action": 100.0, "stability": 20.0},
+            "ratio_to_paper": {"next_best_action": 1.0, "stability": 1.0},
+        },
+        "bricks": {
+            "p50_ms": {"next_best_action": 150.0, "stability": 30.0},
+            "ratio_to_paper": {"next_best_action": 1.5, "stability": 1.5},
+        },
+    }
+    table = scenes.speed_table(speed)
+    assert "| bricks | 150 ms | 1.50× | – | – | 30 ms | 1.50× |" in table
