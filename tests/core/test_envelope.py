@@ -50,10 +50,9 @@ PAST_THE_EDGE = Tower((Block((0.0, 0.0, 0.0375)), Block((0.0405, 0.0, 0.1125))))
     ("tower", "physics"),
     [
         (CENTIMETRE_CUBES, None),
-        (HEAVY_ON_LIGHT, None),
         (PAST_THE_EDGE, PhysicsConfig(horizon=0.25)),
     ],
-    ids=["1cm-cubes", "5kg-on-0.1kg", "3mm-past-edge-0.25s"],
+    ids=["1cm-cubes", "3mm-past-edge-0.25s"],
 )
 def test_the_measured_cases_outside_the_envelope_take_the_full_route(tower, physics):
     fast, ref = both(tower, physics, samples=200, seed=11, return_samples=True)
@@ -61,7 +60,15 @@ def test_the_measured_cases_outside_the_envelope_take_the_full_route(tower, phys
     assert abs(fast.p_stable - ref.p_stable) <= 0.03
     # the full route is the reference's own computation: the same verdict for every sample
     assert [d.stable for d in fast.samples_detail] == [d.stable for d in ref.samples_detail]
-    assert 0.0 < ref.p_stable < 1.0 or tower is HEAVY_ON_LIGHT  # not a trivial case
+    assert 0.0 < ref.p_stable < 1.0  # not a trivial case
+
+
+def test_a_heavy_block_on_a_light_one_takes_the_general_rule_and_agrees():
+    # 50x heavier on top: outside the calibrated world, inside the robot's (ROBOT_WORLD)
+    fast, ref = both(HEAVY_ON_LIGHT, samples=200, seed=11, return_samples=True)
+    # a load 50x the block under it: the screen steps aside, the early stop takes most
+    assert fast.routes.screen + fast.routes.early_stop > 100
+    assert [d.stable for d in fast.samples_detail] == [d.stable for d in ref.samples_detail]
 
 
 def test_paper_world_queries_take_the_shortcuts():
@@ -156,9 +163,10 @@ def test_a_tower_of_30_cm_cubes_takes_the_scaled_shortcuts_and_agrees_with_the_r
     assert [d.stable for d in fast.samples_detail] == [d.stable for d in ref.samples_detail]
 
 
-# regions that lie wholly outside the envelope (sizes, mass ratios, yaw, block count or
-# physics settings that no shortcut was measured on)
-OUTSIDE = ("small", "boxes", "masses", "friction", "yaw", "tall", "single", "rate")
+# regions that lie wholly outside the envelope (physics settings that no shortcut was
+# measured on); blocks of 1-3 cm, friction 0.2-1, masses and the others are the general
+# rule's (ROBOT_WORLD) where they lie inside it
+OUTSIDE = ("rate",)
 
 
 @pytest.mark.parametrize("region", OUTSIDE)
@@ -173,6 +181,11 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
 # regions inside the envelope, or partly inside it (horizons 0.25-4 s)
 INSIDE = [
     ("paper", 4),
+    ("boxes", 1),
+    ("masses", 1),
+    ("yaw", 1),
+    ("single", 1),
+    ("four", 1),
     ("drops", 1),
     ("noise", 1),
     ("large", 1),

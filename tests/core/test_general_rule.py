@@ -71,8 +71,9 @@ def test_a_toppling_tower_is_decided_unstable_once_a_block_has_fallen(engine):
     assert fast.routes.tolist() == [EARLY_STOP] and fast.steps[0] < ref.steps[0] / 2
 
 
-def test_a_single_cube_tipped_over_is_unstable_at_rest_off_its_face(engine):
-    # a cube balanced on an edge tips onto a side face: at rest, but not where it started
+def test_a_pose_at_rest_off_its_starting_face_is_simulated_to_the_horizon(engine):
+    # a cube balanced on an edge tips onto a side face: at rest, but not in a column pose
+    # the static argument covers, so the rule steps aside
     tilted = (0.0, math.sin(math.radians(40) / 2), 0.0, math.cos(math.radians(40) / 2))
     tower = Tower((Block((0.0, 0.0, 0.06), tilted),))
     batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
@@ -82,6 +83,7 @@ def test_a_single_cube_tipped_over_is_unstable_at_rest_off_its_face(engine):
     fast = engine.rollout(batch, RolloutOptions(envelope=wide))
     ref = engine.rollout(batch, REFERENCE)
     assert fast.stable.tolist() == ref.stable.tolist() == [False]
+    assert fast.routes.tolist() == [FULL]
 
 
 def _any_tilt(domain):

@@ -198,8 +198,7 @@ class GeneralRule:
       ``rest_margin`` inside the face it stands on: with no force but gravity it stays
       there, so the verdict of that pose is the horizon's (unless it lies within
       ``verdict_margin`` of the verdict's thresholds, where a creep could cross them);
-      at rest out of the column (blocks on the table) with the verdict "moved" by the
-      margin, "unstable";
+      a pose at rest out of the column is simulated on;
     * **fallen**: a block whose centre is ``fall_drop`` × the move threshold below its
       reference height has lost its support; nothing lifts it back: "unstable";
     * **screen** (no simulation): a start state whose sub-stack has its centre of mass
@@ -227,6 +226,10 @@ class GeneralRule:
     height_margin: float = 0.06  # x the sub-stack's centre-of-mass height
     impact: float = 0.05  # η: the share of a released block's fall energy that tips
     max_drop_edges: float = 0.8  # the screen's released-block rules stop here
+    # nor a sub-stack this many times heavier than the block it stands on: PyBullet's
+    # contact under a 5 kg cube on a 0.1 kg one gives way with 9-10 mm of margin (8 of
+    # 200 start states screened wrongly); the early stop decides those (0 of 200 wrong)
+    max_load_ratio: float = 10.0
 
     def scaled(self, lengths: Lengths, gravity: float = -PAPER_GRAVITY) -> GeneralRule:
         small = Scale.of(lengths.smallest, gravity)

@@ -321,10 +321,11 @@ class PyBulletSimulator:
             )
             if near:
                 continue
+            # at rest out of the column (leaning 2° or more, or off it), the pose may
+            # still settle: a tall tower at rest leaning 2.3° with 2 cm moved settled back
+            # to 1.4 cm (6 of 130 early verdicts wrong when this decided "unstable")
             if self._stays(batch, poses, rule):
                 return stable, disp, tilt, step, step < total
-            if not stable:  # at rest off the column, moved past the verdict's thresholds
-                return False, disp, tilt, step, step < total
         stable, disp, tilt = self._judge(reference, up0, bodies)  # type: ignore[arg-type]
         return stable, disp, tilt, total, False
 

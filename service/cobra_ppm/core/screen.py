@@ -67,7 +67,8 @@ def general_verdicts(
     h_k + √(2 η h_k · drop · m / M_k) — the margin a released block of mass m falling
     ``drop`` onto the sub-stack of mass M_k and centre-of-mass height h_k could tip if a
     share η of its energy went into raising that sub-stack over its support's edge
-    (M g h (√(1 + (d/h)²) − 1) ≈ M g d² / 2h).
+    (M g h (√(1 + (d/h)²) − 1) ≈ M g d² / 2h); and no sub-stack more than
+    ``max_load_ratio`` times heavier than the block under it.
     """
     margins = per_contact.min(axis=1)
     dropped = drop > 1e-9
@@ -77,6 +78,8 @@ def general_verdicts(
     needed = rule.stable_margin + rule.height_margin * heights + np.sqrt(energy)
     lowest = float(np.min(batch.sizes))
     stands = np.all(per_contact >= needed, axis=1) & (drop <= rule.max_drop_edges * lowest)
+    if np.any(totals[1:] > rule.max_load_ratio * batch.masses[:-1]):
+        stands[:] = False  # a load the contact below gives way under: simulate
     falls = margins < 0.0
     return stands & ~falls, falls
 
