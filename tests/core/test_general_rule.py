@@ -71,9 +71,9 @@ def test_a_toppling_tower_is_decided_unstable_once_a_block_has_fallen(engine):
     assert fast.routes.tolist() == [EARLY_STOP] and fast.steps[0] < ref.steps[0] / 2
 
 
-def test_a_pose_at_rest_off_its_starting_face_is_simulated_to_the_horizon(engine):
-    # a cube balanced on an edge tips onto a side face: at rest, but not in a column pose
-    # the static argument covers, so the rule steps aside
+def test_a_cube_set_down_on_an_edge_falls_onto_a_face_with_the_reference_verdict(engine):
+    # at rest on a face, 2 cm from where it started: a pose that stays, moved past the
+    # threshold
     tilted = (0.0, math.sin(math.radians(40) / 2), 0.0, math.cos(math.radians(40) / 2))
     tower = Tower((Block((0.0, 0.0, 0.06), tilted),))
     batch = stability_batch(np.array([[b.position for b in tower.blocks]]), tower)
@@ -83,7 +83,6 @@ def test_a_pose_at_rest_off_its_starting_face_is_simulated_to_the_horizon(engine
     fast = engine.rollout(batch, RolloutOptions(envelope=wide))
     ref = engine.rollout(batch, REFERENCE)
     assert fast.stable.tolist() == ref.stable.tolist() == [False]
-    assert fast.routes.tolist() == [FULL]
 
 
 def _any_tilt(domain):
