@@ -167,3 +167,27 @@ def test_margins_of_boxes_of_any_heading_equal_polygon_clipping():
     assert np.isinf(exact).any() and (exact > 0).any() and (exact[np.isfinite(exact)] < 0).any()
     finite = np.isfinite(exact)
     np.testing.assert_allclose(fast[finite], exact[finite], rtol=0, atol=1e-12)
+
+
+def test_the_pose_at_rest_is_judged_as_the_support_polygons_judge_it():
+    """The float version in the engine against the vectorised margins of the screen."""
+    from cobra_ppm.core.physics import RolloutBatch
+
+    rule = GeneralRule().scaled(Lengths(0.05, 0.15))
+    rng = np.random.default_rng(8)
+    agree = 0
+    for _ in range(300):
+        n = int(rng.integers(1, 5))
+        sizes = rng.uniform(0.05, 0.15, (n, 3))
+        xy = np.cumsum(rng.normal(0, 0.02, (n, 2)), axis=0)
+        z = np.cumsum(sizes[:, 2]) - sizes[:, 2] / 2
+        pos = np.column_stack([xy, z])
+        yaw = rng.uniform(-np.pi, np.pi, n)
+        orn = np.column_stack([np.zeros(n), np.zeros(n), np.sin(yaw / 2), np.cos(yaw / 2)])
+        masses = rng.uniform(0.05, 1.0, n)
+        batch = RolloutBatch(sizes, masses, np.full(n, 0.6), pos[None], orn[None], pos[None])
+        expected = bool(contact_margins(batch).min() >= rule.rest_margin)
+        poses = [(tuple(p), tuple(q)) for p, q in zip(pos, orn, strict=True)]
+        assert PyBulletSimulator._stays(batch, poses, rule) == expected
+        agree += expected
+    assert 30 < agree < 270  # both answers drawn often

@@ -35,7 +35,6 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core.envelope import EarlyStop, GeneralRule, Lengths, Scale
-from cobra_ppm.core.geometry import vertical_half_extents
 from cobra_ppm.core.physics import (
     EARLY_STOP,
     FULL,
@@ -46,7 +45,6 @@ from cobra_ppm.core.physics import (
     RolloutResult,
     up_axes,
 )
-from cobra_ppm.core.support import contact_margins
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
 
@@ -333,19 +331,42 @@ class PyBulletSimulator:
     def _stays(batch: RolloutBatch, poses: list[Any], rule: GeneralRule) -> bool:
         """Whether a pose at rest stays put: a single column of blocks lying on the face
         they started on, every sub-stack's centre of mass ``rest_margin`` inside the
-        face below it (static equilibrium with no force but gravity)."""
-        positions = np.array([pos for pos, _ in poses], dtype=float)[None]
-        orientations = np.array([orn for _, orn in poses], dtype=float)[None]
-        ups = up_axes(orientations[0])
-        if np.any(ups[:, 2] < math.cos(math.radians(2.0))):
-            return False
-        half = vertical_half_extents(batch.sizes, orientations)[0]
-        bottoms = positions[0, :, 2] - half
-        tops = positions[0, :, 2] + half
-        below = np.concatenate([[0.0], tops[:-1]])
-        if np.any(np.abs(bottoms - below) > 0.05 * float(np.min(batch.sizes))):
-            return False
-        column = RolloutBatch(
-            batch.sizes, batch.masses, batch.frictions, positions, orientations, positions
-        )
-        return bool(np.min(contact_margins(column)) >= rule.rest_margin)
+        face below it (static equilibrium with no force but gravity).
+
+        Plain floats (this runs at every check at rest): a point is at least r > 0
+        inside the overlap of two rectangles exactly when it is at least r inside each
+        of their edge lines, so no polygon is clipped.
+        """
+        cos_flat = math.cos(math.radians(2.0))
+        frames = []
+        for (x, y, z), (qx, qy, qz, qw) in poses:
+            if 1 - 2 * (qx * qx + qy * qy) < cos_flat:  # the up axis off vertical
+                return False
+            # the body x and y axes projected on the table
+            ux, uy = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qz * qw)
+            vx, vy = 2 * (qx * qy - qz * qw), 1 - 2 * (qx * qx + qz * qz)
+            frames.append((x, y, z, ux, uy, vx, vy))
+        sizes, masses = batch.sizes, batch.masses
+        tolerance = 0.05 * float(np.min(sizes))
+        top = 0.0
+        for k, (_, _, z, *_) in enumerate(frames):
+            half = 0.5 * float(sizes[k, 2])  # flat: the vertical extent is the z edge
+            if abs(z - half - top) > tolerance:
+                return False  # not resting on the block below (or the table)
+            top = z + half
+        # centre of mass of each sub-stack k..top, from the top down
+        mx = my = total = 0.0
+        for k in range(len(frames) - 1, -1, -1):
+            x, y = frames[k][0], frames[k][1]
+            w = float(masses[k])
+            mx, my, total = mx + w * x, my + w * y, total + w
+            px, py = mx / total, my / total
+            for j in (k, k - 1) if k else (k,):
+                cx, cy, _, ux, uy, vx, vy = frames[j]
+                dx, dy = px - cx, py - cy
+                a, b = 0.5 * float(sizes[j, 0]), 0.5 * float(sizes[j, 1])
+                if a - abs(dx * ux + dy * uy) < rule.rest_margin:
+                    return False
+                if b - abs(dx * vx + dy * vy) < rule.rest_margin:
+                    return False
+        return True
