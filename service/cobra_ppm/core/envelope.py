@@ -362,11 +362,19 @@ PAPER_WORLD = Domain()
 # (a shorter one cuts falls short of the verdict's thresholds), noise up to the paper's
 # in block edges. Friction stays the recorded 0.6: at 0.5-1 the shipped run agreed on
 # 99.44 % of the per-sample verdicts, under the 99.5 % bar.
+#
+# The noise up to twice Table I's per-axis σ (0.242 edges seen, 0.739 edges placed, at
+# 7.5 cm): the start states it draws are judged one by one (drop, tilt, yaw, margins),
+# and on the robot-scene families drawn with it (Table I, twice Table I, 4 and 8 looks,
+# a prior) the calibrated rules agreed on 99.75-100 % of the per-sample verdicts
+# (cobra-ppm bench --only scenes; docs/calibration.md).
 MEASURED_WORLD = replace(
     PAPER_WORLD,
     horizon=Span(2.0, 5.0),
     block_size=Span(0.04, 0.5),
     mass=Span(0.01, 50.0),
+    observation_sigma_edges=Span(0.0, 0.25),
+    action_sigma_edges=Span(0.0, 0.75),
 )
 
 
