@@ -101,7 +101,9 @@ def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refu
     # client's clock may run a scheduling slice past it
     assert accepted[-1] < DEADLINE_S + 0.5
     assert all(o.retry_after is not None and int(o.retry_after) >= 1 for o in refused)
-    assert max(o.seconds for o in refused) < 0.5  # refused at once, not after queueing
+    # refused at once, not after queueing to the deadline (the client threads share the
+    # process: under a load of 5 on 2 cores a refusal took 0.63 s)
+    assert max(o.seconds for o in refused) < DEADLINE_S / 3
     assert server.service.admission.inflight == 0
 
 
@@ -158,7 +160,15 @@ def test_a_refusal_is_counted_and_the_backlog_returns_to_zero(server: InProcessS
 
 
 def _admission(headroom: float = 1.0) -> Admission:
-    costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
+    # TOWER's two blocks take the general rule: priced here like the calibrated world
+    costs = CostModel(
+        {
+            "stability": 0.01,
+            "next_best_action": 0.01,
+            "stability:general": 0.01,
+            "next_best_action:general": 0.01,
+        }
+    )
     return Admission(max_inflight=100, retry_after_s=1.0, headroom=headroom, costs=costs)
 
 
@@ -194,3 +204,34 @@ def test_the_cost_model_follows_measured_compute() -> None:
     costs.observe("stability", 10, 2.0)
     assert costs.s_per_unit["stability"] == pytest.approx(0.4)
     assert math.isclose(costs.s_per_unit["next_best_action"], 1.0)
+
+
+def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
+    from cobra_ppm.server.admission import WORLD_PRIOR, cost_key
+
+    three = {"blocks": [{"position": [0.0, 0.0, 0.0375 + 0.075 * k]} for k in range(3)]}
+    bricks = {
+        "blocks": [
+            {"position": [0.0, 0.0, 0.015 + 0.03 * k], "size": [0.15, 0.05, 0.03]}
+            for k in range(3)
+        ]
+    }
+    calibrated = stability_query({"tower": three, "samples": 50})
+    general = stability_query({"tower": bricks, "samples": 50})
+    reference = stability_query({"tower": three, "samples": 50, "mode": "reference"})
+    assert cost_key("stability", calibrated) == "stability:calibrated"
+    assert cost_key("stability", general) == "stability:general"
+    assert cost_key("stability", reference) == "stability"  # its units count 100x already
+    costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
+    admission = Admission(max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs)
+    first = admission.admit(
+        "stability", calibrated, timeout_s=60, serving=True, workers=2, parallelism=1
+    )
+    second = admission.admit(
+        "stability", general, timeout_s=60, serving=True, workers=2, parallelism=1
+    )
+    assert second.cost_s == pytest.approx(first.cost_s * WORLD_PRIOR["general"])
+    # each rule set learns its own cost from what the pool measures
+    admission.leave(second, compute_s=second.cost_s * 2)
+    assert costs.s_per_unit["stability:general"] > 0.01 * WORLD_PRIOR["general"]
+    assert costs.s_per_unit["stability:calibrated"] == pytest.approx(0.01)

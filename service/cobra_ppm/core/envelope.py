@@ -431,6 +431,29 @@ class Envelope:
             return None
         return replace(self, **{name: open_.get(name) for name in SHORTCUTS}, noise=noise)
 
+    def world_of(self, config: PhysicsConfig, noise: Noise, blocks: Any) -> str:
+        """Which rule set a query's samples take, by its physics, noise and blocks
+        (objects with ``size``, ``mass``, ``friction``; the placed one included):
+        "calibrated", "general" or "full". What admission prices a query by: the same
+        tower costs several times more on the general rule than on the calibrated one,
+        and far more on the full horizon. Start states are still judged one by one."""
+        envelope = self.for_query(config, noise)
+        if envelope is None:
+            return "full"
+        sizes = np.array([b.size for b in blocks], dtype=float)
+        masses = np.array([b.mass for b in blocks], dtype=float)
+        frictions = np.array([b.friction for b in blocks], dtype=float)
+        edge = float(sizes.min())
+        for name, world in (("early_stop", "calibrated"), ("general", "general")):
+            domain: Domain | None = getattr(envelope, name)
+            if (
+                domain is not None
+                and domain.blocks_hold(sizes, masses, frictions)
+                and domain.noise_holds(noise, edge)
+            ):
+                return world
+        return "full"
+
     def where(self, name: str, batch: Any) -> np.ndarray:
         """Which start states of ``batch`` (M,) lie in shortcut ``name``'s domain."""
         domain: Domain | None = getattr(self, name)

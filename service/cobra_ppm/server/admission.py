@@ -40,6 +40,26 @@ from cobra_ppm.errors import NotReady, Overloaded
 
 MIN_PREDICTION_S = 0.05  # shorter predictions do not update the slowdown
 REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
+# the cost of a work unit on each rule set against the calibrated one, before the pool
+# has measured it (the robot-scene families: 2-10x on the general rule; the full horizon
+# is what a reference-mode query costs); each key then learns its own average
+WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
+
+
+def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
+    """What a query's cost is learnt under: its method and the rule set its samples take
+    (``envelope.Envelope.world_of``), so a tower of bricks is not priced as the paper's
+    cubes. A reference-mode query keeps the method's key: its work units already count
+    ``REFERENCE_WORK`` times."""
+    from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
+    from cobra_ppm.core.types import PhysicsConfig
+
+    if getattr(query, "mode", None) == "reference":
+        return method
+    blocks = list(query.tower.blocks)
+    if isinstance(query, ActionQuery):
+        blocks.append(query.block)
+    return f"{method}:{DEFAULT_ENVELOPE.world_of(PhysicsConfig(), query.noise, blocks)}"
 
 
 def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
@@ -67,21 +87,29 @@ class CostModel:
         self.smoothing = smoothing  # how fast the average falls
         self.rise = max(rise, smoothing)  # and how fast it rises
 
-    def estimate(self, method: str, units: float) -> float:
-        return self.s_per_unit[method] * units
+    def _per_unit(self, key: str) -> float:
+        """A method's own average, or for ``method:world`` that key's, learnt from the
+        method's prior times the world's (``WORLD_PRIOR``) until measured."""
+        if key not in self.s_per_unit:
+            method, _, world = key.partition(":")
+            self.s_per_unit[key] = self.s_per_unit[method] * WORLD_PRIOR.get(world, 1.0)
+        return self.s_per_unit[key]
 
-    def observe(self, method: str, units: float, compute_s: float) -> None:
+    def estimate(self, key: str, units: float) -> float:
+        return self._per_unit(key) * units
+
+    def observe(self, key: str, units: float, compute_s: float) -> None:
         if units <= 0 or compute_s <= 0:
             return
-        old = self.s_per_unit[method]
-        self.s_per_unit[method] = _follow(old, compute_s / units, self.rise, self.smoothing)
+        old = self._per_unit(key)
+        self.s_per_unit[key] = _follow(old, compute_s / units, self.rise, self.smoothing)
 
 
 @dataclass
 class Ticket:
     """An admitted request's place in the backlog, handed back on leaving."""
 
-    method: str
+    method: str  # the cost key: method, or method:world (cost_key)
     units: float
     cost_s: float
     predicted_s: float  # before the slowdown factor
@@ -151,7 +179,8 @@ class Admission:
                 retry_after=self.retry_after_s,
             )
         units = work_units(method, query)
-        cost_s = self.costs.estimate(method, units)
+        key = cost_key(method, query) if hasattr(query, "tower") else method
+        cost_s = self.costs.estimate(key, units)
         allowed_s = self.headroom * timeout_s
         compute_s = self.predicted_s(cost_s, workers, parallelism)
         expected_s = compute_s * self.slowdown
@@ -167,7 +196,7 @@ class Admission:
         self.reference_inflight += reference
         self.backlog_s += cost_s
         self._idle.clear()
-        return Ticket(method, units, cost_s, compute_s, time.monotonic(), reference)
+        return Ticket(key, units, cost_s, compute_s, time.monotonic(), reference)
 
     def leave(self, ticket: Ticket, compute_s: float | None) -> None:
         """The request is answered (``compute_s`` is what it measured) or failed (None)."""
