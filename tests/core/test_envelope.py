@@ -179,13 +179,9 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
 
 
 # regions inside the envelope, or partly inside it (horizons 0.25-4 s)
+# (the general rule's regions are held per robot-scene family: tests/core/test_scenes.py)
 INSIDE = [
     ("paper", 4),
-    ("boxes", 1),
-    ("masses", 1),
-    ("yaw", 1),
-    ("single", 1),
-    ("four", 1),
     ("drops", 1),
     ("noise", 1),
     ("large", 1),

@@ -20,6 +20,15 @@ A domain is checked three ways: the physics settings once per query, the blocks
 (sizes, masses, frictions, count) and the noise relative to the blocks once per batch,
 and the start state (release drop, tilt, relative yaw) per sample.
 
+**Two rule sets.** The calibrated rules (``screen``, ``released``, ``early_stop``) hold
+where they were recorded and measured (``MEASURED_WORLD``: the paper's cubes, scaled).
+A start state outside them but inside ``ROBOT_WORLD`` (1-10 bodies, boxes of any
+heading and aspect, edges 2-50 cm, the accepted mass ratios, friction 0.3-1, any noise)
+takes the **general rule** (:class:`GeneralRule`): statics for the screen, and an early
+stop that ends a rollout once it rests in a pose that stands by statics, or once a
+block has fallen below its reference. It was measured family by family on the towers
+a robot sends (``cobra-ppm bench --only scenes``; ``docs/scenes.md``).
+
 **Scaling.** The thresholds are stated for the paper's 7.5 cm cubes under 9.81 m/s²,
 and every shortcut uses them scaled to the blocks it judges (:class:`Scale`): lengths
 in proportion to the block edge L, times to √(L/g), speeds to √(gL), angular speeds
@@ -363,18 +372,20 @@ PAPER_WORLD = Domain()
 # in block edges. Friction stays the recorded 0.6: at 0.5-1 the shipped run agreed on
 # 99.44 % of the per-sample verdicts, under the 99.5 % bar.
 #
-# The noise up to twice Table I's per-axis σ (0.242 edges seen, 0.739 edges placed, at
-# 7.5 cm): the start states it draws are judged one by one (drop, tilt, yaw, margins),
-# and on the robot-scene families drawn with it (Table I, twice Table I, 4 and 8 looks,
-# a prior) the calibrated rules agreed on 99.75-100 % of the per-sample verdicts
-# (cobra-ppm bench --only scenes; docs/calibration.md).
+# The noise up to Table I's per-axis σ (0.121 edges seen, 0.369 edges placed, at 7.5 cm):
+# the start states it draws are judged one by one (drop, tilt, yaw, margins), and on the
+# robot-scene families drawn with it (Table I, 4 and 8 looks, a prior) the calibrated
+# rules agreed on 99.75-100 % of the per-sample verdicts (docs/scenes.md). Up to twice
+# that they were measured to miss: the envelope bench's "noise" region (isotropic σ to
+# 2 cm seen, 5 cm placed) agreed on 99.25 % of one tower's verdicts; the general rule
+# takes those.
 MEASURED_WORLD = replace(
     PAPER_WORLD,
     horizon=Span(2.0, 5.0),
     block_size=Span(0.04, 0.5),
     mass=Span(0.01, 50.0),
-    observation_sigma_edges=Span(0.0, 0.25),
-    action_sigma_edges=Span(0.0, 0.75),
+    observation_sigma_edges=Span(0.0, 0.125),
+    action_sigma_edges=Span(0.0, 0.375),
 )
 
 
