@@ -37,6 +37,8 @@ def block(**over):
         (block(size=[50.0, 0.075, 0.075]), "tower.blocks[0].size[0]"),
         (block(mass=0.0), "tower.blocks[0].mass"),
         (block(mass=-1.0), "tower.blocks[0].mass"),
+        (block(mass=5e-324), "tower.blocks[0].mass"),
+        (block(mass=0.0009), "tower.blocks[0].mass"),
         (block(mass=1e9), "tower.blocks[0].mass"),
         (block(friction=-0.1), "tower.blocks[0].friction"),
         (block(orientation=[0.0, 0.0, 0.0, 0.0]), "tower.blocks[0].orientation"),
@@ -190,3 +192,19 @@ def test_the_placed_block_mass_ratio_is_checked_too():
         action_query({"tower": tower, "block": {"mass": 20.0}})
     assert error.value.field == "block.mass"
     assert action_query({"tower": tower, "block": {"mass": 5.0}}).block.mass == 5.0  # 50x
+
+
+@pytest.mark.parametrize("mass", [5e-324, 1e-300, 0.0009])
+def test_a_mass_below_one_gram_is_refused_with_the_floor_and_no_inf(mass):
+    """The floor keeps every mass ratio finite: the refusal states the range, not inf×."""
+    from cobra_ppm.core.queries import action_query, stability_query
+    from cobra_ppm.errors import InvalidInput
+
+    tower = {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0, 0, 0.1125], "mass": mass}]}
+    with pytest.raises(InvalidInput) as error:
+        stability_query({"tower": tower})
+    assert error.value.field == "tower.blocks[1].mass"
+    assert str(error.value) == "tower.blocks[1].mass: must be between 0.001 and 100.0 kg"
+    with pytest.raises(InvalidInput) as error:
+        action_query({"tower": {"blocks": tower["blocks"][:1]}, "block": {"mass": mass}})
+    assert str(error.value) == "block.mass: must be between 0.001 and 100.0 kg"

@@ -15,6 +15,8 @@ from tests.conftest import LiveServer
 from tests.reliability.conftest import ONE_BLOCK, info
 
 JSON = {"content-type": "application/json"}
+TINY_MASS = 5e-324  # the smallest double above zero: its ratio to any support is inf
+MASS_FLOOR = "must be between 0.001 and 100.0 kg"
 
 
 @pytest.fixture(scope="module")
@@ -35,6 +37,7 @@ def test_info_reports_the_configured_limits(tiny_server: LiveServer) -> None:
     assert limits["max_body_bytes"] == 1_000_000
     assert limits["max_timeout_s"] == 120.0
     assert limits["min_block_size"] == 0.005 and limits["max_mass"] == 100.0
+    assert limits["min_mass"] == 0.001
 
 
 @pytest.mark.parametrize(
@@ -93,6 +96,9 @@ def test_info_reports_the_configured_limits(tiny_server: LiveServer) -> None:
         ("next-best-action", {"tower": ONE_BLOCK, "tau_stable": -0.5}, "tau_stable"),
         ("next-best-action", {"tower": {"blocks": [block()] * 3}}, "tower.blocks"),
         ("next-best-action", {"tower": ONE_BLOCK, "block": {"mass": 0}}, "block.mass"),
+        ("stability", {"tower": {"blocks": [block(mass=TINY_MASS)]}}, "tower.blocks[0].mass"),
+        ("next-best-action", {"tower": ONE_BLOCK, "block": {"mass": TINY_MASS}}, "block.mass"),
+        ("next-best-action", {"tower": ONE_BLOCK, "block": {"mass": 0.0009}}, "block.mass"),
     ],
 )
 def test_a_violation_is_422_naming_the_field(
@@ -223,6 +229,53 @@ def test_a_violation_is_invalid_argument_naming_the_field_on_grpc(
     trailing = dict(error.trailing_metadata())
     assert trailing["cobra-code"] == "invalid_argument"
     assert trailing["cobra-field"] == field
+
+
+def test_a_mass_below_the_floor_is_refused_stating_the_floor_and_the_floor_is_answered(
+    tiny_server: LiveServer,
+) -> None:
+    def post(body: dict[str, Any]) -> httpx.Response:
+        return httpx.post(f"{tiny_server.http_url}/v1/stability", json=body, timeout=30)
+
+    two = {"blocks": [block(), block(position=[0, 0, 0.1125], mass=TINY_MASS)]}
+    refused = post({"tower": two})
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["error"]["message"] == f"tower.blocks[1].mass: {MASS_FLOOR}"
+    answered = post({"tower": {"blocks": [block(mass=0.001)]}, "samples": 2, "seed": 1})
+    assert answered.status_code == 200, answered.text
+
+
+@pytest.mark.parametrize(
+    ("request_message", "method", "field"),
+    [
+        (
+            pb.StabilityRequest(tower=_tower(mass=TINY_MASS)),
+            "PredictStability",
+            "tower.blocks[0].mass",
+        ),
+        (
+            pb.NextBestActionRequest(tower=_tower(), block=pb.Block(mass=TINY_MASS)),
+            "SelectNextBestAction",
+            "block.mass",
+        ),
+    ],
+)
+def test_a_mass_below_the_floor_is_invalid_argument_stating_the_floor_on_grpc(
+    stub: pb_grpc.CobraPPMStub, request_message: Any, method: str, field: str
+) -> None:
+    error = _grpc_error(stub, request_message, method)
+    assert error.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert error.details() == f"{field}: {MASS_FLOOR}"
+    assert dict(error.trailing_metadata())["cobra-field"] == field
+
+
+def test_the_openapi_document_states_the_mass_floor(tiny_server: LiveServer) -> None:
+    schemas = httpx.get(f"{tiny_server.http_url}/openapi.json").json()["components"]["schemas"]
+    for model in ("BlockModel", "PlacedBlockModel"):
+        mass = schemas[model]["properties"]["mass"]
+        (number,) = [b for b in mass.get("anyOf", [mass]) if b.get("type") == "number"]
+        assert (number["minimum"], number["maximum"]) == (0.001, 100.0)
+        assert "exclusiveMinimum" not in number
 
 
 def test_grid_past_the_limit_is_invalid_argument_on_grpc(stub: pb_grpc.CobraPPMStub) -> None:

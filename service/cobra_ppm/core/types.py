@@ -40,6 +40,9 @@ class Limits:
     max_grid: int = 15
     min_block_size: float = 0.005
     max_block_size: float = 1.0
+    # a physical floor: 1 g (a 5 mm steel cube weighs 1 g, a 7.5 cm foam cube 10 g).
+    # Without one a mass of 5e-324 kg passed, and its ratio to its support was inf.
+    min_mass: float = 0.001
     max_mass: float = 100.0
     max_friction: float = 5.0
     max_abs_position: float = 10.0
@@ -193,8 +196,10 @@ class Block:
                     f"must be between {limits.min_block_size} and {limits.max_block_size} m",
                 )
         mass = _finite(self.mass, f"{name}.mass")
-        if not 0.0 < mass <= limits.max_mass:
-            raise InvalidInput(f"{name}.mass", f"must be positive and at most {limits.max_mass} kg")
+        if not limits.min_mass <= mass <= limits.max_mass:
+            raise InvalidInput(
+                f"{name}.mass", f"must be between {limits.min_mass} and {limits.max_mass} kg"
+            )
         friction = _finite(self.friction, f"{name}.friction")
         if not 0.0 <= friction <= limits.max_friction:
             raise InvalidInput(f"{name}.friction", f"must be between 0 and {limits.max_friction}")

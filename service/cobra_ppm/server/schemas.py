@@ -288,7 +288,7 @@ def document_limits(
         _constrain(
             props.get("size", {}), minimum=limits.min_block_size, maximum=limits.max_block_size
         )
-        _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
+        _constrain(props.get("mass", {}), minimum=limits.min_mass, maximum=limits.max_mass)
         _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
         _document_quaternion(props.get("orientation", {}))
     prior = schemas.get("PositionPriorModel", {}).get("properties", {})
