@@ -38,6 +38,24 @@ def test_info_reports_the_configured_limits(tiny_server: LiveServer) -> None:
     assert limits["max_timeout_s"] == 120.0
     assert limits["min_block_size"] == 0.005 and limits["max_mass"] == 100.0
     assert limits["min_mass"] == 0.001
+    assert limits["max_observations"] == 32 and limits["max_seed"] == 2**63 - 1
+    assert limits["min_quaternion_component"] == 1e-6
+
+
+def test_the_look_and_seed_limits_info_states_are_the_ones_enforced(
+    tiny_server: LiveServer,
+) -> None:
+    limits = info(tiny_server)["limits"]
+
+    def post(**fields: Any) -> httpx.Response:
+        body = {"samples": 1, **fields}
+        return httpx.post(f"{tiny_server.http_url}/v1/stability", json=body, timeout=30)
+
+    most = limits["max_observations"]
+    assert post(observations=[ONE_BLOCK] * most, seed=limits["max_seed"]).status_code == 200
+    too_many = post(observations=[ONE_BLOCK] * (most + 1)).json()["error"]
+    assert too_many["field"] == "observations" and f"1 to {most} towers" in too_many["message"]
+    assert post(tower=ONE_BLOCK, seed=limits["max_seed"] + 1).json()["error"]["field"] == "seed"
 
 
 @pytest.mark.parametrize(

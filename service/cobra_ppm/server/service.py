@@ -19,7 +19,8 @@ import numpy as np
 
 from cobra_ppm import __version__
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
-from cobra_ppm.core.queries import action_query, stability_query
+from cobra_ppm.core.queries import MAX_SEED, action_query, stability_query
+from cobra_ppm.core.types import MAX_OBSERVATIONS, MIN_QUATERNION_COMPONENT
 from cobra_ppm.errors import DeadlineExceeded
 from cobra_ppm.server import evaluation
 from cobra_ppm.server.admission import Admission, CostModel
@@ -119,6 +120,10 @@ class InferenceService:
             "limits": {
                 **self.defaults.limits.as_dict(),
                 "min_sigma": self.settings.min_sigma,
+                # request rules fixed in the code rather than by settings
+                "max_observations": MAX_OBSERVATIONS,
+                "max_seed": MAX_SEED - 1,
+                "min_quaternion_component": MIN_QUATERNION_COMPONENT,
                 "max_body_bytes": self.settings.max_body_bytes,
                 "max_timeout_s": self.settings.max_timeout_s,
             },
