@@ -11,7 +11,6 @@ from __future__ import annotations
 import ast
 import json
 import re
-import shutil
 import subprocess
 import sys
 import venv
@@ -45,12 +44,8 @@ def pip(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def wheel_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The client's wheel, built from a copy of ./client (the tree stays clean)."""
-    source = tmp_path_factory.mktemp("client-src") / "client"
-    shutil.copytree(
-        CLIENT, source, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info")
-    )
     out = tmp_path_factory.mktemp("wheels")
-    pip("wheel", "-q", "--no-deps", "--no-build-isolation", "-w", str(out), str(source))
+    wheelhouse.client_wheel(out)
     return out
 
 

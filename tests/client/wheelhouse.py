@@ -12,6 +12,10 @@ from __future__ import annotations
 import base64
 import hashlib
 import re
+import shutil
+import subprocess
+import sys
+import tempfile
 import zipfile
 from collections.abc import Iterable
 from importlib import metadata
@@ -19,6 +23,8 @@ from pathlib import Path
 
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
+
+CLIENT = Path(__file__).resolve().parents[2] / "client"
 
 # Files the installer writes, not part of a wheel.
 _INSTALLER_FILES = {"INSTALLER", "REQUESTED", "direct_url.json", "RECORD"}
@@ -80,3 +86,19 @@ def wheelhouse(out_dir: Path, requirements: Iterable[str]) -> set[str]:
     for name in sorted(names):
         repack(name, out_dir)
     return names
+
+
+def client_wheel(out_dir: Path) -> Path:
+    """The client's wheel, built into ``out_dir`` from a copy of ./client (the tree stays clean)."""
+    with tempfile.TemporaryDirectory(prefix="cobra-client-src-") as folder:
+        source = Path(folder) / "client"
+        shutil.copytree(
+            CLIENT, source, ignore=shutil.ignore_patterns("__pycache__", "build", "*.egg-info")
+        )
+        subprocess.run(
+            [sys.executable, "-m", "pip", "--disable-pip-version-check", "wheel", "-q",
+             "--no-deps", "--no-build-isolation", "-w", str(out_dir), str(source)],
+            capture_output=True, text=True, timeout=300, check=True,
+        )  # fmt: skip
+    (wheel,) = out_dir.glob("cobra_ppm_client-*.whl")
+    return wheel

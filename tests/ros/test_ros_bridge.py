@@ -2,8 +2,10 @@
 
 One ROS master on a free loopback port, one server (one worker, answer cache off, so a
 bridged query and its REST twin are both computed), and bridges started by
-``roslaunch cobra_ppm_ros bridge.launch``: ``/bridge`` (REST), ``/bridge_grpc`` (gRPC)
-and ``/bridge_dead`` (pointing at a port nobody listens on). Each test runs the rospy
+``roslaunch cobra_ppm_ros bridge.launch``: ``/bridge`` (REST, on the documented client
+install: httpx only), ``/bridge_grpc`` (gRPC, with the client's ``[grpc]`` extra),
+``/bridge_dead`` (pointing at a port nobody listens on) and ``/bridge_no_extra`` (a gRPC
+target without the extra, which must stop saying so). Each test runs the rospy
 client (``ros_client.py``) and compares what it got with the same query sent over REST.
 Without ROS (see ``scripts/system_deps.sh``) the tests skip; under CI=true that fails.
 """
@@ -282,9 +284,34 @@ def test_a_dead_server_aborts_the_goal_with_the_error_text(world: RosWorld) -> N
     assert refused["seconds"] < 5.0
 
 
+def test_the_rest_bridge_runs_on_the_documented_install_httpx_and_the_client_only(
+    world: RosWorld,
+) -> None:
+    """Every REST test here runs /bridge on ``pip install cobra-ppm-client``: no grpcio."""
+    found = world.pythons.origins("rest", "grpc", "google.protobuf", "httpx", "cobra_ppm_client")
+    assert found["grpc"] is None and found["google.protobuf"] is None
+    assert found["httpx"] is not None and found["httpx"].startswith("/usr/lib/python3/")
+    client = found["cobra_ppm_client"]
+    assert client is not None and client.startswith(str(world.folder / "pythons" / "venv-rest"))
+
+
+def test_a_grpc_target_without_the_grpc_extra_stops_the_bridge_naming_the_extra(
+    world: RosWorld, server: LiveServer
+) -> None:
+    with pytest.raises(RuntimeError, match=r"bridge_no_extra exited \(1\)") as stopped:
+        world.start_bridge(
+            "bridge_no_extra", install="rest", grpc_target=server.grpc_target, timeout=5.0
+        )
+    log = str(stopped.value)
+    assert "cobra_ppm bridge cannot start: ~grpc_target " in log
+    assert "pip install 'cobra-ppm-client[grpc]'" in log
+    assert "Traceback" not in log
+
+
 def test_the_bridge_reaches_the_service_over_grpc_and_cancels_there_too(
     world: RosWorld, server: LiveServer
 ) -> None:
+    assert world.pythons.origins("grpc", "grpc")["grpc"] is not None  # with the extra
     world.start_bridge("bridge_grpc", grpc_target=server.grpc_target, timeout=20.0)
     before = cancelled_count(server, "grpc")
     goal = {"tower": TOWER, "grid_length": 3, "grid_width": 3, "samples": 20, "seed": 6}

@@ -88,17 +88,30 @@ class Settings:
 
 
 def make_client(settings: Settings) -> Any:
-    """The client library's asynchronous client for the configured service."""
-    from cobra_ppm_client import AsyncGrpcClient, AsyncHttpClient, RetryPolicy
+    """The client library's asynchronous client for the configured service.
+
+    Only a gRPC target imports the gRPC client, so the documented install (``pip
+    install cobra-ppm-client``: httpx only) runs a REST bridge; a gRPC target without
+    the ``[grpc]`` extra is a :class:`BridgeError` that names the extra.
+    """
+    from cobra_ppm_client import AsyncHttpClient, RetryPolicy
 
     options = {
         "api_key": settings.api_key or None,
         "timeout": settings.timeout,
         "retry": RetryPolicy(max_attempts=settings.max_attempts),
     }
-    if settings.grpc_target:
-        return AsyncGrpcClient(settings.grpc_target, **options)
-    return AsyncHttpClient(settings.url, **options)
+    if not settings.grpc_target:
+        return AsyncHttpClient(settings.url, **options)
+    try:
+        from cobra_ppm_client import AsyncGrpcClient
+    except ImportError as exc:
+        raise BridgeError(
+            f"~grpc_target {settings.grpc_target!r} needs the client's gRPC extra "
+            f"(grpcio, protobuf): pip install 'cobra-ppm-client[grpc]', or give ~url "
+            f"for REST ({exc})"
+        ) from exc
+    return AsyncGrpcClient(settings.grpc_target, **options)
 
 
 def error_text(error: BaseException) -> str:
@@ -277,8 +290,12 @@ class Bridge:
 def main() -> int:
     rospy.init_node("bridge")
     settings = Settings.from_params()
+    try:
+        client = make_client(settings)
+    except BridgeError as error:
+        rospy.logfatal("cobra_ppm bridge cannot start: %s", error)
+        return 1
     calls = CallLoop()
-    client = make_client(settings)
     tf_buffer = tf2_ros.Buffer()
     listener = tf2_ros.TransformListener(tf_buffer)  # noqa: F841 (it must stay alive)
     Bridge(settings, client, calls, tf_buffer)
