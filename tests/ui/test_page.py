@@ -98,6 +98,30 @@ def _set_tower(visit: Visit, tower: dict[str, Any]) -> None:
     visit.page.fill("[data-testid=tower-json]", json.dumps(tower))
 
 
+def _hold_first(page: Any, pattern: str) -> list[Any]:
+    """Hold the first request to ``pattern`` unanswered until the test calls ``fallback()``
+    on it (then it goes on to the context's route, as later requests do at once)."""
+    held: list[Any] = []
+
+    def hold_the_first(route: Any) -> None:
+        if held:
+            route.fallback()
+        else:
+            held.append(route)
+
+    page.route(pattern, hold_the_first)
+    return held
+
+
+def _until_held(page: Any, held: list[Any]) -> Any:
+    """The held request, once the page has sent it (bounded: 30 s)."""
+    for _ in range(3000):
+        if held:
+            return held[0]
+        page.wait_for_timeout(10)
+    raise AssertionError("the page sent no request")
+
+
 # -- in the browser --------------------------------------------------------------------
 
 
@@ -250,6 +274,56 @@ def test_the_block_form_and_the_tower_text_follow_each_other(visit: Visit) -> No
     assert tower["blocks"][2]["position"] == [0.03, 0.01, 0.1875]  # resting on the top face
     _set_tower(visit, {"blocks": [{"position": [0.0, 0.0, 0.0375]}]})
     assert page.locator("#blocks tbody tr").count() == 1
+    assert visit.console_errors == []
+
+
+def test_an_example_that_arrives_after_an_edit_does_not_undo_the_edit(visit: Visit) -> None:
+    """The race CI met under load: choosing the shown example again fetches it, and the
+    user edits the tower before it arrives. Here the fetch is held until after the edit
+    (and "Add block on top"), so the order is certain, not left to the machine's load."""
+    page = visit.page
+    held = _hold_first(page, "**/ui/examples/offset_2.json")
+    page.select_option("[data-testid=example]", "offset_2")
+    fetch = _until_held(page, held)
+    page.fill("[aria-label='block 1 x']", "0.03")
+    page.press("[aria-label='block 1 x']", "Enter")
+    page.click("#add-block")
+    with page.expect_response("**/ui/examples/offset_2.json"):
+        fetch.fallback()
+    page.wait_for_selector("[data-testid=tower-json]:not([aria-busy])")
+    tower = json.loads(page.input_value("[data-testid=tower-json]"))
+    assert [b["position"] for b in tower["blocks"]] == [
+        [0.0, 0.0, 0.0375],
+        [0.03, 0.01, 0.1125],
+        [0.03, 0.01, 0.1875],
+    ]
+    assert page.input_value("[aria-label='block 2 x']") == "0.03"  # the form: the same tower
+    assert page.get_attribute("[data-testid=tower-json]", "data-example") is None
+    _choose_example(visit, "offset_2")  # asked for again, with no edit meanwhile: loaded
+    tower = json.loads(page.input_value("[data-testid=tower-json]"))
+    assert tower["blocks"][1]["position"] == [0.025, 0.01, 0.1125]
+    assert visit.console_errors == []
+
+
+def test_an_answer_for_a_tower_edited_while_the_query_ran_is_not_drawn(visit: Visit) -> None:
+    """The query is held until after an edit: its answer is for the old tower, so the
+    page says so and keeps the edited tower in the text, the form and the views."""
+    page = visit.page
+    held = _hold_first(page, "**/v1/stability")
+    page.click("[data-testid=run-stability]")
+    query = _until_held(page, held)
+    page.fill("[aria-label='block 1 x']", "0.03")
+    page.press("[aria-label='block 1 x']", "Enter")
+    query.fallback()
+    page.wait_for_selector("#stability-result[data-state=stale]", timeout=QUERY_TIMEOUT_MS)
+    tower = json.loads(page.input_value("[data-testid=tower-json]"))
+    assert tower["blocks"][1]["position"] == [0.03, 0.01, 0.1125]
+    assert page.input_value("[aria-label='block 1 x']") == "0.03"
+    assert page.inner_text("[data-testid=p-stable]") == "–"  # no answer drawn
+    assert "changed while the query ran" in page.inner_text("#status")
+    body = visit.run("run-stability", "stability-result")  # run again: the edited tower
+    assert body["tower"]["blocks"][1]["position"] == [0.03, 0.01, 0.1125]
+    assert page.get_attribute("#stability-result", "data-state") == "done"
     assert visit.console_errors == []
 
 

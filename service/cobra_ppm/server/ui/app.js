@@ -13,7 +13,9 @@ const $ = (id) => document.getElementById(id);
 const state = {
   config: { auth: false, defaults: {}, limits: {} },
   apiKey: sessionStorage.getItem(KEY_STORE) || "",
-  tower: null, // the last tower that parsed, drawn in the views
+  tower: null, // the last tower that parsed, drawn in the views: the one source of the form
+  towerEdits: 0, // how many times state.tower was set (an example arriving late checks it)
+  exampleLoads: 0, // the latest example asked for wins over an earlier one still loading
   stability: null,
   nba: null,
   grid: null, // the grid the shown next-best-action answer was asked with
@@ -97,6 +99,7 @@ function onTowerText() {
 function setTower(tower, { text = true } = {}) {
   const changed = JSON.stringify(tower) !== JSON.stringify(state.tower);
   state.tower = tower;
+  state.towerEdits += 1;
   if (text) {
     $("tower-json").value = formatTower(tower);
     $("tower-parse").textContent = "";
@@ -250,6 +253,7 @@ async function run(kind) {
     return;
   }
   const body = buildBody(kind, parsed.tower);
+  const edits = state.towerEdits; // the tower sent is state.tower (the text, the form) now
   state.request = { kind, body };
   renderRequest();
   const button = $(kind === "stability" ? "run-stability" : "run-nba");
@@ -287,7 +291,13 @@ async function run(kind) {
       setStatus("");
       return;
     }
-    if (isDrawable(parsed.tower)) setTower(parsed.tower, { text: false });
+    if (state.towerEdits !== edits) {
+      // edited while the query ran: the answer is for a tower no longer shown, and
+      // drawing it (or putting that tower back) would split the views from the form
+      result.dataset.state = "stale";
+      setStatus("The tower changed while the query ran: run it again for the tower shown.");
+      return;
+    }
     if (kind === "stability") {
       state.stability = answer;
     } else {
@@ -499,10 +509,24 @@ async function loadJson(url) {
   return response.json();
 }
 
+/** Load a shipped example into the tower. Until it arrives the text holds no example;
+ * if the tower is edited meanwhile (block form, text, file) or another example is asked
+ * for, this one is dropped: it must not overwrite what the user did after asking. */
 async function loadExample(name) {
   if (!name) return;
-  setTower(await loadJson(`/ui/examples/${encodeURIComponent(name)}.json`));
-  $("tower-json").dataset.example = name; // which example the text now holds
+  const text = $("tower-json");
+  delete text.dataset.example;
+  const load = ++state.exampleLoads;
+  const edits = state.towerEdits;
+  text.setAttribute("aria-busy", "true");
+  try {
+    const tower = await loadJson(`/ui/examples/${encodeURIComponent(name)}.json`);
+    if (load !== state.exampleLoads || edits !== state.towerEdits) return;
+    setTower(tower);
+    text.dataset.example = name; // which example the text now holds
+  } finally {
+    if (load === state.exampleLoads) text.removeAttribute("aria-busy");
+  }
 }
 
 function fillDefaults(defaults) {
