@@ -44,6 +44,13 @@ def server() -> Iterator[InProcessServer]:
         yield live
 
 
+def _computed(server: InProcessServer) -> float:
+    """How many next-best-action requests the workers have computed (a histogram's count)."""
+    registry = server.service.metrics.registry
+    count = registry.get_sample_value("cobra_compute_seconds_count", {"method": "next_best_action"})
+    return count or 0.0
+
+
 @dataclass
 class Outcome:
     status: int
@@ -83,6 +90,7 @@ def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refu
     server: InProcessServer,
 ) -> None:
     bodies = [{**ACTION, "seed": 100 + i} for i in range(CLIENTS)]
+    computed_before = _computed(server)
     outcomes = _burst(server.http_url, bodies, int(DEADLINE_S * 1e3))
     accepted = sorted(o.seconds for o in outcomes if o.status == 200)
     refused = [o for o in outcomes if o.status == 429]
@@ -101,7 +109,12 @@ def test_forty_next_best_actions_with_a_3s_deadline_are_answered_in_time_or_refu
     # client's clock may run a scheduling slice past it
     assert accepted[-1] < DEADLINE_S + 0.5
     assert all(o.retry_after is not None and int(o.retry_after) >= 1 for o in refused)
-    assert max(o.seconds for o in refused) < 0.5  # refused at once, not after queueing
+    # refused at once, not after queueing: no worker computed a refused request (the pool
+    # computed exactly the answered ones), and each refusal came back long before its
+    # deadline. (A tighter clock bound fails under load: these 40 client threads share the
+    # process with the server, and at load average 6 the last refusal read 1.18 s.)
+    assert _computed(server) - computed_before == len(accepted)
+    assert max(o.seconds for o in refused) < DEADLINE_S / 2
     assert server.service.admission.inflight == 0
 
 
