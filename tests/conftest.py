@@ -14,13 +14,29 @@ import pytest
 
 from cobra_ppm.server.launcher import LiveServer, start_server
 
-__all__ = ["LiveServer", "start_server"]
+__all__ = ["UNCACHED_ENV", "LiveServer", "start_server"]
+
+UNCACHED_ENV = {"COBRA_CACHE_SIZE": "0", "COBRA_DEFAULT_TIMEOUT_S": "120"}
 
 
 @pytest.fixture(scope="session")
 def live_server() -> Iterator[LiveServer]:
     """A server with 2 workers shared by the test session."""
     server = start_server(workers=2)
+    yield server
+    server.stop()
+
+
+@pytest.fixture(scope="session")
+def uncached_server() -> Iterator[LiveServer]:
+    """One worker, answer cache off (every query computed), a 120 s default deadline.
+
+    Shared by the page's and the ROS bridge's tests, which compare what their surface
+    shows with the same query over REST: computed twice, never served from the cache.
+    """
+    server = start_server(
+        workers=1, env={"COBRA_CACHE_SIZE": "0", "COBRA_DEFAULT_TIMEOUT_S": "120"}
+    )
     yield server
     server.stop()
 

@@ -34,9 +34,10 @@ THREE_BLOCKS: dict[str, Any] = {
 }
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def tiny_server() -> Iterator[LiveServer]:
-    """One worker, tiny limits (see ``TINY``)."""
+    """One worker, tiny limits (see ``TINY``); one for the session: the modules using it
+    (limits, fuzz) only read its answers."""
     server = start_server(workers=1, env=TINY)
     yield server
     server.stop()

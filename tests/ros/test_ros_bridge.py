@@ -21,7 +21,7 @@ import httpx
 import psutil
 import pytest
 
-from tests.conftest import LiveServer, start_server
+from tests.conftest import LiveServer
 from tests.ros.harness import RosWorld, free_port, missing_ros
 
 TOWER = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.01, 0.0, 0.1125]}]}
@@ -42,13 +42,12 @@ REST_ONLY = ("elapsed_ms",)
 
 
 @pytest.fixture(scope="module")
-def server() -> Iterator[LiveServer]:
+def server(request: pytest.FixtureRequest) -> LiveServer:
+    """The session's one-worker server with the cache off (shared with the page's tests)."""
     reason = missing_ros()
     if reason is not None:
         pytest.skip(reason)
-    live = start_server(workers=1, env={"COBRA_CACHE_SIZE": "0"})
-    yield live
-    live.stop()
+    return request.getfixturevalue("uncached_server")
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import LiveServer, start_server
+from tests.conftest import UNCACHED_ENV, LiveServer, start_server
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -27,7 +27,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 API_KEY = "ui-test-key-0123456789"
-SERVER_ENV = {"COBRA_CACHE_SIZE": "0", "COBRA_DEFAULT_TIMEOUT_S": "120"}
+SERVER_ENV = UNCACHED_ENV
 
 
 @pytest.fixture(scope="session")
@@ -41,20 +41,20 @@ def browser() -> Iterator[Any]:
         browser.close()
 
 
-@pytest.fixture(scope="module")
-def ui_server() -> Iterator[LiveServer]:
+@pytest.fixture(scope="session")
+def ui_server(uncached_server: LiveServer) -> LiveServer:
     """A one-worker server without the answer cache, so every query is computed.
 
     The deadline is longer than the default 30 s: the machine running the tests may be
-    shared, and a next-best action that is slow is still the answer to compare.
+    shared, and a next-best action that is slow is still the answer to compare. (The
+    session's ``uncached_server``, which the ROS tests share.)
     """
-    server = start_server(workers=1, env=SERVER_ENV)
-    yield server
-    server.stop()
+    return uncached_server
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def keyed_server() -> Iterator[LiveServer]:
+    """The same with API keys on; one for the session (test_served and test_page)."""
     server = start_server(workers=1, env={**SERVER_ENV, "COBRA_API_KEYS": API_KEY})
     yield server
     server.stop()
