@@ -4,14 +4,28 @@
 # Build from the repository root:
 #   docker build -f docker/Dockerfile -t cobra-ppm:0.1.0 .
 # Run:
-#   docker run --rm -p 8000:8000 -p 50051:50051 -e COBRA_WORKERS=2 cobra-ppm:0.1.0
+#   docker run --rm --cpus 2 -p 8000:8000 -p 50051:50051 cobra-ppm:0.1.0   (2 CPUs: 2 workers)
 #
 # Dependencies come from docker/requirements-server.lock (every package pinned with its
 # sha256 hashes, torch==2.13.0+cpu among them, so the image carries no CUDA libraries),
 # installed in a layer of their own before any source is copied: a code change rebuilds
 # only the small layer that installs the project itself.
+#
+# Build inputs that leave no trace in the image (scripts/build_image.sh passes them; with
+# none, pip reaches PyPI and the PyTorch CPU index directly):
+#   --secret id=pip-ca,src=CA_BUNDLE     the CA bundle pip trusts (a TLS proxy's, say)
+#   --build-context wheels=DIR           a folder of wheels pip may take (the locked torch)
+#   --build-arg TORCH_INDEX_URL=URL      torch's index ("" when DIR has the wheel)
+#   --build-arg PYTHON_IMAGE=IMAGE       the base (a local Debian one where no registry is)
+# The first two are mounted into the dependency install alone (RUN --mount) and the ARG is
+# the build stage's: the runtime stage copies the venv only. podman needs
+# `--format docker` to keep the HEALTHCHECK (the OCI format has no such field).
 
 ARG PYTHON_IMAGE=python:3.11-slim
+
+# ---------------------------------------------------------------------------
+# empty unless `--build-context wheels=DIR` replaces it
+FROM scratch AS wheels
 
 # ---------------------------------------------------------------------------
 FROM ${PYTHON_IMAGE} AS build
@@ -27,10 +41,15 @@ WORKDIR /src
 #    is not in the lock and any package the lock does not pin (so the lock must be
 #    complete); --only-binary keeps sdist builds (with unhashed build requirements) out.
 #    torch's +cpu build is on the PyTorch CPU index, everything else on PyPI.
+#    The hashes hold for whatever source a file comes from: the index, the wheels folder.
 COPY docker/requirements-server.lock ./
 ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
-RUN pip install --no-cache-dir -q --require-hashes --only-binary=:all: \
-        --extra-index-url "${TORCH_INDEX_URL}" -r requirements-server.lock
+RUN --mount=type=secret,id=pip-ca \
+    --mount=type=bind,from=wheels,target=/run/wheels \
+    if [ -s /run/secrets/pip-ca ]; then export PIP_CERT=/run/secrets/pip-ca; fi \
+    && pip install --no-cache-dir -q --require-hashes --only-binary=:all: \
+        --find-links /run/wheels ${TORCH_INDEX_URL:+--extra-index-url "$TORCH_INDEX_URL"} \
+        -r requirements-server.lock
 
 # 2. the project, without dependencies (all installed above) and without build isolation
 #    (its build backend, setuptools and wheel, is in the lock too): the client
@@ -60,13 +79,14 @@ COPY docker/healthcheck.py /opt/cobra-ppm/healthcheck.py
 
 # Configuration is the COBRA_ environment (see the README's config table); flags
 # given after the image name win, e.g. `docker run IMAGE --host 0.0.0.0 --workers 4`.
+# No COBRA_WORKERS: the server starts one worker per CPU of the container's CPU limit
+# (`--cpus 1` -> 1), else per CPU it may run on.
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     COBRA_HOST=0.0.0.0 \
     COBRA_HTTP_PORT=8000 \
     COBRA_GRPC_PORT=50051 \
-    COBRA_WORKERS=2 \
     COBRA_DRAIN_TIMEOUT_S=30 \
     COBRA_LOG_LEVEL=info
 

@@ -64,6 +64,12 @@ def stages() -> list[list[tuple[str, str]]]:
     return result
 
 
+def stage(name: str) -> list[tuple[str, str]]:
+    """The instructions of the stage ``FROM ... AS name``."""
+    (found,) = [s for s in stages() if s[0][1].split()[-1] == name and " AS " in s[0][1].upper()]
+    return found
+
+
 def env_of(stage: list[tuple[str, str]]) -> dict[str, str]:
     env: dict[str, str] = {}
     for keyword, rest in stage:
@@ -160,7 +166,7 @@ def build_image_venv(folder: Path) -> Path:
     Returns the venv's python."""
     context = folder / "context"
     context.mkdir()
-    for sources, _ in copies(stages()[0]):
+    for sources, _ in copies(stage("build")):
         for source in sources:
             src = ROOT / source
             if src.is_dir():

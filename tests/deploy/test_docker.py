@@ -40,6 +40,7 @@ from tests.deploy.harness import (
     instructions,
     make_certificates,
     run_healthcheck,
+    stage,
     stages,
 )
 
@@ -81,18 +82,21 @@ def pip_installs(stage: list[tuple[str, str]]) -> list[list[str]]:
 
 def test_dockerfile_is_multi_stage_on_python_slim() -> None:
     froms = [rest for keyword, rest in instructions() if keyword == "FROM"]
-    assert len(froms) >= 2
+    # the build and the runtime stage on the base; before them the empty `wheels` stage a
+    # `--build-context wheels=DIR` replaces (nothing of it reaches the runtime stage)
+    assert froms == ["scratch AS wheels", "${PYTHON_IMAGE} AS build", "${PYTHON_IMAGE} AS runtime"]
+    assert stage("wheels") == [("FROM", "scratch AS wheels")]
     base = [rest for keyword, rest in instructions() if keyword == "ARG" and "PYTHON_IMAGE" in rest]
     assert base == ["PYTHON_IMAGE=python:3.11-slim"]
-    assert all(f.startswith("${PYTHON_IMAGE}") for f in froms)
     runtime = stages()[-1]
+    assert not [r for k, r in runtime if "--mount" in r or "wheels" in r or "pip-ca" in r]
     assert any(k == "COPY" and r.startswith("--from=build /opt/venv") for k, r in runtime)
 
 
 def test_dependencies_install_from_the_lock_in_a_layer_before_the_code() -> None:
     """A layer is rebuilt when a file it copied changed, and so is every layer after it:
     only the lock may be copied before the dependencies are installed."""
-    build = stages()[0]
+    build = stage("build")
     keywords = [k for k, _ in build]
     first_install = next(i for i, (k, r) in enumerate(build) if k == "RUN" and "pip install" in r)
     copied_before = [c for k, r in build[:first_install] if k == "COPY" for c in copies([(k, r)])]
@@ -100,9 +104,16 @@ def test_dependencies_install_from_the_lock_in_a_layer_before_the_code() -> None
     deps, project = pip_installs(build)
     assert "--require-hashes" in deps and "--only-binary=:all:" in deps
     assert deps[deps.index("-r") + 1] == Path(LOCK).name  # the file just copied
-    assert "--extra-index-url" in deps and "${TORCH_INDEX_URL}" in deps  # torch's +cpu build
-    allowed = (Path(LOCK).name, "${TORCH_INDEX_URL}")
-    assert not [t for t in deps if not t.startswith("-") and t not in allowed]
+    # torch's +cpu build: from the wheels folder (mounted for this step alone) or its index
+    assert deps[deps.index("--find-links") + 1] == "/run/wheels"
+    install = " ".join(build[first_install][1].split())
+    assert install.startswith(
+        "--mount=type=secret,id=pip-ca --mount=type=bind,from=wheels,target=/run/wheels "
+    )
+    assert '${TORCH_INDEX_URL:+--extra-index-url "$TORCH_INDEX_URL"}' in install
+    assert "export PIP_CERT=/run/secrets/pip-ca" in install  # the CA, only when given
+    allowed = (Path(LOCK).name, "/run/wheels", "${TORCH_INDEX_URL:+--extra-index-url")
+    assert not [t for t in deps if not t.startswith(("-", "$")) and t not in allowed]
     # then the code, installed without resolving anything (the lock has it all)
     later = [c for k, r in build[first_install:] if k == "COPY" for c in copies([(k, r)])]
     code = {"pyproject.toml", "setup.py", "README.md", "service", "client"}
@@ -128,7 +139,8 @@ def test_ports_env_and_entrypoint_match_the_server() -> None:
     assert env["COBRA_HOST"] == "0.0.0.0"
     assert env["COBRA_HTTP_PORT"] == "8000"
     assert env["COBRA_GRPC_PORT"] == "50051"
-    assert int(env["COBRA_WORKERS"]) >= 1
+    # the worker count follows the container's CPU limit (tests/deploy/test_container.py)
+    assert "COBRA_WORKERS" not in env
     assert all(key.startswith(("COBRA_", "PYTHON", "PATH")) for key in env)
     assert entry_command() == ["cobra-ppm", "serve", "--host", "0.0.0.0"]
 
