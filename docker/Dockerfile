@@ -42,6 +42,13 @@ WORKDIR /src
 #    complete); --only-binary keeps sdist builds (with unhashed build requirements) out.
 #    torch's +cpu build is on the PyTorch CPU index, everything else on PyPI.
 #    The hashes hold for whatever source a file comes from: the index, the wheels folder.
+#    Then, in the same layer, what the server never loads goes (measured: every module
+#    file in sys.modules and every mapped .so of the server and its workers after REST
+#    and gRPC queries, docs/deploy.md): torch's C++ headers, CMake files, test binaries
+#    (torch/bin keeps torch_shm_manager, which `import torch` requires) and test libraries; PyBullet's data, examples and gym environments (the towers are
+#    built from primitives); sympy, mpmath and networkx (torch imports them only for
+#    torch.compile and symbolic shapes); every `tests` folder; static libraries. The
+#    bytecode stays: the root filesystem is read-only, so nothing would recompile it.
 COPY docker/requirements-server.lock ./
 ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
 RUN --mount=type=secret,id=pip-ca \
@@ -49,7 +56,17 @@ RUN --mount=type=secret,id=pip-ca \
     if [ -s /run/secrets/pip-ca ]; then export PIP_CERT=/run/secrets/pip-ca; fi \
     && pip install --no-cache-dir -q --require-hashes --only-binary=:all: \
         --find-links /run/wheels ${TORCH_INDEX_URL:+--extra-index-url "$TORCH_INDEX_URL"} \
-        -r requirements-server.lock
+        -r requirements-server.lock \
+    && site=$(python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') \
+    && find "$site"/torch/bin -mindepth 1 ! -name torch_shm_manager -exec rm -rf {} + \
+    && rm -rf "$site"/torch/include "$site"/torch/share "$site"/torch/test \
+        "$site"/torch/lib/libaoti_custom_ops.so "$site"/torch/lib/libbackend_with_compiler.so \
+        "$site"/torch/lib/libjitbackend_test.so "$site"/torch/lib/libtorchbind_test.so \
+        "$site"/pybullet_data "$site"/pybullet_envs "$site"/pybullet_examples \
+        "$site"/pybullet_robots "$site"/pybullet_utils "$site"/eglRenderer.*.so \
+        "$site"/sympy "$site"/mpmath "$site"/networkx "$site"/isympy.py /opt/venv/bin/isympy \
+    && find "$site" -depth -type d -name tests -exec rm -rf {} + \
+    && find "$site" -name '*.a' -delete
 
 # 2. the project, without dependencies (all installed above) and without build isolation
 #    (its build backend, setuptools and wheel, is in the lock too): the client
@@ -58,10 +75,15 @@ RUN --mount=type=secret,id=pip-ca \
 COPY pyproject.toml setup.py README.md ./
 COPY service ./service
 COPY client ./client
+# Then the installers go too (pip, setuptools, wheel: never imported by the server), and
+# the metadata of the packages removed above, once pip check has read it.
 # The project itself is pinned by the checkout; its dependencies by the lock above.
 # hadolint ignore=DL3013
 RUN pip install --no-cache-dir -q --no-deps --no-build-isolation ./client . \
-    && pip check
+    && pip check \
+    && site=$(python -c 'import sysconfig; print(sysconfig.get_path("purelib"))') \
+    && rm -rf "$site"/sympy-*.dist-info "$site"/mpmath-*.dist-info "$site"/networkx-*.dist-info \
+    && python -m pip uninstall -q -y pip setuptools wheel
 
 # ---------------------------------------------------------------------------
 FROM ${PYTHON_IMAGE} AS runtime

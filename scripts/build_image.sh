@@ -34,7 +34,7 @@ pip_config() {  # the value of pip's `global.NAME`, the environment's PIP_NAME f
     local env_name
     env_name=PIP_$(echo "$1" | tr 'a-z-' 'A-Z_')
     if [ -n "${!env_name:-}" ]; then echo "${!env_name}"; return; fi
-    python3 -m pip config get "global.$1" 2>/dev/null || true
+    python3 -m pip config list 2>/dev/null | sed -n "s/^global\.$1='\(.*\)'\$/\1/p" | head -n 1
 }
 
 has_image() { "$ENGINE" image inspect "$1" >/dev/null 2>&1; }
@@ -97,5 +97,7 @@ fi
 # shellcheck disable=SC2206
 args+=(${BUILD_ARGS:-})
 log "$ENGINE build on $BASE${CA:+, CA $CA}${WHEELS:+, wheels from $WHEELS}"
-"$ENGINE" build "${args[@]}" . >&2
-"$ENGINE" image inspect --format '{{.Id}}' "$TAG"
+iidfile=$(mktemp)
+"$ENGINE" build --iidfile "$iidfile" "${args[@]}" . >&2
+cat "$iidfile" && echo
+rm -f "$iidfile"

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Debian packages the test suite drives for real: ROS 1 (a real roscore, rospy,
-# actionlib, tf2, message generation), Chromium (the /ui page in a headless browser)
-# and Prometheus (promtool checks the live /metrics). Idempotent: packages already
-# installed are not fetched again, and `apt-get update` runs only when one is missing.
+# actionlib, tf2, message generation), Chromium (the /ui page in a headless browser),
+# Prometheus (promtool checks the live /metrics) and podman with runc (the image built by
+# scripts/build_image.sh and run; debootstrap makes its base where no registry is; runc
+# because crun cannot start containers on these machines: docker/podman/containers.conf).
+# Idempotent: packages already installed are not fetched again, and `apt-get update`
+# runs only when one is missing.
 set -euo pipefail
 PACKAGES=(
     ros-core python3-rospy python3-actionlib python3-tf2-ros ros-message-generation
@@ -10,6 +13,7 @@ PACKAGES=(
     ros-actionlib-msgs
     catkin python3-catkin-pkg python3-genmsg python3-genpy python3-httpx
     chromium prometheus
+    podman runc debootstrap iptables
 )
 missing=()
 for package in "${PACKAGES[@]}"; do

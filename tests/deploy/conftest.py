@@ -6,6 +6,7 @@ start the image's entry command twice, once per way the image is configured:
   (here a folder of certificates a test CA signed) and API keys from the other Secret.
 
 Both from the venv the Dockerfile's last build step makes, one worker each, on loopback.
+The image itself, built with podman and run, is ``image`` (tests/deploy/container.py).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from tests.client.conftest import _own_live_server, server, stop_server
+from tests.deploy import container
 from tests.deploy.harness import (
     ROOT,
     Certificates,
@@ -75,3 +77,31 @@ def tls_server(
         yield running
     finally:
         stop_server(running.server.process)
+
+
+# ---------------------------------------------------------------------------
+# the image built and run with podman (tests/deploy/test_container.py)
+
+CONTAINER_TESTS = "test_container.py"
+
+
+def pytest_collection_modifyitems(
+    session: pytest.Session, config: pytest.Config, items: list[pytest.Item]
+) -> None:
+    """The container tests go last, and the image build starts now, in the background:
+    a cold build (base image, dependencies) takes minutes, which the rest of the suite
+    covers; a warm one (the layer cache) takes seconds."""
+    ours = [item for item in items if item.path.name == CONTAINER_TESTS]
+    if not ours:
+        return
+    items[:] = [item for item in items if item.path.name != CONTAINER_TESTS] + ours
+    if container.podman():
+        container.start_build()
+
+
+@pytest.fixture(scope="session")
+def image() -> str:
+    """The image scripts/build_image.sh built in this run."""
+    if not container.podman():
+        pytest.skip("podman not installed (scripts/system_deps.sh installs it)")
+    return container.start_build().image()
