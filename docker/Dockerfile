@@ -92,9 +92,12 @@ LABEL org.opencontainers.image.title="cobra-ppm" \
       org.opencontainers.image.description="Causal Bayesian reasoning for robot block stacking (Pyro + PyBullet), REST and gRPC" \
       org.opencontainers.image.licenses="MIT"
 
+# /app made here: buildah's WORKDIR does not create it, and a read-only root filesystem
+# cannot have it made at start (`podman play kube` refuses to start the pod then)
 RUN groupadd --system --gid 10001 cobra \
     && useradd --system --uid 10001 --gid cobra --no-create-home \
-       --home-dir /nonexistent --shell /usr/sbin/nologin cobra
+       --home-dir /nonexistent --shell /usr/sbin/nologin cobra \
+    && mkdir -p /app
 
 COPY --from=build /opt/venv /opt/venv
 COPY docker/healthcheck.py /opt/cobra-ppm/healthcheck.py

@@ -11,13 +11,19 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import threading
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+import yaml
 
 from tests.deploy.harness import DOCKER, ROOT
 
@@ -115,14 +121,15 @@ class Container:
     id: str
     http_port: int
     grpc_port: int
+    host: str = "127.0.0.1"  # a published port's; a pod's own address for play kube
 
     @property
     def address(self) -> str:
-        return f"127.0.0.1:{self.http_port}"
+        return f"{self.host}:{self.http_port}"
 
     @property
     def grpc_target(self) -> str:
-        return f"127.0.0.1:{self.grpc_port}"
+        return f"{self.host}:{self.grpc_port}"
 
     def inspect(self) -> dict[str, object]:
         return dict(json.loads(engine("container", "inspect", self.id).stdout)[0])
@@ -154,8 +161,6 @@ def run_container(
     """``podman run -d`` the image the way the deployments do (read-only root with a tmpfs
     on /tmp, no capabilities, no privilege escalation, 1 CPU), ports on 127.0.0.1 only,
     then wait for /readyz (a 200 from the server, not just an open port)."""
-    import httpx
-
     command = [
         "run", "-d", "--name", f"cobra-ppm-test-{uuid.uuid4().hex[:8]}",
         "--read-only", "--read-only-tmpfs=false", "--tmpfs", "/tmp:rw,size=64m",
@@ -173,16 +178,54 @@ def run_container(
     assert {b["HostIp"] for b in bound.values()} == {"127.0.0.1"}, bound
     container = Container(container_id, int(bound[HTTP]["HostPort"]), int(bound[GRPC]["HostPort"]))
     scheme = "https" if (env or {}).get("COBRA_TLS_CERT") else "http"
+    try:
+        wait_ready(f"{scheme}://{container.address}/readyz", container)
+    except BaseException:
+        container.remove()
+        raise
+    return container
+
+
+def wait_ready(url: str, container: Container) -> None:
+    """Until ``url`` (a /readyz) answers 200; fails at once if the container exits."""
+    import httpx
+
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
         state = container.inspect()["State"]
         assert isinstance(state, dict) and state["Running"], container.logs()[-3000:]
         try:
-            ready = httpx.get(f"{scheme}://{container.address}/readyz", timeout=2, verify=False)
-            if ready.status_code == 200:
-                return container
+            if httpx.get(url, timeout=2, verify=False).status_code == 200:
+                return
         except httpx.HTTPError:
             pass
         time.sleep(0.5)
-    container.remove()
     raise AssertionError(f"not ready in {START_TIMEOUT_S:.0f} s:\n{container.logs()[-3000:]}")
+
+
+# ---------------------------------------------------------------------------
+# Kubernetes manifests, with `podman play kube`
+
+
+@contextmanager
+def play_kube(docs: list[dict[str, Any]], folder: Path) -> Iterator[Container]:
+    """``podman play kube`` rendered manifests (podman takes the Deployment and the
+    ConfigMap, and skips the Namespace, Service, HPA and PDB); yields the server's
+    container, reached at its pod's address on podman's bridge (nothing is published),
+    once /readyz answers. ``podman play kube --down`` afterwards."""
+    manifest = folder / "manifest.yaml"
+    manifest.write_text(yaml.safe_dump_all(docs))
+    try:
+        out = engine("play", "kube", str(manifest), timeout=180)
+        ids = re.findall(r"^[0-9a-f]{64}$", out.stdout, flags=re.MULTILINE)
+        pod_id, container_id = ids[0], ids[-1]  # "Pod:\n<id>\nContainer:\n<id>"
+        pod = json.loads(engine("pod", "inspect", pod_id).stdout)
+        pod = pod[0] if isinstance(pod, list) else pod  # a list from podman 4.4 on
+        (infra,) = json.loads(engine("container", "inspect", pod["InfraContainerID"]).stdout)
+        networks = infra["NetworkSettings"]["Networks"]
+        address = next(iter(networks.values()))["IPAddress"]
+        container = Container(container_id, 8000, 50051, host=address)
+        wait_ready(f"http://{container.address}/readyz", container)
+        yield container
+    finally:
+        engine("play", "kube", "--down", str(manifest), check=False, timeout=120)

@@ -31,7 +31,7 @@ import pytest
 from cobra_ppm_client import GrpcClient, HttpClient, Unauthenticated
 from tests.client.test_live import GRID, OFFSET, OVERHANG, SAMPLES, without_elapsed
 from tests.deploy.conftest import ROBOT_KEY, SCRAPE_KEY, SERVICE_DNS
-from tests.deploy.container import Container, engine, run_container
+from tests.deploy.container import Container, engine, play_kube, run_container
 from tests.deploy.harness import (
     ROOT,
     Certificates,
@@ -265,3 +265,48 @@ def test_tls_and_api_keys_from_the_production_overlay(image: str, tmp_path: Path
             httpx.get(f"http://{container.address}/readyz", timeout=5)
     finally:
         container.remove()
+
+
+# ---------------------------------------------------------------------------
+# the dev overlay's manifests, with `podman play kube`
+
+
+def fs_group_folder(folder: Path) -> Path:
+    folder.mkdir()
+    if os.geteuid() == 0:
+        os.chown(folder, 0, int(UID))
+        folder.chmod(0o2770)
+    else:  # rootless podman: the folder's owner is root inside
+        folder.chmod(0o1777)
+    return folder
+
+
+def test_dev_overlay_runs_under_podman_play_kube(
+    image: str, tmp_path: Path, python_answers: tuple[dict[str, Any], dict[str, Any]]
+) -> None:
+    """``kubectl kustomize deploy/overlays/dev`` as podman plays it: the pod's security
+    context (uid 10001, read-only root, the /tmp emptyDir) and the ConfigMap's settings
+    (COBRA_WORKERS=1) take effect, and the server answers as in process."""
+    docs = render(ROOT / "deploy" / "overlays" / "dev")
+    (deployment,) = [d for d in docs if d["kind"] == "Deployment"]
+    (server,) = deployment["spec"]["template"]["spec"]["containers"]
+    assert server["image"] == "cobra-ppm:dev"
+    server["image"] = image  # `kustomize edit set image cobra-ppm=...`
+    # podman (4.3) ignores fsGroup: it makes an emptyDir a root-owned volume that uid 10001
+    # cannot write (the workers' /dev/shm then fails, PermissionError). What the kubelet
+    # makes of an emptyDir with fsGroup 10001, a folder of group 10001, takes its place.
+    pod = deployment["spec"]["template"]["spec"]
+    assert pod["securityContext"]["fsGroup"] == int(UID)
+    for volume in pod["volumes"]:
+        if "emptyDir" in volume:
+            volume.pop("emptyDir")
+            volume["hostPath"] = {"path": str(fs_group_folder(tmp_path / volume["name"]))}
+    with play_kube(docs, tmp_path) as container:
+        with HttpClient(f"http://{container.address}") as client:
+            answer = client.stability(OVERHANG, samples=SAMPLES, seed=11, return_samples=True)
+        assert without_elapsed(answer.to_dict()) == python_answers[0]
+        assert metric(container, "cobra_workers") == 1.0
+        assert container.exec("id", "-u").stdout.strip() == UID
+        denied = container.exec("touch", "/opt/venv/x")
+        assert denied.returncode != 0 and "Read-only file system" in denied.stderr
+        assert container.exec("touch", "/tmp/x").returncode == 0
