@@ -2,7 +2,8 @@
 # Debian packages the test suite drives for real: ROS 1 (a real roscore, rospy,
 # actionlib, tf2, message generation), Chromium (the /ui page in a headless browser),
 # Prometheus (promtool checks the live /metrics) and podman with runc (the image built by
-# scripts/build_image.sh and run; debootstrap makes its base where no registry is; runc
+# scripts/build_image.sh and run; debootstrap makes its base where no registry is;
+# catatonit, the pause process of the pods `podman play kube` makes; runc
 # because crun cannot start containers on these machines: docker/podman/containers.conf).
 # Idempotent: packages already installed are not fetched again, and `apt-get update`
 # runs only when one is missing.
@@ -13,7 +14,7 @@ PACKAGES=(
     ros-actionlib-msgs
     catkin python3-catkin-pkg python3-genmsg python3-genpy python3-httpx
     chromium prometheus
-    podman runc debootstrap iptables
+    podman runc catatonit debootstrap iptables
 )
 missing=()
 for package in "${PACKAGES[@]}"; do
