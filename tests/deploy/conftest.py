@@ -88,15 +88,21 @@ CONTAINER_TESTS = "test_container.py"
 def pytest_collection_modifyitems(
     session: pytest.Session, config: pytest.Config, items: list[pytest.Item]
 ) -> None:
-    """The container tests go last, and the image build starts now, in the background:
-    a cold build (base image, dependencies) takes minutes, which the rest of the suite
-    covers; a warm one (the layer cache) takes seconds."""
+    """The container tests go last, so that the image build, started when collection
+    ends, has the rest of the suite's time: a cold build (base image, dependencies)
+    takes minutes, a warm one (the layer cache) seconds."""
     ours = [item for item in items if item.path.name == CONTAINER_TESTS]
-    if not ours:
-        return
     items[:] = [item for item in items if item.path.name != CONTAINER_TESTS] + ours
-    if container.podman():
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    selected = any(item.path.name == CONTAINER_TESTS for item in session.items)
+    if selected and container.podman() and not session.config.option.collectonly:
         container.start_build()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    container.stop_build()  # a build no test waited for (the run stopped early)
 
 
 @pytest.fixture(scope="session")

@@ -13,6 +13,7 @@ import json
 import os
 import re
 import shutil
+import signal
 import subprocess
 import threading
 import time
@@ -78,6 +79,7 @@ class ImageBuild:
             process = subprocess.Popen(
                 ["nice", "-n", "10", str(BUILD_SCRIPT), TAG],
                 cwd=ROOT, stdout=sink, stderr=subprocess.STDOUT, env=engine_env(),
+                start_new_session=True,  # its own process group, so stop() ends podman too
             )  # fmt: skip
         return cls(log, process)
 
@@ -93,6 +95,15 @@ class ImageBuild:
             ) from None
         assert code == 0, f"scripts/build_image.sh failed ({code}): {self.tail()}"
         return TAG
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGTERM)
+            try:
+                self.process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
 
     def tail(self) -> str:
         return "\n".join(self.log.read_text(errors="replace").splitlines()[-40:])
@@ -110,6 +121,12 @@ def start_build() -> ImageBuild:
             LOG.parent.mkdir(parents=True, exist_ok=True)
             _build = ImageBuild.start(LOG)
         return _build
+
+
+def stop_build() -> None:
+    with _lock:
+        if _build is not None:
+            _build.stop()
 
 
 # ---------------------------------------------------------------------------

@@ -1,5 +1,6 @@
 # A single small replica for a laptop cluster (kind, minikube) with a locally built
-# image: `docker build -f docker/Dockerfile -t cobra-ppm:dev . && kubectl apply -k deploy/overlays/dev`
+# image: `scripts/build_image.sh cobra-ppm:dev && kubectl apply -k deploy/overlays/dev`
+# (without a cluster: `podman play kube` of `kubectl kustomize deploy/overlays/dev`, docs/deploy.md)
 # Plain Kubernetes only: no Prometheus Operator, no KEDA (the base's CPU HPA, 1 to 2 pods).
 apiVersion: kustomize.config.k8s.io/v1beta1
 kind: Kustomization
