@@ -17,7 +17,8 @@
 # Other settings: ENGINE (podman, else docker), DEBIAN_MIRROR (default: deb.debian.org),
 # BUILD_ARGS (more flags for the build). With podman, CONTAINERS_CONF defaults to
 # docker/podman/containers.conf (runc, ulimits the host allows) when runc is installed.
-# Prints the image's ID on the last line.
+# Prints the image's ID on the last line; removes the image the tag named before, if
+# no container uses it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 TAG=${1:-cobra-ppm:0.1.0}
@@ -40,9 +41,10 @@ pip_config() {  # the value of pip's `global.NAME`, the environment's PIP_NAME f
 has_image() { "$ENGINE" image inspect "$1" >/dev/null 2>&1; }
 
 debian_base() {  # Debian 12's Python 3.11 as an image, from the Debian mirror apt uses
-    local mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian} rootfs
+    local mirror=${DEBIAN_MIRROR:-http://deb.debian.org/debian}
     command -v debootstrap >/dev/null || { log "no registry and no debootstrap: apt-get install debootstrap"; exit 1; }
     rootfs=$(mktemp -d /var/tmp/cobra-ppm-base.XXXXXX)
+    trap 'rm -rf "$rootfs"' EXIT  # a failed debootstrap leaves nothing either
     log "making $LOCAL_BASE with debootstrap from $mirror"
     debootstrap --variant=minbase \
         --include=python3,python3-venv,python-is-python3,ca-certificates \
@@ -97,7 +99,14 @@ fi
 # shellcheck disable=SC2206
 args+=(${BUILD_ARGS:-})
 log "$ENGINE build on $BASE${CA:+, CA $CA}${WHEELS:+, wheels from $WHEELS}"
+previous=$("$ENGINE" images -q --no-trunc "$TAG" 2>/dev/null | head -n 1 || true)
 iidfile=$(mktemp)
 "$ENGINE" build --iidfile "$iidfile" "${args[@]}" . >&2
-cat "$iidfile" && echo
+built=$(cat "$iidfile")
 rm -f "$iidfile"
+# the image this tag named before, untagged now: its venv layer alone is 0.8 GB, so one
+# would pile up per code change (the build stage's layers stay: they are the cache)
+if [ -n "$previous" ] && [ "${built#sha256:}" != "${previous#sha256:}" ]; then
+    "$ENGINE" rmi "$previous" >/dev/null 2>&1 || true
+fi
+echo "$built"
