@@ -82,7 +82,7 @@ def tls_server(
 # ---------------------------------------------------------------------------
 # the image built and run with podman (tests/deploy/test_container.py)
 
-CONTAINER_TESTS = "test_container.py"
+CONTAINER_TESTS = Path(__file__).with_name("test_container.py")
 
 
 def pytest_collection_modifyitems(
@@ -91,12 +91,12 @@ def pytest_collection_modifyitems(
     """The container tests go last, so that the image build, started when collection
     ends, has the rest of the suite's time: a cold build (base image, dependencies)
     takes minutes, a warm one (the layer cache) seconds."""
-    ours = [item for item in items if item.path.name == CONTAINER_TESTS]
-    items[:] = [item for item in items if item.path.name != CONTAINER_TESTS] + ours
+    ours = [item for item in items if item.path == CONTAINER_TESTS]
+    items[:] = [item for item in items if item.path != CONTAINER_TESTS] + ours
 
 
 def pytest_collection_finish(session: pytest.Session) -> None:
-    selected = any(item.path.name == CONTAINER_TESTS for item in session.items)
+    selected = any(item.path == CONTAINER_TESTS for item in session.items)
     if selected and container.podman() and not session.config.option.collectonly:
         container.start_build()
 
