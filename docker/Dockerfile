@@ -4,8 +4,7 @@
 # Build from the repository root (scripts/build_image.sh does it with podman or Docker,
 # with a local Debian base where no registry is reachable):
 #   docker build -f docker/Dockerfile -t cobra-ppm:0.1.0 .
-#   podman build --format docker --ignorefile docker/Dockerfile.dockerignore \
-#     -f docker/Dockerfile -t cobra-ppm:0.1.0 .
+#   podman build --format docker -f docker/Dockerfile -t cobra-ppm:0.1.0 .
 # Run:
 #   docker run --rm --cpus 2 -p 8000:8000 -p 50051:50051 cobra-ppm:0.1.0   (2 CPUs: 2 workers)
 #

@@ -93,9 +93,7 @@ if [ -n "${TORCH_INDEX_URL+set}" ]; then
 elif [ -n "$WHEELS" ] && [ -f "$WHEELS/$(torch_wheel)" ]; then
     args+=(--build-arg "TORCH_INDEX_URL=")
 fi
-if [ "$ENGINE" = podman ]; then  # OCI drops HEALTHCHECK; Docker finds the ignore file itself
-    args+=(--format docker --ignorefile docker/Dockerfile.dockerignore)
-fi
+if [ "$ENGINE" = podman ]; then args+=(--format docker); fi  # OCI has no HEALTHCHECK
 # shellcheck disable=SC2206
 args+=(${BUILD_ARGS:-})
 log "$ENGINE build on $BASE${CA:+, CA $CA}${WHEELS:+, wheels from $WHEELS}"

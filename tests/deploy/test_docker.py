@@ -156,7 +156,7 @@ def test_copied_sources_exist_and_pass_the_dockerignore() -> None:
     sources = [s for stage in stages() for sources, _ in copies(stage) for s in sources]
     code = ["pyproject.toml", "setup.py", "README.md", "service", "client"]
     assert sources == [LOCK, *code, "docker/healthcheck.py"]
-    ignore = (DOCKER / "Dockerfile.dockerignore").read_text().splitlines()
+    ignore = (ROOT / ".dockerignore").read_text().splitlines()  # in the context's root
     assert "**" in ignore
     for source in sources:
         assert (ROOT / source).exists(), source
