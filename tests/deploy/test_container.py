@@ -139,7 +139,7 @@ def test_healthcheck_passes(served: Container) -> None:
 
 def test_one_worker_per_cpu_of_the_limit(served: Container) -> None:
     """``--cpus 1``: the server reads the CFS quota from its cgroup (the image sets no
-    COBRA_WORKERS); this machine has more CPUs than that."""
+    COBRA_WORKERS), whatever the number of CPUs the container may run on."""
     assert served.inspect()["HostConfig"]["NanoCpus"] == 1_000_000_000  # type: ignore[index]
     assert metric(served, "cobra_workers") == 1.0
     assert metric(served, "cobra_workers_alive") == 1.0
