@@ -52,3 +52,24 @@ class PlacementBoxSimulator:
         stable = np.all(np.abs(offset) < self.half_width, axis=1)
         zeros = np.zeros(batch.count)
         return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
+
+
+class PlacementThresholdSimulator:
+    """'Stable' iff the placed block lands less than ``cut`` to the +x side of the top
+    block's centre: a threshold on a linear function of (S, W_A), so counterfactuals
+    have a closed form. Reports per-block verdicts: only the placed block moves."""
+
+    def __init__(self, cut: float) -> None:
+        self.cut = cut
+        self.config = PhysicsConfig()
+        self.batches: list[RolloutBatch] = []
+
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        self.batches.append(batch)
+        offset = batch.positions[:, -1, 0] - batch.positions[:, -2, 0]
+        stable = offset < self.cut
+        moved = np.zeros((batch.count, batch.n_blocks), dtype=bool)
+        moved[:, -1] = ~stable
+        zeros = np.zeros(batch.count)
+        steps = np.zeros(batch.count, dtype=np.int64)
+        return RolloutResult(stable, zeros, zeros, steps, None, moved)

@@ -580,6 +580,27 @@ class Triage:
         skip = (trial.settled | trial._determined()) & trial.in_rule
         return np.asarray(skip[self.request.point_indices])
 
+    def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+        """(P_k, n) bool: the samples the engine must simulate (those of unsettled points)."""
+        unsettled = ~self.settled(surely, maybe)
+        return np.repeat(unsettled[:, None], np.shape(surely)[1], axis=1)
+
+
+@dataclass(frozen=True)
+class RelevantDraws:
+    """A triage by draws: only the draws that carry weight need their verdicts.
+
+    A counterfactual reweights the draws by the evidence; a draw that disagrees with
+    it has weight 0, so its verdict at any point changes nothing and the engine need
+    not simulate it (the screen still decides it for free). ``draws`` (n,) bool.
+    """
+
+    draws: np.ndarray
+
+    def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+        """(P_k, n) bool: the relevant draws, for every point."""
+        return np.broadcast_to(np.asarray(self.draws, dtype=bool), np.shape(surely))
+
 
 # sample(batch query, points (P_k, 2), triage or None) -> the batch's verdicts
 Sampler = Callable[[ActionQuery, np.ndarray, "Triage | None"], Outcomes]

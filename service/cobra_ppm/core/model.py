@@ -53,7 +53,7 @@ from pyro.distributions import constraints
 from pyro.distributions.torch_distribution import TorchDistribution
 
 from cobra_ppm.core.geometry import placement_batch, stability_batch
-from cobra_ppm.core.physics import REFERENCE, RolloutOptions, Simulator
+from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, Simulator
 from cobra_ppm.core.types import Noise, PlacedBlock, PositionPrior, Tower
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -254,26 +254,43 @@ class TowerModel:
                 torch.as_tensor(result.stable, dtype=torch.float64),
                 torch.as_tensor(result.routes, dtype=torch.float64),
             )
-        assert actuation is not None and self.placed is not None
-        actions = action.detach().cpu().numpy().reshape(-1, 2)  # (C, 2)
-        noise = actuation.detach().cpu().numpy()  # (N, 3)
-        n_cand, n_samp = actions.shape[0], positions.shape[0]
-        applied = np.empty((n_cand, n_samp, 3))
-        applied[..., :2] = actions[:, None, :] + noise[None, :, :2]
-        applied[..., 2] = noise[None, :, 2]
-        tower_positions = np.broadcast_to(positions, (n_cand, *positions.shape)).reshape(
-            n_cand * n_samp, *positions.shape[1:]
-        )
-        batch = placement_batch(
-            tower_positions,
-            self.observed,
-            self.placed,
-            applied.reshape(n_cand * n_samp, 3),
-            self.simulator.config,
-        )
+        assert actuation is not None
+        batch = self.placement_states(positions, action, actuation)
+        n_cand, n_samp = batch.count // positions.shape[0], positions.shape[0]
         result = self.simulator.rollout(batch, self.options)
         shape = (n_cand, n_samp)
         return (
             torch.as_tensor(result.stable.reshape(shape), dtype=torch.float64),
             torch.as_tensor(result.routes.reshape(shape), dtype=torch.float64),
+        )
+
+    def placement_states(
+        self, positions: np.ndarray, action: torch.Tensor, actuation: torch.Tensor
+    ) -> RolloutBatch:
+        """The start states (C x N, candidate-major) of placing the block at ``action``.
+
+        ``positions`` (N, B, 3) are the sampled true states; ``action`` holds one (x, y)
+        per candidate, (C, 1, 2) (the same for every sample, as ``do(A = a)`` gives it)
+        or one per candidate and sample, (C, N, 2) (an action that depends on the
+        sampled state, e.g. aimed at the true top block); ``actuation`` (N, 3) is W_A.
+        """
+        assert self.placed is not None
+        n_samp = positions.shape[0]
+        raw = action.detach().cpu().numpy()
+        actions = raw.reshape(-1, 1, 2) if raw.ndim < 3 else raw.reshape(-1, raw.shape[-2], 2)
+        actions = np.broadcast_to(actions, (actions.shape[0], n_samp, 2))  # (C, N, 2)
+        noise = actuation.detach().cpu().numpy()  # (N, 3)
+        n_cand = actions.shape[0]
+        applied = np.empty((n_cand, n_samp, 3))
+        applied[..., :2] = actions + noise[None, :, :2]
+        applied[..., 2] = noise[None, :, 2]
+        tower_positions = np.broadcast_to(positions, (n_cand, *positions.shape)).reshape(
+            n_cand * n_samp, *positions.shape[1:]
+        )
+        return placement_batch(
+            tower_positions,
+            self.observed,
+            self.placed,
+            applied.reshape(n_cand * n_samp, 3),
+            self.simulator.config,
         )

@@ -125,6 +125,9 @@ class RolloutResult:
     # (M,) int: SCREEN, EARLY_STOP, FULL, or UNDECIDED where another share of the work
     # (see :class:`Share`) holds the sample; None = every sample simulated in full
     route: np.ndarray | None = None
+    # (M, B) bool: which blocks moved past the verdict's thresholds at the pose judged
+    # (the horizon's, or an early stop's); None = the engine did not report it
+    moved: np.ndarray | None = None
 
     @staticmethod
     def empty() -> RolloutResult:

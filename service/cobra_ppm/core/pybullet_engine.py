@@ -43,6 +43,7 @@ from cobra_ppm.core.physics import (
     RolloutBatch,
     RolloutOptions,
     RolloutResult,
+    tilt_degrees,
     up_axes,
 )
 from cobra_ppm.core.types import PhysicsConfig
@@ -108,6 +109,7 @@ class PyBulletSimulator:
         tilt = np.full(n, np.nan)
         steps = np.zeros(n, dtype=np.int64)
         route = np.full(n, UNDECIDED, dtype=np.int8)
+        moved = np.zeros((n, batch.n_blocks), dtype=bool)
         envelope = options.envelope
         stop_rule = (
             None
@@ -119,9 +121,11 @@ class PyBulletSimulator:
             if options.interrupt is not None and options.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             rule = stop_rule if early[i] else None
-            stable[i], displacement[i], tilt[i], steps[i], stopped = self._simulate(batch, i, rule)
+            stable[i], displacement[i], tilt[i], steps[i], stopped, moved[i] = self._simulate(
+                batch, i, rule
+            )
             route[i] = EARLY_STOP if stopped else FULL
-        return RolloutResult(stable, displacement, tilt, steps, route)
+        return RolloutResult(stable, displacement, tilt, steps, route, moved)
 
     def _world(self) -> tuple[Any, int]:
         """The table world, built once per client and rebuilt every ``rebuild_every`` rollouts."""
@@ -192,15 +196,27 @@ class PyBulletSimulator:
 
     def _simulate(
         self, batch: RolloutBatch, index: int, rule: EarlyStop | None
-    ) -> tuple[bool, float, float, int, bool]:
-        """One start state: (stable, displacement, tilt, steps, stopped early)."""
+    ) -> tuple[bool, float, float, int, bool, np.ndarray]:
+        """One start state: (stable, displacement, tilt, steps, stopped early, moved (B,))."""
         bodies = self._build(batch, index)
         try:
             if rule is None:
-                return (*self._run_full(batch, index, bodies), False)
-            return self._run_early(batch, index, bodies, rule)
+                outcome = (*self._run_full(batch, index, bodies), False)
+            else:
+                outcome = self._run_early(batch, index, bodies, rule)
+            return (*outcome, self._moved(batch, index, bodies))
         finally:
             self._clear(bodies)
+
+    def _moved(self, batch: RolloutBatch, index: int, bodies: list[int]) -> np.ndarray:
+        """Which blocks (B,) are past the verdict's thresholds at their current pose."""
+        p, cid, cfg = self._p, self._client, self.config
+        poses = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
+        end = np.array([pos for pos, _ in poses], dtype=float)
+        quat = np.array([q for _, q in poses], dtype=float)
+        moved_by = np.linalg.norm(end - batch.rest_positions[index], axis=-1)
+        tilted = tilt_degrees(batch.orientations[index], quat)
+        return (moved_by >= cfg.move_threshold) | (tilted >= cfg.tilt_threshold_deg)
 
     def _run_full(
         self, batch: RolloutBatch, index: int, bodies: list[int]

@@ -19,17 +19,25 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+
+from cobra_ppm.core.geometry import yaw_of
 from cobra_ppm.core.types import (
     DEFAULT_LIMITS,
     MAX_OBSERVATIONS,
+    Block,
     Limits,
     Noise,
     PlacedBlock,
     PositionPrior,
     Tower,
+    Vec3,
     check_mass_ratio,
+    finite_number,
     fuse_looks,
     reject_unknown,
+    sigma3,
+    vec3,
 )
 from cobra_ppm.errors import InvalidInput
 
@@ -52,6 +60,10 @@ class Defaults:
     # adaptive next-best action: confidence of the stopping tests, indifference margin
     adaptive_confidence: float = 0.95
     adaptive_margin: float = 0.0
+    # counterfactuals: the ESS below which the evidence's posterior is too thin to answer
+    # on, and the most samples the server draws looking for agreeing ones
+    counterfactual_min_ess: float = 10.0
+    counterfactual_max_samples: int = 1000
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -64,6 +76,10 @@ class Defaults:
             "adaptive": {
                 "confidence": self.adaptive_confidence,
                 "margin": self.adaptive_margin,
+            },
+            "counterfactual": {
+                "min_ess": self.counterfactual_min_ess,
+                "max_samples": self.counterfactual_max_samples,
             },
         }
 
@@ -273,4 +289,171 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         adaptive=adaptive,
         adaptive_confidence=defaults.adaptive_confidence,
         adaptive_margin=defaults.adaptive_margin,
+    )
+
+
+# -- counterfactuals (SPEC §8) --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What happened after the placement: did the tower stand, and which blocks moved.
+
+    ``moved``: indices of the blocks that moved past the verdict's thresholds, the
+    placed block being ``len(tower)``; None when the robot did not say.
+    """
+
+    stood: bool
+    moved: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Achieved:
+    """Where the released block was seen before the outcome, with its own noise."""
+
+    position: Vec3
+    sigma: Vec3
+
+
+@dataclass(frozen=True)
+class CounterfactualQuery:
+    """Evidence (the looks, the commanded action, the outcome) and the grid to answer on.
+
+    ``base`` carries the perception, the placed block, the noise, the grid, the seed
+    and ``samples`` (the draws asked for; the server may draw more, up to
+    ``max_samples``, to find ones that agree with the evidence).
+    """
+
+    base: ActionQuery
+    action: tuple[float, float]
+    outcome: Outcome
+    achieved: Achieved | None = None
+    min_ess: float = 10.0
+    max_samples: int = 1000
+
+    @property
+    def tower(self) -> Tower:
+        return self.base.tower
+
+    @property
+    def samples(self) -> int:
+        return self.base.samples
+
+    @property
+    def seed(self) -> int:
+        return self.base.seed
+
+    @property
+    def mode(self) -> Mode | None:
+        return self.base.mode
+
+    @property
+    def grid(self) -> tuple[int, int]:
+        return self.base.grid
+
+
+def _action_on_top(raw: Any, top: Block) -> tuple[float, float]:
+    """The commanded (x, y): it must lie on the top face of the perceived top block."""
+    if not isinstance(raw, Mapping):
+        raise InvalidInput("action", "is required: {x, y}, the commanded placement")
+    reject_unknown(raw, ("x", "y"), "action")
+    for axis in ("x", "y"):
+        if raw.get(axis) is None:
+            raise InvalidInput(f"action.{axis}", "is required")
+    x, y = finite_number(raw["x"], "action.x"), finite_number(raw["y"], "action.y")
+    yaw = yaw_of(np.array(top.orientation))
+    dx, dy = x - top.position[0], y - top.position[1]
+    u = math.cos(yaw) * dx + math.sin(yaw) * dy
+    v = -math.sin(yaw) * dx + math.cos(yaw) * dy
+    half_x, half_y = top.size[0] / 2, top.size[1] / 2
+    if abs(u) > half_x + 1e-9 or abs(v) > half_y + 1e-9:
+        raise InvalidInput(
+            "action",
+            f"({x:.4f}, {y:.4f}) is off the top face of the perceived top block "
+            f"(centre ({top.position[0]:.4f}, {top.position[1]:.4f}), "
+            f"{top.size[0]:.4f} x {top.size[1]:.4f} m)",
+        )
+    return (x, y)
+
+
+def _outcome(raw: Any, n_blocks: int) -> Outcome:
+    if not isinstance(raw, Mapping):
+        raise InvalidInput("outcome", "is required: {stood, moved?}")
+    reject_unknown(raw, ("stood", "moved"), "outcome")
+    stood = raw.get("stood")
+    if not isinstance(stood, bool):
+        raise InvalidInput("outcome.stood", "is required: a boolean")
+    moved_raw = raw.get("moved")
+    if moved_raw is None:
+        return Outcome(stood)
+    if isinstance(moved_raw, str | bytes) or not isinstance(moved_raw, list | tuple):
+        raise InvalidInput("outcome.moved", "must be a list of block indices")
+    moved: list[int] = []
+    for i, index in enumerate(moved_raw):
+        name = f"outcome.moved[{i}]"
+        checked = check_int(index, name, 0, n_blocks)
+        if checked in moved:
+            raise InvalidInput(name, f"block {checked} is listed twice")
+        moved.append(checked)
+    if stood and moved:
+        raise InvalidInput(
+            "outcome.moved",
+            "a tower that stood has no block past the verdict's thresholds; "
+            "give stood: false, or leave moved out",
+        )
+    if not stood and not moved:
+        raise InvalidInput(
+            "outcome.moved",
+            "a tower that fell has at least one block past the verdict's thresholds; "
+            "list them, or leave moved out",
+        )
+    return Outcome(stood, tuple(sorted(moved)))
+
+
+def _achieved(raw: Any, limits: Limits) -> Achieved | None:
+    if raw is None:
+        return None
+    if not isinstance(raw, Mapping):
+        raise InvalidInput("achieved", "must be {position, sigma}")
+    reject_unknown(raw, ("position", "sigma"), "achieved")
+    for key in ("position", "sigma"):
+        if raw.get(key) is None:
+            raise InvalidInput(f"achieved.{key}", "is required")
+    position = vec3(raw["position"], "achieved.position")
+    for i, value in enumerate(position):
+        if abs(value) > limits.max_abs_position:
+            raise InvalidInput(
+                f"achieved.position[{i}]", f"must be within ±{limits.max_abs_position} m"
+            )
+    return Achieved(position, sigma3(raw["sigma"], "achieved.sigma", limits))
+
+
+def counterfactual_query(
+    data: Mapping[str, Any], defaults: Defaults = Defaults()
+) -> CounterfactualQuery:
+    """Parse and validate a ``POST /v1/counterfactual`` body (SPEC §8)."""
+    reject_unknown(
+        data,
+        {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
+        | {"mode", "adaptive", "action", "outcome", "achieved"},
+    )
+    if data.get("adaptive"):
+        raise InvalidInput(
+            "adaptive",
+            "sequential allocation is not available for counterfactual queries: every "
+            "cell is answered on the draws that agree with the evidence (leave it out)",
+        )
+    base_fields = {k: data.get(k) for k in ("tower", "observations", "prior", "block", "noise")}
+    base = action_query(
+        {**base_fields, "grid": data.get("grid"), "samples": data.get("samples")}
+        | {"seed": data.get("seed"), "mode": data.get("mode")},
+        defaults,
+    )
+    return CounterfactualQuery(
+        base=base,
+        action=_action_on_top(data.get("action"), base.tower.top),
+        outcome=_outcome(data.get("outcome"), len(base.tower)),
+        achieved=_achieved(data.get("achieved"), defaults.limits),
+        min_ess=defaults.counterfactual_min_ess,
+        max_samples=max(base.samples, defaults.counterfactual_max_samples),
     )

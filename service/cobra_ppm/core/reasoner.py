@@ -21,9 +21,10 @@ query may ask for either mode; every answer counts the samples each route decide
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,7 @@ from cobra_ppm.core.adaptive import (
     Estimate,
     Outcomes,
     Plan,
+    RelevantDraws,
     Sampler,
     Triage,
     adaptive_plan,
@@ -40,6 +42,8 @@ from cobra_ppm.core.adaptive import (
     batch_query,
     weighted_mean,
 )
+from cobra_ppm.core.counterfactual import Evidence, Twins
+from cobra_ppm.core.counterfactual import answer as answer_counterfactual
 from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
 from cobra_ppm.core.geometry import candidate_grid
@@ -63,13 +67,16 @@ from cobra_ppm.core.physics import (
 )
 from cobra_ppm.core.queries import (
     ActionQuery,
+    CounterfactualQuery,
     Defaults,
     Mode,
     StabilityQuery,
     action_query,
+    counterfactual_query,
     stability_query,
 )
 from cobra_ppm.core.results import (
+    CounterfactualResult,
     NextBestActionResult,
     SampleDetail,
     ScoredAction,
@@ -204,25 +211,10 @@ class Reasoner:
         mode: Mode | None = None,
         adaptive: bool | None = None,
     ) -> ActionQuery:
-        if isinstance(block, PlacedBlock):
-            block_dict: dict[str, Any] | None = {
-                "size": list(block.size),
-                "mass": block.mass,
-                "friction": block.friction,
-                "orientation": None if block.orientation is None else list(block.orientation),
-            }
-        else:
-            block_dict = block
         body: dict[str, Any] = {
-            **_perceived(tower, observations, prior),
-            "block": block_dict,
-            "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
-            "grid": None if grid is None else list(grid),
-            "samples": samples,
-            "seed": seed,
+            **_placement_body(tower, observations, prior, block, noise, grid, samples, seed, mode),
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
-            "mode": mode,
             "adaptive": adaptive,
         }
         return action_query(body, self.defaults)
@@ -281,7 +273,7 @@ class Reasoner:
         query: ActionQuery,
         candidates: np.ndarray,
         share: Share = WHOLE,
-        triage: Triage | None = None,
+        triage: Triage | RelevantDraws | None = None,
     ) -> CandidatePart:
         """One share of the work of scoring ``candidates`` (C, 2).
 
@@ -320,7 +312,10 @@ class Reasoner:
         )
 
     def batch_outcomes(
-        self, query: ActionQuery, candidates: np.ndarray, triage: Triage | None = None
+        self,
+        query: ActionQuery,
+        candidates: np.ndarray,
+        triage: Triage | RelevantDraws | None = None,
     ) -> Outcomes:
         """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed."""
         return merge_outcomes([self.candidate_part(query, candidates, WHOLE, triage)])
@@ -360,6 +355,182 @@ class Reasoner:
             return decide_adaptive(query, sample or self.batch_outcomes, plan)
         return decide_next_best_action(query, evaluate or self.candidate_probabilities)
 
+    # -- counterfactuals (SPEC §8) -------------------------------------------------
+
+    def counterfactual(
+        self, tower: Tower | dict[str, Any] | None = None, **options: Any
+    ) -> CounterfactualResult:
+        """It fell (``stood=False``) at ``action``: would it have stood elsewhere?
+
+        Φ of every grid cell given the evidence, the two causes, the posterior of the
+        tower (SPEC §8). Required: ``action`` ((x, y) or ``{"x", "y"}``) and ``stood``;
+        ``moved``: the blocks that moved past the verdict's thresholds (the placed
+        block is ``len(tower)``); ``achieved``: ``{"position", "sigma"}`` of the
+        released block as seen. Other options as for :meth:`next_best_action` (no
+        ``adaptive``, no ``tau_*``).
+        """
+        return self.run_counterfactual(self.counterfactual_query(tower, **options))
+
+    def counterfactual_query(
+        self,
+        tower: Tower | dict[str, Any] | None = None,
+        *,
+        action: Sequence[float] | dict[str, float],
+        stood: bool,
+        moved: Sequence[int] | None = None,
+        achieved: dict[str, Any] | None = None,
+        observations: Sequence[Tower | dict[str, Any]] | None = None,
+        prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
+        block: PlacedBlock | dict[str, Any] | None = None,
+        grid: Sequence[int] | None = None,
+        samples: int | None = None,
+        seed: int | None = None,
+        noise: Noise | dict[str, Any] | None = None,
+        mode: Mode | None = None,
+    ) -> CounterfactualQuery:
+        if not isinstance(action, dict):
+            action = {"x": action[0], "y": action[1]}
+        body: dict[str, Any] = {
+            **_placement_body(tower, observations, prior, block, noise, grid, samples, seed, mode),
+            "action": action,
+            "outcome": {"stood": stood, "moved": None if moved is None else list(moved)},
+            "achieved": achieved,
+        }
+        return counterfactual_query(body, self.defaults)
+
+    def run_counterfactual(self, query: CounterfactualQuery) -> CounterfactualResult:
+        return answer_counterfactual(
+            query, self.counterfactual_evidence, self.batch_outcomes, self.counterfactual_twins
+        )
+
+    def _factual_model(
+        self, query: CounterfactualQuery, samples: int, options: RolloutOptions
+    ) -> tuple[ActionQuery, TowerModel, torch.Tensor]:
+        base = replace(query.base, samples=samples)
+        model = self.model_for(base, base.block, options=options)
+        action = torch.tensor(query.action, dtype=torch.float64).reshape(1, 1, 2)
+        return base, model, action
+
+    def counterfactual_evidence(self, query: CounterfactualQuery, samples: int) -> Evidence:
+        """Abduction's inputs: the factual world do(A = a) on ``samples`` draws of the
+        query's seed, and whether each draw agrees with the observed outcome.
+
+        With ``moved``, the draws the fast path judged fallen are simulated again for the
+        full horizon (the reference), and each block's verdict is the simulator's at the
+        horizon: a static screen or an early stop knows that the tower fell, not which
+        blocks had moved by the end.
+        """
+        options = self.rollout_options(query.mode, query.base.noise)
+        base, model, action = self._factual_model(query, samples, options)
+        with seeded(base.seed):
+            weighted, trace = importance(
+                model.model, model.guide, samples, 1, intervention={"action": action}
+            )
+        stable = site_value(trace, "is_stable").numpy()[0] > 0.5
+        routes = Routes.count(site_value(trace, "route").numpy())
+        state = site_value(weighted.guide_trace, "true_state")
+        actuation = site_value(weighted.guide_trace, "actuation_noise")
+        batch = model.placement_states(state.detach().numpy(), action, actuation)
+        agrees = stable == query.outcome.stood
+        if query.outcome.moved is not None:
+            fell = np.flatnonzero(~stable)
+            if fell.size:
+                reference = RolloutOptions(None, WHOLE, self.interrupt)
+                again = self.simulator.rollout(batch.subset(fell), reference)
+                if again.moved is None:
+                    raise RuntimeError("the simulator does not report which blocks moved")
+                observed = np.zeros(batch.n_blocks, dtype=bool)
+                observed[list(query.outcome.moved)] = True
+                agrees[fell] = ~again.stable & np.all(again.moved == observed, axis=1)
+                routes = routes + Routes.count(again.routes)
+        log_likelihood = np.zeros(samples)
+        if query.achieved is not None:
+            released = batch.positions[:, -1, :]  # (N, 3) where the block was let go
+            seen = np.asarray(query.achieved.position)
+            sigma = np.asarray(query.achieved.sigma)
+            z = (released - seen) / sigma
+            log_likelihood = -0.5 * np.sum(z * z, axis=1) - np.sum(
+                np.log(sigma * math.sqrt(2 * math.pi))
+            )
+        return Evidence(
+            weighted.log_weights.detach().numpy().astype(float),
+            stable,
+            agrees,
+            log_likelihood,
+            state.detach().numpy()[:, :, :2].copy(),
+            routes,
+        )
+
+    def counterfactual_twins(
+        self, query: CounterfactualQuery, samples: int, relevant: np.ndarray
+    ) -> Twins:
+        """The two cause worlds on the same draws: do(A = a, W_A = 0), and do(A = the
+        true top-block centre of each draw) with the same W_A. Only ``relevant`` draws
+        are simulated (the others carry no weight)."""
+        triage = _screen_triage(RelevantDraws(np.asarray(relevant, dtype=bool)), 1)
+        options = self.rollout_options(query.mode, query.base.noise, WHOLE, triage)
+        base, model, action = self._factual_model(query, samples, options)
+        still = torch.zeros(samples, 3, dtype=torch.float64)
+        with seeded(base.seed):
+            weighted, actuation_trace = importance(
+                model.model,
+                model.guide,
+                samples,
+                1,
+                intervention={"action": action, "actuation_noise": still},
+            )
+        state = site_value(weighted.guide_trace, "true_state")
+        aimed = state[:, -1, :2].reshape(1, samples, 2).detach().clone()
+        with seeded(base.seed):
+            again, perception_trace = importance(
+                model.model, model.guide, samples, 1, intervention={"action": aimed}
+            )
+        if not torch.equal(site_value(again.guide_trace, "true_state"), state):
+            raise RuntimeError("the cause worlds drew different true states: no common draws")
+        verdicts = []
+        routes = Routes()
+        for trace in (actuation_trace, perception_trace):
+            route = site_value(trace, "route").numpy()[0].astype(np.int8)
+            decided = (route != UNDECIDED) & (route != SKIPPED)
+            verdicts.append((site_value(trace, "is_stable").numpy()[0] > 0.5) & decided)
+            routes = routes + Routes.count(route)
+        return Twins(verdicts[0], verdicts[1], routes)
+
+
+def _placement_body(
+    tower: Tower | dict[str, Any] | None,
+    observations: Sequence[Tower | dict[str, Any]] | None,
+    prior: Sequence[PositionPrior | dict[str, Any]] | None,
+    block: PlacedBlock | dict[str, Any] | None,
+    noise: Noise | dict[str, Any] | None,
+    grid: Sequence[int] | None,
+    samples: int | None,
+    seed: int | None,
+    mode: Mode | None,
+) -> dict[str, Any]:
+    """The wire fields a placement query (next-best action, counterfactual) shares."""
+    return {
+        **_perceived(tower, observations, prior),
+        "block": _block_dict(block),
+        "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
+        "grid": None if grid is None else list(grid),
+        "samples": samples,
+        "seed": seed,
+        "mode": mode,
+    }
+
+
+def _block_dict(block: PlacedBlock | dict[str, Any] | None) -> dict[str, Any] | None:
+    """The wire form of the block to place (the parser checks it)."""
+    if not isinstance(block, PlacedBlock):
+        return block
+    return {
+        "size": list(block.size),
+        "mass": block.mass,
+        "friction": block.friction,
+        "orientation": None if block.orientation is None else list(block.orientation),
+    }
+
 
 def _perceived(
     tower: Tower | dict[str, Any] | None,
@@ -381,15 +552,15 @@ def _perceived(
 ScreenTriage = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _screen_triage(triage: Triage, candidates: int) -> ScreenTriage:
-    """The rollout's view of an adaptive batch's triage: the start states come
-    candidate-major (C × N, model.py); simulate the ambiguous ones of unsettled points."""
+def _screen_triage(triage: Triage | RelevantDraws, candidates: int) -> ScreenTriage:
+    """The rollout's view of a triage (an adaptive batch's, or a counterfactual's relevant
+    draws): the start states come candidate-major (C × N, model.py); simulate the
+    ambiguous ones the triage needs."""
 
     def simulate(sure_stable: np.ndarray, ambiguous: np.ndarray) -> np.ndarray:
         surely = sure_stable.reshape(candidates, -1)
         maybe = (sure_stable | ambiguous).reshape(candidates, -1)
-        unsettled = ~triage.settled(surely, maybe)
-        return np.repeat(unsettled, surely.shape[1])
+        return np.asarray(triage.needed(surely, maybe), dtype=bool).reshape(-1)
 
     return simulate
 

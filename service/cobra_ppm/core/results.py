@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cobra_ppm.core.physics import Routes
+from cobra_ppm.core.types import PositionPrior
 
 
 @dataclass(frozen=True)
@@ -119,4 +120,73 @@ class NextBestActionResult:
         }
         if self.confidence is not None:
             out["confidence"] = self.confidence
+        return out
+
+
+@dataclass(frozen=True)
+class Causes:
+    """P(would have stood | evidence) in the two cause worlds of SPEC §8."""
+
+    actuation: float  # the same draws, W_A = 0
+    perception: float  # aimed at the true top-block centre, the same W_A
+
+    def to_dict(self) -> dict[str, float]:
+        return {"actuation": self.actuation, "perception": self.perception}
+
+
+@dataclass(frozen=True)
+class CounterfactualResult:
+    """The answer of ``POST /v1/counterfactual`` (SPEC §8).
+
+    ``supported`` false: too few draws agreed with the evidence (ESS below the floor
+    even at the most samples the server draws); ``reason`` says so with the figures,
+    and there are no counterfactual values (``candidates`` empty, no causes).
+    ``samples``: the draws the answer rests on (the server may draw more than the
+    ``samples_requested`` to find agreeing ones).
+    """
+
+    supported: bool
+    reason: str | None
+    candidates: tuple[ScoredAction, ...]
+    action: ScoredAction | None  # the commanded action under the evidence
+    baseline: ScoredAction | None
+    causes: Causes | None
+    posterior: tuple[PositionPrior, ...]
+    p_evidence: float
+    p_evidence_interval: tuple[float, float]
+    ess: float
+    agreeing: int
+    samples: int
+    samples_requested: int
+    seed: int
+    elapsed_ms: float = 0.0
+    routes: Routes = field(default_factory=Routes)
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "supported": self.supported,
+            "candidates": [c.to_dict() for c in self.candidates],
+            "posterior": [p.to_dict() for p in self.posterior],
+            "p_evidence": self.p_evidence,
+            "p_evidence_interval": list(self.p_evidence_interval),
+            "ess": self.ess,
+            "agreeing": self.agreeing,
+            "samples": self.samples,
+            "samples_requested": self.samples_requested,
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+            "routes": self.routes.to_dict(),
+        }
+        if self.reason is not None:
+            out["reason"] = self.reason
+        if self.action is not None:
+            out["action"] = self.action.to_dict()
+        if self.baseline is not None:
+            out["baseline"] = self.baseline.to_dict()
+        if self.causes is not None:
+            out["causes"] = self.causes.to_dict()
         return out

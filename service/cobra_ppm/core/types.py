@@ -83,6 +83,21 @@ def _finite(value: Any, name: str) -> float:
     return number
 
 
+def finite_number(value: Any, name: str) -> float:
+    """A finite number, or InvalidInput naming ``name``."""
+    return _finite(value, name)
+
+
+def vec3(value: Any, name: str) -> Vec3:
+    """Three finite numbers, or InvalidInput naming ``name`` (or the bad component)."""
+    return _vec3(value, name)
+
+
+def sigma3(value: Any, name: str, limits: Limits = DEFAULT_LIMITS) -> Vec3:
+    """A standard deviation, one positive number or three, within the limits."""
+    return _sigma3(value, name, limits)
+
+
 def _vector(value: Any, name: str, length: int) -> tuple[float, ...]:
     if isinstance(value, str | bytes) or not isinstance(value, Sequence | Iterable):
         raise InvalidInput(name, f"must be a list of {length} numbers")
