@@ -52,6 +52,8 @@ from cobra_ppm_client.http_client import AsyncHttpClient, HttpClient
 from cobra_ppm_client.models import (
     Action,
     Block,
+    CounterfactualRequest,
+    CounterfactualResult,
     NextBestActionRequest,
     NextBestActionResult,
     Noise,
@@ -112,6 +114,8 @@ __all__ = [
     "Block",
     "Client",
     "CobraClientError",
+    "CounterfactualRequest",
+    "CounterfactualResult",
     "DeadlineExceeded",
     "GrpcClient",
     "GrpcTransport",

@@ -38,6 +38,8 @@ from cobra_ppm_client._call import async_call_with_retries, call_with_retries
 from cobra_ppm_client.errors import ServerError
 from cobra_ppm_client.models import (
     BlockLike,
+    CounterfactualRequest,
+    CounterfactualResult,
     NextBestActionRequest,
     NextBestActionResult,
     NoiseLike,
@@ -48,6 +50,7 @@ from cobra_ppm_client.models import (
 )
 from cobra_ppm_client.retry import RetryPolicy
 from cobra_ppm_client.transports.base import (
+    COUNTERFACTUAL,
     INFO,
     NEXT_BEST_ACTION,
     STABILITY,
@@ -55,8 +58,8 @@ from cobra_ppm_client.transports.base import (
     Transport,
 )
 
-Result = Union[StabilityResult, NextBestActionResult]
-Request = Union[StabilityRequest, NextBestActionRequest]
+Result = Union[StabilityResult, NextBestActionResult, CounterfactualResult]
+Request = Union[StabilityRequest, NextBestActionRequest, CounterfactualRequest]
 S = TypeVar("S")  # what stability() gives: the result, or an awaitable of it
 N = TypeVar("N")  # what next_best_action() gives
 D = TypeVar("D")  # what info() gives
@@ -67,6 +70,7 @@ Parse = Callable[[Mapping[str, Any]], Any]
 _QUERIES: Dict[type, Tuple[str, Parse]] = {
     StabilityRequest: (STABILITY, StabilityResult.from_dict),
     NextBestActionRequest: (NEXT_BEST_ACTION, NextBestActionResult.from_dict),
+    CounterfactualRequest: (COUNTERFACTUAL, CounterfactualResult.from_dict),
 }
 
 
@@ -165,6 +169,44 @@ class _Calls(Generic[T, S, N, D]):
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
+    def counterfactual(
+        self,
+        tower: Optional[TowerLike] = None,
+        *,
+        action: Any,
+        stood: bool,
+        moved: Optional[Sequence[int]] = None,
+        achieved: Optional[Mapping[str, Any]] = None,
+        observations: Optional[Sequence[TowerLike]] = None,
+        prior: Optional[Sequence[PriorLike]] = None,
+        block: Optional[BlockLike] = None,
+        noise: Optional[NoiseLike] = None,
+        grid: Optional[Tuple[int, int]] = None,
+        samples: Optional[int] = None,
+        seed: Optional[int] = None,
+        mode: Optional[str] = None,
+        timeout: Optional[float] = None,
+        request_id: Optional[str] = None,
+    ) -> Any:
+        """It fell (or stood) at ``action``: would it have stood at each grid cell?
+        ``/v1/counterfactual``, ``Counterfactual``; a :class:`CounterfactualResult`."""
+        request = CounterfactualRequest(
+            tower,
+            action,
+            stood,
+            moved,
+            achieved,
+            block,
+            noise,
+            grid,
+            samples,
+            seed,
+            mode,
+            observations=observations,
+            prior=prior,
+        )
+        return self.send(request, timeout=timeout, request_id=request_id)
+
     def send(
         self,
         request: Request,
@@ -177,7 +219,8 @@ class _Calls(Generic[T, S, N, D]):
             method, parse = _QUERIES[type(request)]
         except KeyError:
             raise TypeError(
-                f"expected a StabilityRequest or a NextBestActionRequest, not {type(request)}"
+                "expected a StabilityRequest, NextBestActionRequest or CounterfactualRequest, "
+                f"not {type(request)}"
             ) from None
         return self._query(method, request.to_dict(), parse, timeout, request_id)
 

@@ -238,6 +238,66 @@ class NextBestActionRequest:
         return cls(**dict(body))
 
 
+@dataclass(frozen=True)
+class CounterfactualRequest:
+    """Body of ``POST /v1/counterfactual`` / ``Counterfactual`` (SPEC §8).
+
+    ``action``: the commanded placement, ``(x, y)`` or ``{"x", "y"}``; ``stood``: what
+    happened; ``moved``: the blocks past the verdict's thresholds (the placed block is
+    ``len(tower)``); ``achieved``: ``{"position": [x, y, z], "sigma": s | [sx, sy, sz]}``.
+    """
+
+    tower: Optional[TowerLike] = None  # one look; or ``observations``
+    action: Any = None  # (x, y) or {"x": x, "y": y}; required
+    stood: Optional[bool] = None  # required
+    moved: Optional[Sequence[int]] = None
+    achieved: Optional[Mapping[str, Any]] = None
+    block: Optional[BlockLike] = None
+    noise: Optional[NoiseLike] = None
+    grid: Optional[Sequence[int]] = None
+    samples: Optional[int] = None
+    seed: Optional[int] = None
+    mode: Optional[str] = None
+    observations: Optional[Sequence[TowerLike]] = None
+    prior: Optional[Sequence[PriorLike]] = None
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = _perceived(self)
+        if self.action is not None:
+            action = self.action
+            if not isinstance(action, Mapping):
+                action = {"x": float(action[0]), "y": float(action[1])}
+            out["action"] = dict(action)
+        outcome: JSONDict = {"stood": self.stood}
+        if self.moved is not None:
+            outcome["moved"] = [int(i) for i in self.moved]
+        out["outcome"] = outcome
+        if self.achieved is not None:
+            out["achieved"] = dict(self.achieved)
+        if self.block is not None:
+            out["block"] = block_dict(self.block)
+        if self.noise is not None:
+            out["noise"] = noise_dict(self.noise)
+        if self.grid is not None:
+            out["grid"] = list(self.grid)
+        for name in ("samples", "seed", "mode"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, body: Mapping[str, Any]) -> CounterfactualRequest:
+        """From a full REST body (``outcome: {stood, moved?}``); an unknown field raises
+        InvalidArgument naming it."""
+        flat = dict(body)
+        outcome = flat.pop("outcome", None) or {}
+        if not isinstance(outcome, Mapping):
+            raise InvalidArgument("outcome: must be an object", field="outcome")
+        _check_known(flat, cls)
+        return cls(**flat, stood=outcome.get("stood"), moved=outcome.get("moved"))
+
+
 # ---------------------------------------------------------------------------
 # results
 
@@ -426,6 +486,100 @@ class NextBestActionResult:
             out["routes"] = dict(self.routes)
         if self.confidence is not None:
             out["confidence"] = self.confidence
+        return out
+
+
+@dataclass(frozen=True)
+class Causes:
+    """P(would have stood | evidence) had W_A been 0 (``actuation``), and had the robot
+    aimed at the true top-block centre with the same W_A (``perception``)."""
+
+    actuation: float
+    perception: float
+
+
+@dataclass(frozen=True)
+class CounterfactualResult:
+    """Answer of a counterfactual query (SPEC §8).
+
+    ``candidates``: P(IsStable at a' | evidence) per grid cell; ``supported`` false
+    when too few draws agreed with the evidence (``reason`` says so; then there are no
+    candidates, causes or posterior). ``posterior`` is in the request's ``prior`` shape.
+    ``samples``: the draws the answer rests on (the server may draw more than asked).
+    """
+
+    supported: bool
+    candidates: Tuple[Action, ...]
+    posterior: Tuple[PositionPrior, ...]
+    p_evidence: float
+    p_evidence_interval: Tuple[float, float]
+    ess: float
+    agreeing: int
+    samples: int
+    samples_requested: int
+    seed: int
+    elapsed_ms: float
+    reason: Optional[str] = None
+    action: Optional[Action] = None
+    baseline: Optional[Action] = None
+    causes: Optional[Causes] = None
+    routes: Optional[Mapping[str, int]] = None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> CounterfactualResult:
+        lo, hi = data["p_evidence_interval"]
+        causes = data.get("causes")
+        return cls(
+            supported=bool(data["supported"]),
+            candidates=tuple(Action.from_dict(c) for c in data["candidates"]),
+            posterior=tuple(
+                PositionPrior(int(p.get("block", 0)), list(p["mean"]), list(p["sigma"]))
+                for p in data["posterior"]
+            ),
+            p_evidence=float(data["p_evidence"]),
+            p_evidence_interval=(float(lo), float(hi)),
+            ess=float(data["ess"]),
+            agreeing=int(data["agreeing"]),
+            samples=int(data["samples"]),
+            samples_requested=int(data["samples_requested"]),
+            seed=int(data["seed"]),
+            elapsed_ms=float(data["elapsed_ms"]),
+            reason=data.get("reason"),
+            action=None if data.get("action") is None else Action.from_dict(data["action"]),
+            baseline=None if data.get("baseline") is None else Action.from_dict(data["baseline"]),
+            causes=None
+            if causes is None
+            else Causes(float(causes["actuation"]), float(causes["perception"])),
+            routes=_routes(data.get("routes")),
+        )
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {
+            "supported": self.supported,
+            "candidates": [c.to_dict() for c in self.candidates],
+            "posterior": [p.to_dict() for p in self.posterior],
+            "p_evidence": self.p_evidence,
+            "p_evidence_interval": list(self.p_evidence_interval),
+            "ess": self.ess,
+            "agreeing": self.agreeing,
+            "samples": self.samples,
+            "samples_requested": self.samples_requested,
+            "seed": self.seed,
+            "elapsed_ms": self.elapsed_ms,
+        }
+        if self.reason is not None:
+            out["reason"] = self.reason
+        for name in ("action", "baseline"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = value.to_dict()
+        if self.causes is not None:
+            out["causes"] = {
+                "actuation": self.causes.actuation,
+                "perception": self.causes.perception,
+            }
+        if self.routes is not None:
+            out["routes"] = dict(self.routes)
         return out
 
 

@@ -11,4 +11,12 @@ def test_every_command_module_in_the_table_exists_and_registers() -> None:
     for name in COMMAND_MODULES:
         assert hasattr(importlib.import_module(f"cobra_ppm.cli.{name}"), "register"), name
     choices = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    assert set(choices) == {"serve", "stability", "next-best-action", "eval", "calibrate", "bench"}
+    assert set(choices) == {
+        "serve",
+        "stability",
+        "next-best-action",
+        "counterfactual",
+        "eval",
+        "calibrate",
+        "bench",
+    }

@@ -26,6 +26,9 @@ CROSS_FIELD = re.compile(
     r"prior\[\d+\]\.block: must be a block index"
     r"|every look must show the same"
     r"|the mass of the block it rests on"
+    r"|action: \(.*\) is off the top face"
+    r"|outcome\.moved\[\d+\]: must be an integer from 0 to"
+    r"|outcome\.moved: a tower that (stood|fell)"
 )
 ST = shutil.which("st", path=str(Path(sys.executable).parent)) or "st"
 
@@ -83,11 +86,12 @@ def test_schemathesis_with_every_check_finds_no_mismatch(server: InProcessServer
     ]
     run = subprocess.run(command, capture_output=True, text=True, timeout=300)
     print(run.stdout)
-    assert "Tested: 6" in run.stdout
+    assert "Tested: 7" in run.stdout
     if run.returncode != 0:
         # the rules JSON Schema cannot say, across fields (documented in docs/reliability.md):
         # a prior's block index below the tower's block count, every look of the same
-        # blocks, and touching blocks at most max_mass_ratio apart in mass
+        # blocks, and touching blocks at most max_mass_ratio apart in mass; a counterfactual's
+        # action on the top face, its moved indices in range and agreeing with stood
         cases = re.split(r"\n\s*\d+\. Test Case ID: ", run.stdout)[1:]
         unexplained = [case for case in cases if not ("ST202" in case and CROSS_FIELD.search(case))]
         assert cases and not unexplained, run.stdout[-6000:] + run.stderr[-2000:]

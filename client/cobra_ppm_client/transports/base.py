@@ -17,8 +17,9 @@ from typing import Any, Dict, Mapping, Optional, Protocol
 
 STABILITY = "stability"
 NEXT_BEST_ACTION = "next_best_action"
+COUNTERFACTUAL = "counterfactual"
 INFO = "info"
-METHODS = (STABILITY, NEXT_BEST_ACTION, INFO)
+METHODS = (STABILITY, NEXT_BEST_ACTION, COUNTERFACTUAL, INFO)
 
 
 class Transport(Protocol):

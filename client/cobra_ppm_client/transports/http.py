@@ -17,11 +17,12 @@ import httpx
 
 from cobra_ppm_client._call import auth_value, new_request_id, timeout_ms
 from cobra_ppm_client.errors import DeadlineExceeded, ServerError, TransportError, error_from_http
-from cobra_ppm_client.transports.base import INFO, NEXT_BEST_ACTION, STABILITY
+from cobra_ppm_client.transports.base import COUNTERFACTUAL, INFO, NEXT_BEST_ACTION, STABILITY
 
 ROUTES = {
     STABILITY: ("POST", "/v1/stability"),
     NEXT_BEST_ACTION: ("POST", "/v1/next-best-action"),
+    COUNTERFACTUAL: ("POST", "/v1/counterfactual"),
     INFO: ("GET", "/v1/info"),
 }
 READY_PATH = "/readyz"

@@ -186,6 +186,104 @@ class NextBestActionResponse(_message.Message):
     confidence: float
     def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ..., confidence: _Optional[float] = ...) -> None: ...
 
+class CommandedAction(_message.Message):
+    __slots__ = ("x", "y")
+    X_FIELD_NUMBER: _ClassVar[int]
+    Y_FIELD_NUMBER: _ClassVar[int]
+    x: float
+    y: float
+    def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ...) -> None: ...
+
+class Outcome(_message.Message):
+    __slots__ = ("stood", "moved")
+    STOOD_FIELD_NUMBER: _ClassVar[int]
+    MOVED_FIELD_NUMBER: _ClassVar[int]
+    stood: bool
+    moved: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, stood: _Optional[bool] = ..., moved: _Optional[_Iterable[int]] = ...) -> None: ...
+
+class Achieved(_message.Message):
+    __slots__ = ("position", "sigma")
+    POSITION_FIELD_NUMBER: _ClassVar[int]
+    SIGMA_FIELD_NUMBER: _ClassVar[int]
+    position: _containers.RepeatedScalarFieldContainer[float]
+    sigma: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, position: _Optional[_Iterable[float]] = ..., sigma: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class CounterfactualRequest(_message.Message):
+    __slots__ = ("tower", "observations", "prior", "block", "noise", "action", "outcome", "achieved", "grid", "samples", "seed", "mode", "adaptive")
+    TOWER_FIELD_NUMBER: _ClassVar[int]
+    OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
+    PRIOR_FIELD_NUMBER: _ClassVar[int]
+    BLOCK_FIELD_NUMBER: _ClassVar[int]
+    NOISE_FIELD_NUMBER: _ClassVar[int]
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    OUTCOME_FIELD_NUMBER: _ClassVar[int]
+    ACHIEVED_FIELD_NUMBER: _ClassVar[int]
+    GRID_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    MODE_FIELD_NUMBER: _ClassVar[int]
+    ADAPTIVE_FIELD_NUMBER: _ClassVar[int]
+    tower: Tower
+    observations: _containers.RepeatedCompositeFieldContainer[Tower]
+    prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
+    block: Block
+    noise: Noise
+    action: CommandedAction
+    outcome: Outcome
+    achieved: Achieved
+    grid: _containers.RepeatedScalarFieldContainer[int]
+    samples: int
+    seed: int
+    mode: str
+    adaptive: bool
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., action: _Optional[_Union[CommandedAction, _Mapping]] = ..., outcome: _Optional[_Union[Outcome, _Mapping]] = ..., achieved: _Optional[_Union[Achieved, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ...) -> None: ...
+
+class Causes(_message.Message):
+    __slots__ = ("actuation", "perception")
+    ACTUATION_FIELD_NUMBER: _ClassVar[int]
+    PERCEPTION_FIELD_NUMBER: _ClassVar[int]
+    actuation: float
+    perception: float
+    def __init__(self, actuation: _Optional[float] = ..., perception: _Optional[float] = ...) -> None: ...
+
+class CounterfactualResponse(_message.Message):
+    __slots__ = ("supported", "reason", "candidates", "action", "baseline", "causes", "posterior", "p_evidence", "p_evidence_interval", "ess", "agreeing", "samples", "samples_requested", "seed", "elapsed_ms", "routes")
+    SUPPORTED_FIELD_NUMBER: _ClassVar[int]
+    REASON_FIELD_NUMBER: _ClassVar[int]
+    CANDIDATES_FIELD_NUMBER: _ClassVar[int]
+    ACTION_FIELD_NUMBER: _ClassVar[int]
+    BASELINE_FIELD_NUMBER: _ClassVar[int]
+    CAUSES_FIELD_NUMBER: _ClassVar[int]
+    POSTERIOR_FIELD_NUMBER: _ClassVar[int]
+    P_EVIDENCE_FIELD_NUMBER: _ClassVar[int]
+    P_EVIDENCE_INTERVAL_FIELD_NUMBER: _ClassVar[int]
+    ESS_FIELD_NUMBER: _ClassVar[int]
+    AGREEING_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_FIELD_NUMBER: _ClassVar[int]
+    SAMPLES_REQUESTED_FIELD_NUMBER: _ClassVar[int]
+    SEED_FIELD_NUMBER: _ClassVar[int]
+    ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
+    ROUTES_FIELD_NUMBER: _ClassVar[int]
+    supported: bool
+    reason: str
+    candidates: _containers.RepeatedCompositeFieldContainer[Action]
+    action: Action
+    baseline: Action
+    causes: Causes
+    posterior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
+    p_evidence: float
+    p_evidence_interval: _containers.RepeatedScalarFieldContainer[float]
+    ess: float
+    agreeing: int
+    samples: int
+    samples_requested: int
+    seed: int
+    elapsed_ms: float
+    routes: Routes
+    def __init__(self, supported: _Optional[bool] = ..., reason: _Optional[str] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., action: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., causes: _Optional[_Union[Causes, _Mapping]] = ..., posterior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., p_evidence: _Optional[float] = ..., p_evidence_interval: _Optional[_Iterable[float]] = ..., ess: _Optional[float] = ..., agreeing: _Optional[int] = ..., samples: _Optional[int] = ..., samples_requested: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ...) -> None: ...
+
 class InfoRequest(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...

@@ -44,6 +44,11 @@ class CobraPPMStub:
                 request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
                 response_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
                 _registered_method=True)
+        self.Counterfactual = channel.unary_unary(
+                '/cobra_ppm.v1.CobraPPM/Counterfactual',
+                request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualRequest.SerializeToString,
+                response_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualResponse.FromString,
+                _registered_method=True)
         self.GetInfo = channel.unary_unary(
                 '/cobra_ppm.v1.CobraPPM/GetInfo',
                 request_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.InfoRequest.SerializeToString,
@@ -68,6 +73,13 @@ class CobraPPMServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def Counterfactual(self, request, context):
+        """P(IsStable at a' | what happened at the commanded action) for every grid cell, and the causes.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
     def GetInfo(self, request, context):
         """Versions, defaults, limits and pool size.
         """
@@ -87,6 +99,11 @@ def add_CobraPPMServicer_to_server(servicer, server):
                     servicer.SelectNextBestAction,
                     request_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.FromString,
                     response_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.SerializeToString,
+            ),
+            'Counterfactual': grpc.unary_unary_rpc_method_handler(
+                    servicer.Counterfactual,
+                    request_deserializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualRequest.FromString,
+                    response_serializer=cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualResponse.SerializeToString,
             ),
             'GetInfo': grpc.unary_unary_rpc_method_handler(
                     servicer.GetInfo,
@@ -148,6 +165,33 @@ class CobraPPM:
             '/cobra_ppm.v1.CobraPPM/SelectNextBestAction',
             cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionRequest.SerializeToString,
             cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.NextBestActionResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def Counterfactual(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/cobra_ppm.v1.CobraPPM/Counterfactual',
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualRequest.SerializeToString,
+            cobra__ppm__client_dot_v1_dot_cobra__ppm__pb2.CounterfactualResponse.FromString,
             options,
             channel_credentials,
             insecure,

@@ -47,6 +47,7 @@ SCALAR_OR_VECTOR = frozenset(
     {
         "cobra_ppm.v1.Noise.observation_sigma",
         "cobra_ppm.v1.Noise.action_sigma",
+        "cobra_ppm.v1.Achieved.sigma",
     }
 )
 # Flat [x, y, z, x, y, z, ...] in the proto, [[x, y, z], ...] in JSON.
@@ -70,6 +71,7 @@ RPCS: Dict[str, Rpc] = {
     "next_best_action": Rpc(
         "SelectNextBestAction", pb.NextBestActionRequest, pb.NextBestActionResponse
     ),
+    "counterfactual": Rpc("Counterfactual", pb.CounterfactualRequest, pb.CounterfactualResponse),
     "info": Rpc("GetInfo", pb.InfoRequest, pb.InfoResponse),
 }
 

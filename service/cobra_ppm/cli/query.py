@@ -1,4 +1,4 @@
-"""``cobra-ppm stability`` and ``cobra-ppm next-best-action``: query a running server.
+"""``cobra-ppm stability``, ``next-best-action`` and ``counterfactual``: query a running server.
 
 For people at a terminal: read a tower from a JSON file, send it over REST
 (``--url``, the default) or gRPC (``--grpc HOST:PORT``) with the client library,
@@ -23,7 +23,7 @@ from importlib import resources
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from cobra_ppm_client import NextBestActionResult, StabilityResult
+    from cobra_ppm_client import CounterfactualResult, NextBestActionResult, StabilityResult
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 EXAMPLE_PREFIX = "example:"
@@ -103,6 +103,34 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="sequential allocation: --samples is then the most any candidate gets",
     )
     nba.set_defaults(func=run_next_best_action)
+
+    cf = subparsers.add_parser(
+        "counterfactual",
+        help="it fell (or stood) at an action: would it have stood elsewhere?",
+        description=(
+            "Ask a running COBRA-PPM server a counterfactual: given the perceived tower, the "
+            "commanded placement and what happened, every grid cell's P(would have stood), "
+            "the two causes (actuation, perception) and the tower's posterior."
+        ),
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _common(cf)
+    cf.add_argument(
+        "--action", nargs=2, type=float, metavar=("X", "Y"), help="the commanded placement, m"
+    )
+    outcome = cf.add_mutually_exclusive_group()
+    outcome.add_argument("--fell", dest="stood", action="store_false", default=None)
+    outcome.add_argument("--stood", dest="stood", action="store_true", default=None)
+    cf.add_argument(
+        "--moved",
+        type=int,
+        nargs="+",
+        metavar="I",
+        help="blocks that moved past the thresholds (the placed block is len(tower))",
+    )
+    cf.add_argument("--grid", type=_grid, metavar="LxW", help="candidate grid, e.g. 5x5")
+    cf.set_defaults(func=run_counterfactual)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -189,6 +217,37 @@ def run_next_best_action(args: argparse.Namespace) -> int:
         build,
         ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive"),
         format_next_best_action,
+    )
+
+
+def run_counterfactual(args: argparse.Namespace) -> int:
+    from cobra_ppm_client import CounterfactualRequest
+
+    def build(body: dict[str, Any]) -> Any:
+        if "grid" in body and body["grid"] is not None:
+            body["grid"] = list(body["grid"])
+        action = body.pop("action_xy", None)
+        if action is not None:
+            body["action"] = {"x": action[0], "y": action[1]}
+        outcome = dict(body.get("outcome") or {})
+        for key in ("stood", "moved"):
+            if key in body:
+                outcome[key] = body.pop(key)
+        body["outcome"] = outcome
+        if "action" not in body:
+            raise InputFileError(
+                "give the commanded placement: --action X Y (or 'action' in the file)"
+            )
+        if outcome.get("stood") is None:
+            raise InputFileError("say what happened: --fell or --stood (or 'outcome' in the file)")
+        return CounterfactualRequest.from_dict(body)
+
+    args.action_xy = args.action
+    return _run(
+        args,
+        build,
+        ("samples", "seed", "grid", "action_xy", "stood", "moved"),
+        format_counterfactual,
     )
 
 
@@ -324,3 +383,45 @@ def format_next_best_action(result: NextBestActionResult, body: dict[str, Any], 
 def _square(count: int) -> tuple[int, int] | None:
     side = round(count**0.5)
     return (side, side) if side * side == count else None
+
+
+def format_counterfactual(result: CounterfactualResult, body: dict[str, Any], where: str) -> str:
+    stood = (body.get("outcome") or {}).get("stood")
+    lo, hi = result.p_evidence_interval
+    head = [
+        f"{'evidence':<11}{'stood' if stood else 'fell'} at x={body['action']['x']:+.4f} m "
+        f"y={body['action']['y']:+.4f} m",
+        f"{'p_evidence':<11}{result.p_evidence:.3f}   (95 % interval {lo:.3f} – {hi:.3f}; "
+        f"{result.agreeing} of {result.samples} draws agree, ESS {result.ess:.1f})",
+        f"{'samples':<11}{result.samples} drawn ({result.samples_requested} asked)   seed "
+        f"{result.seed}   elapsed {result.elapsed_ms:.1f} ms   server {where}",
+    ]
+    if not result.supported:
+        return "\n".join([*head, "", f"no counterfactual: {result.reason}"])
+    assert result.causes is not None and result.baseline is not None
+    lines = [
+        *head,
+        f"{'causes':<11}P(would have stood | evidence): W_A = 0 {result.causes.actuation:.3f}, "
+        f"aimed at the true centre {result.causes.perception:.3f}",
+        f"{'baseline':<11}x={result.baseline.x:+.4f} m  y={result.baseline.y:+.4f} m  "
+        f"p_stable={result.baseline.p_stable:.3f}   (centre of the perceived top block)",
+        "",
+        "posterior of the tower (send it back as 'prior'):",
+    ]
+    for p in result.posterior:
+        lines.append(
+            f"  block {p.block}: mean ({p.mean[0]:+.4f}, {p.mean[1]:+.4f}) m  "
+            f"sigma ({p.sigma[0]:.4f}, {p.sigma[1]:.4f}) m"
+        )
+    grid = body.get("grid") or _square(len(result.candidates))
+    if grid and grid[0] * grid[1] == len(result.candidates):
+        rows, cols = grid
+        lines.append("")
+        lines.append(
+            f"P(would have stood | evidence) over the {rows} x {cols} grid (row-major, "
+            "top block's frame):"
+        )
+        for r in range(rows):
+            cells = result.candidates[r * cols : (r + 1) * cols]
+            lines.append("  " + "  ".join(f"{c.p_stable:.2f}" for c in cells))
+    return "\n".join(lines)

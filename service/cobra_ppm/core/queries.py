@@ -455,5 +455,8 @@ def counterfactual_query(
         outcome=_outcome(data.get("outcome"), len(base.tower)),
         achieved=_achieved(data.get("achieved"), defaults.limits),
         min_ess=defaults.counterfactual_min_ess,
-        max_samples=max(base.samples, defaults.counterfactual_max_samples),
+        # the server's own limit bounds how far it raises the draws
+        max_samples=max(
+            base.samples, min(defaults.counterfactual_max_samples, defaults.limits.max_samples)
+        ),
     )

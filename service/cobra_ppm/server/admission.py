@@ -35,17 +35,30 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from cobra_ppm.core.queries import ActionQuery, StabilityQuery
+from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
 from cobra_ppm.errors import NotReady, Overloaded
 
 MIN_PREDICTION_S = 0.05  # shorter predictions do not update the slowdown
 REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 
 
-def work_units(method: str, query: StabilityQuery | ActionQuery) -> float:
-    """The size of a query in the unit the cost model prices (rollouts, roughly)."""
+# a counterfactual's worlds besides the grid: the factual one and the two causes
+COUNTERFACTUAL_WORLDS = 3
+
+
+def work_units(method: str, query: StabilityQuery | ActionQuery | CounterfactualQuery) -> float:
+    """The size of a query in the unit the cost model prices (rollouts, roughly).
+
+    A counterfactual is priced at the samples it asks for, on the grid and its three
+    more worlds; when the evidence is rare it draws more (up to its limit), and the
+    measured compute teaches the running average what that costs.
+    """
     blocks = len(query.tower.blocks)
     scale = REFERENCE_WORK if getattr(query, "mode", None) == "reference" else 1.0
+    if isinstance(query, CounterfactualQuery):
+        length, width = query.grid
+        cells = length * width + COUNTERFACTUAL_WORLDS
+        return scale * query.samples * (blocks + 1) * cells
     if isinstance(query, ActionQuery):
         length, width = query.grid
         return scale * query.samples * (blocks + 1) * length * width

@@ -12,14 +12,15 @@ import contextlib
 import logging
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.adaptive import Allocation, Outcomes, Triage
+from cobra_ppm.core import counterfactual as cf
+from cobra_ppm.core.adaptive import Allocation, Outcomes, RelevantDraws, Triage
 from cobra_ppm.core.physics import Routes
-from cobra_ppm.core.queries import ActionQuery, StabilityQuery
+from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
 from cobra_ppm.core.reasoner import (
     CandidatePart,
     action_points,
@@ -93,7 +94,7 @@ async def stability(call: PoolCall, query: StabilityQuery, spent: Spent) -> dict
 
 # one evaluation of a job: a query's draws for some points, with an adaptive batch's
 # triage (None: simulate every ambiguous sample)
-Evaluation = tuple[ActionQuery, np.ndarray, Triage | None]
+Evaluation = tuple[ActionQuery, np.ndarray, Triage | RelevantDraws | None]
 
 
 async def _run_shares(
@@ -226,3 +227,31 @@ async def adaptive_next_best_action(
     )
     answer: dict[str, Any] = result.to_dict()
     return answer
+
+
+async def counterfactual(
+    call: PoolCall, query: CounterfactualQuery, spent: Spent
+) -> dict[str, Any]:
+    """:func:`cobra_ppm.core.counterfactual.answer` with the pool: the evidence and the
+    cause worlds as one job each, the grid split over every worker like a next-best
+    action's (only the draws that carry weight go to the engine)."""
+    started = time.perf_counter()
+    drawn, routes = query.samples, Routes()
+    while True:
+        evidence = (await run_job(call, "cf_evidence", (query, drawn), spent)).result
+        routes = routes + evidence.routes
+        found = cf.posterior(evidence)
+        more = cf.more_samples(query, drawn, found)
+        if more is None:
+            break
+        drawn = more
+    if found.ess < query.min_ess:
+        result = replace(cf.unsupported(query, evidence, found, started), routes=routes)
+        return dict(result.to_dict())
+    base = replace(query.base, samples=drawn)
+    _, unique, _ = cf.points_of(base)
+    (grid,) = await outcomes(call, [(base, unique, RelevantDraws(found.relevant))], spent)
+    twins = (await run_job(call, "cf_twins", (query, drawn, found.relevant), spent)).result
+    routes = routes + grid.routes + twins.routes
+    result = cf.assemble(query, evidence, found, grid, twins, started, routes)
+    return dict(result.to_dict())

@@ -158,6 +158,10 @@ class CobraServicer:
         answer = await self._call(request, context, self.service.next_best_action)
         return to_message(answer, pb.NextBestActionResponse)
 
+    async def Counterfactual(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
+        answer = await self._call(request, context, self.service.counterfactual)
+        return to_message(answer, pb.CounterfactualResponse)
+
     async def GetInfo(self, request: Any, context: grpc.aio.ServicerContext) -> Any:
         await self._call(request, context, None)
         return pb.InfoResponse(json=json.dumps(self.service.info()))

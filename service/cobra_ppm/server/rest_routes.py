@@ -1,4 +1,4 @@
-"""The REST routes: the two queries, the probes, ``/metrics`` and ``/v1/info``.
+"""The REST routes: the queries, the probes, ``/metrics`` and ``/v1/info``.
 
 Each handler maps its validated body to the service's dict and awaits the answer,
 cancelling the computation if the client goes away first.
@@ -19,6 +19,8 @@ from cobra_ppm.server.metrics import CONTENT_TYPE
 from cobra_ppm.server.rest_deps import Context, ServiceDep
 from cobra_ppm.server.rest_errors import error_response
 from cobra_ppm.server.schemas import (
+    CounterfactualRequest,
+    CounterfactualResponse,
     ErrorBody,
     NextBestActionRequest,
     NextBestActionResponse,
@@ -96,6 +98,20 @@ async def next_best_action(
 ) -> dict[str, Any]:
     """Φ_a under do(A = a) for each grid candidate, and the chosen placement."""
     work = service.next_best_action(body.model_dump(exclude_none=True), ctx)
+    return await unless_abandoned(request, work)
+
+
+@queries.post(
+    "/counterfactual",
+    response_model=CounterfactualResponse,
+    response_model_exclude_none=True,
+    responses=QUERY_ERRORS,
+)
+async def counterfactual(
+    body: CounterfactualRequest, request: Request, service: ServiceDep, ctx: Context
+) -> dict[str, Any]:
+    """It fell (or stood) at the commanded action: P(IsStable at a' | that evidence)."""
+    work = service.counterfactual(body.model_dump(exclude_none=True), ctx)
     return await unless_abandoned(request, work)
 
 

@@ -73,7 +73,7 @@ class NoiseModel(_Strict):
 
 
 class PositionPriorModel(_Strict):
-    block: int = Field(description="index of the block in the tower, bottom = 0")
+    block: Integer = Field(description="index of the block in the tower, bottom = 0")
     mean: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
         description="known horizontal centre [x, y], m"
     )
@@ -123,6 +123,48 @@ class NextBestActionRequest(_Strict):
         description="sequential allocation over candidates (default false: every candidate "
         "gets all samples); samples is then the most any candidate gets",
     )
+
+
+class CommandedActionModel(_Strict):
+    x: float = Field(description="commanded placement x, m, world frame")
+    y: float = Field(description="commanded placement y, m, world frame")
+
+
+class OutcomeModel(_Strict):
+    stood: bool = Field(description="did the tower (with the placed block) stand")
+    moved: (
+        Annotated[
+            list[Annotated[Integer, Field(ge=0)]], Field(json_schema_extra={"uniqueItems": True})
+        ]
+        | None
+    ) = Field(
+        None,
+        description="indices of the blocks that moved past the verdict's thresholds; the "
+        "placed block is len(tower)",
+    )
+
+
+class AchievedModel(_Strict):
+    position: Vec3 = Field(description="where the released block was seen [x, y, z], m")
+    sigma: Sigma = Field(description="that sighting's standard deviation, m, positive")
+
+
+class CounterfactualRequest(_Strict):
+    tower: TowerModel | None = Field(None, description="one look; or observations instead")
+    observations: Observations | None = None
+    prior: Priors | None = None
+    block: PlacedBlockModel | None = None
+    noise: NoiseModel | None = None
+    action: CommandedActionModel = Field(description="the placement that was commanded")
+    outcome: OutcomeModel = Field(description="what happened")
+    achieved: AchievedModel | None = None
+    grid: Annotated[list[Integer], Field(min_length=2, max_length=2)] | None = None
+    samples: Integer | None = Field(
+        None, description="draws to start from; the server may draw more to find agreeing ones"
+    )
+    seed: Integer | None = None
+    mode: Mode | None = Field(None, description=MODE_HELP)
+    adaptive: Literal[False] | None = Field(None, description="not available: false or left out")
 
 
 class RoutesModel(BaseModel):
@@ -184,6 +226,43 @@ class NextBestActionResponse(BaseModel):
     )
 
 
+class CausesModel(BaseModel):
+    actuation: float = Field(description="P(would have stood had W_A been 0 | evidence)")
+    perception: float = Field(
+        description="P(would have stood aimed at the true top-block centre, same W_A | evidence)"
+    )
+
+
+class PositionPriorAnswer(BaseModel):
+    block: int
+    mean: list[float]
+    sigma: list[float]
+
+
+class CounterfactualResponse(BaseModel):
+    supported: bool = Field(
+        description="false: too few draws agreed with the evidence (see reason); then there "
+        "are no counterfactual values"
+    )
+    reason: str | None = None
+    candidates: list[ActionModel] = Field(description="P(IsStable at a' | evidence), grid order")
+    action: ActionModel | None = Field(None, description="the commanded action, given evidence")
+    baseline: ActionModel | None = Field(None, description="the perceived top-block centre")
+    causes: CausesModel | None = None
+    posterior: list[PositionPriorAnswer] = Field(
+        description="per-block horizontal mean and sigma of S given the evidence (prior shape)"
+    )
+    p_evidence: float = Field(description="prior probability of the observed verdicts at a")
+    p_evidence_interval: list[float]
+    ess: float = Field(description="effective sample size of the evidence's posterior")
+    agreeing: int = Field(description="draws whose verdicts agreed with the outcome")
+    samples: int = Field(description="draws the answer rests on")
+    samples_requested: int
+    seed: int
+    elapsed_ms: float
+    routes: RoutesModel
+
+
 class ErrorDetail(BaseModel):
     code: str
     message: str
@@ -235,7 +314,7 @@ def document_limits(
     """
     schemas = openapi.get("components", {}).get("schemas", {})
     unit = {"minimum": 0.0, "maximum": 1.0}
-    for name in ("StabilityRequest", "NextBestActionRequest"):
+    for name in ("StabilityRequest", "NextBestActionRequest", "CounterfactualRequest"):
         props = schemas.get(name, {}).get("properties", {})
         _constrain(props.get("samples", {}), minimum=1, maximum=limits.max_samples)
         _constrain(props.get("seed", {}), minimum=0, maximum=2**63 - 1)
@@ -258,12 +337,13 @@ def document_limits(
             f"block the tower holds at most max_blocks = {limits.max_blocks}"
         )
         schemas["ActionTowerModel"] = action_tower
-        request = schemas["NextBestActionRequest"]["properties"]
-        request["tower"] = {
-            "anyOf": [{"$ref": "#/components/schemas/ActionTowerModel"}, {"type": "null"}],
-            "description": "one look; or observations instead",
-        }
-    for name in ("StabilityRequest", "NextBestActionRequest"):
+        for placement in ("NextBestActionRequest", "CounterfactualRequest"):
+            if placement in schemas:
+                schemas[placement]["properties"]["tower"] = {
+                    "anyOf": [{"$ref": "#/components/schemas/ActionTowerModel"}, {"type": "null"}],
+                    "description": "one look; or observations instead",
+                }
+    for name in ("StabilityRequest", "NextBestActionRequest", "CounterfactualRequest"):
         if name in schemas:
             # exactly one of the two perceptions, each given as a non-null value
             schemas[name]["oneOf"] = [
@@ -291,6 +371,8 @@ def document_limits(
         _constrain(props.get("mass", {}), exclusiveMinimum=0.0, maximum=limits.max_mass)
         _constrain(props.get("friction", {}), minimum=0.0, maximum=limits.max_friction)
         _document_quaternion(props.get("orientation", {}))
+    moved = schemas.get("OutcomeModel", {}).get("properties", {}).get("moved", {})
+    _constrain(moved, minimum=0, maximum=limits.max_blocks - 1)  # the placed block's index
     prior = schemas.get("PositionPriorModel", {}).get("properties", {})
     _constrain(prior.get("block", {}), minimum=0, maximum=limits.max_blocks - 1)
     reach = limits.max_abs_position

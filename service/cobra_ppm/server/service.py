@@ -19,7 +19,7 @@ import numpy as np
 
 from cobra_ppm import __version__
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
-from cobra_ppm.core.queries import action_query, stability_query
+from cobra_ppm.core.queries import action_query, counterfactual_query, stability_query
 from cobra_ppm.errors import DeadlineExceeded
 from cobra_ppm.server import evaluation
 from cobra_ppm.server.admission import Admission, CostModel
@@ -43,8 +43,9 @@ class CallContext:
 
 def _check_finite(answer: Mapping[str, Any]) -> None:
     """A NaN would leave as JSON null in a 200: make it the bug (500 / INTERNAL) it is."""
-    numbers = [answer.get("p_stable"), answer.get("ess")]
+    numbers = [answer.get("p_stable"), answer.get("ess"), answer.get("p_evidence")]
     numbers += [c.get("p_stable") for c in answer.get("candidates", ())]
+    numbers += list((answer.get("causes") or {}).values())
     if any(isinstance(x, float) and not np.isfinite(x) for x in numbers):
         raise ArithmeticError("the computation gave a non-finite probability")
 
@@ -53,7 +54,10 @@ Compute = Callable[[PoolCall, Any, Spent], Awaitable[dict[str, Any]]]
 METHODS: dict[str, tuple[Callable[..., Any], Compute]] = {
     "stability": (stability_query, evaluation.stability),
     "next_best_action": (action_query, evaluation.next_best_action),
+    "counterfactual": (counterfactual_query, evaluation.counterfactual),
 }
+# methods whose grid is split over the whole pool
+SPLIT_METHODS = frozenset({"next_best_action", "counterfactual"})
 
 
 class InferenceService:
@@ -71,6 +75,7 @@ class InferenceService:
                 {
                     "stability": settings.stability_prior_s_per_unit,
                     "next_best_action": settings.action_prior_s_per_unit,
+                    "counterfactual": settings.counterfactual_prior_s_per_unit,
                 }
             ),
         )
@@ -149,6 +154,9 @@ class InferenceService:
     async def next_best_action(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
         return await self._handle("next_best_action", body, ctx)
 
+    async def counterfactual(self, body: Mapping[str, Any], ctx: CallContext) -> dict[str, Any]:
+        return await self._handle("counterfactual", body, ctx)
+
     async def _handle(
         self, method: str, body: Mapping[str, Any], ctx: CallContext
     ) -> dict[str, Any]:
@@ -186,7 +194,7 @@ class InferenceService:
             timeout_s=timeout_s,
             serving=self.pool.serving,
             workers=self.pool.alive,
-            parallelism=self.pool.size if method == "next_best_action" else 1,
+            parallelism=self.pool.size if method in SPLIT_METHODS else 1,
             reference=query.mode == "reference",  # asked for by the request itself
         )
         self.metrics.inflight.set(self.admission.inflight)

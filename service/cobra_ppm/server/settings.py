@@ -86,6 +86,7 @@ class Settings(BaseSettings):
     admission_headroom: float = Field(0.8, gt=0, le=1)
     stability_prior_s_per_unit: float = Field(2e-4, gt=0)
     action_prior_s_per_unit: float = Field(3e-4, gt=0)
+    counterfactual_prior_s_per_unit: float = Field(3e-4, gt=0)
     max_reference_inflight: int = Field(
         1,
         ge=0,
@@ -129,6 +130,10 @@ class Settings(BaseSettings):
     # and an indifference margin around the rule's thresholds (0 = none)
     adaptive_confidence: float = Field(0.95, gt=0, lt=1)
     adaptive_margin: float = Field(0.0, ge=0, le=0.5)
+    # counterfactuals (SPEC §8): the posterior ESS below which evidence is answered as
+    # too thin, and the most draws the server takes looking for agreeing ones
+    counterfactual_min_ess: float = Field(10.0, ge=1)
+    counterfactual_max_samples: int = Field(1000, ge=1, le=100_000)
     # physics (SPEC §2)
     horizon_s: float = Field(2.0, gt=0, le=30)
     rate_hz: float = Field(240.0, ge=60, le=2000)
@@ -179,6 +184,8 @@ class Settings(BaseSettings):
             limits=self.limits(),
             adaptive_confidence=self.adaptive_confidence,
             adaptive_margin=self.adaptive_margin,
+            counterfactual_min_ess=self.counterfactual_min_ess,
+            counterfactual_max_samples=self.counterfactual_max_samples,
         )
 
     def physics(self) -> PhysicsConfig:

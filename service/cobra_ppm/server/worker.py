@@ -4,7 +4,8 @@ Started with the ``spawn`` method (PyBullet is not fork-safe once connected), to
 limited to one thread. It talks to the server over a pipe in three messages:
 
     server -> worker   Job(job_id, kind, payload, request_id)
-                       kind: "stability" | "candidates" | "ping" | "stop"
+                       kind: "stability" | "candidates" | "cf_evidence" | "cf_twins"
+                             | "ping" | "stop"
                        ("candidates" payload: one or more evaluations, each
                         (query, points, share spec, adaptive triage or None); the
                         reply holds one part per evaluation; see deal.py)
@@ -172,6 +173,12 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: A
                 for query, points, spec, triage in job.payload
             )
             return parts, sum(part.rollouts for part in parts)
+        if job.kind == "cf_evidence":  # (query, samples)
+            evidence = reasoner.counterfactual_evidence(*job.payload)
+            return evidence, evidence.routes.total
+        if job.kind == "cf_twins":  # (query, samples, relevant draws)
+            twins = reasoner.counterfactual_twins(*job.payload)
+            return twins, twins.routes.total
         if job.kind == "ping":
             return os.getpid(), 0
         raise ValueError(f"unknown job kind {job.kind!r}")
