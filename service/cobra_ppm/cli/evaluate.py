@@ -6,6 +6,7 @@
     cobra-ppm eval oracle    --from results/stability/stability.json --out results/oracle
     cobra-ppm eval action-oracle --from results/action/action.json --out results/action_oracle
     cobra-ppm eval simgap    --towers 200 --out results/simgap
+    cobra-ppm eval counterfactual --failures 200 --successes 200 --out results/counterfactual
     cobra-ppm eval stability --looks 4 --model-noise anisotropic --out results/stability_k4
     cobra-ppm eval looks     --looks 1 2 4 8 --towers 1000 --out results/looks
     cobra-ppm eval stability --url http://cobra.example:8000 --concurrency 16   # a deployment
@@ -179,6 +180,33 @@ def _action(args: argparse.Namespace) -> int:
         "infeasible": report["infeasible"],
         "elapsed_s": report["elapsed_s"],
     }
+    return _print_summary(summary, args.out)
+
+
+def _counterfactual(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.counterfactual_task import CounterfactualSettings, run_counterfactual
+
+    settings = CounterfactualSettings(
+        failures=args.failures,
+        successes=args.successes,
+        max_trials=args.max_trials,
+        samples=args.samples,
+        seed=args.seed,
+        grid=args.grid,
+        model_noise=args.model_noise,
+        placement_noise=args.placement_noise,
+        bootstrap=args.bootstrap,
+    )
+    report = run_counterfactual(
+        settings, args.out, workers=args.workers, progress=not args.no_progress
+    )
+    summary = {
+        key: report[key]
+        for key in ("trials", "observed_failures", "observed_successes", "unsupported")
+    }
+    summary["metrics"] = report["metrics"]
+    summary["cost"] = report["cost"]
+    summary["elapsed_s"] = report["elapsed_s"]
     return _print_summary(summary, args.out)
 
 
@@ -366,6 +394,22 @@ def register(subparsers: Any) -> None:
     )
     _common(action_oracle, "results/action_oracle")
     action_oracle.set_defaults(func=_action_oracle)
+
+    counterfactual = tasks.add_parser(
+        "counterfactual",
+        help="twin worlds: counterfactual vs interventional Φ against MuJoCo's twin outcomes",
+    )
+    counterfactual.add_argument("--failures", type=int, default=200, help="observed failures")
+    counterfactual.add_argument("--successes", type=int, default=200, help="observed successes")
+    counterfactual.add_argument("--max-trials", type=int, default=2000)
+    counterfactual.add_argument("--grid", type=_grid, default=(5, 5))
+    counterfactual.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples")
+    counterfactual.add_argument(
+        "--placement-noise", choices=("isotropic", "anisotropic"), default="isotropic"
+    )
+    _model(counterfactual)
+    _common(counterfactual, "results/counterfactual")
+    counterfactual.set_defaults(func=_counterfactual)
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")

@@ -184,3 +184,92 @@ def looks_png(rows: list[dict[str, Any]], path: Path, paper_auc: float | None = 
         ax.grid(alpha=0.3)
     axes[0].legend(loc="lower right", fontsize=8)
     _save(fig, path)
+
+
+def counterfactual_metrics_png(report: dict[str, Any], path: Path) -> None:
+    """Brier score and AUC of the counterfactual vs the interventional Φ against the twin
+    worlds, per observed outcome, for the grid and the two causes (95 % bootstrap
+    intervals of the differences in the titles)."""
+    metrics = report["metrics"]
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
+    colours = {"counterfactual": "#1f77b4", "interventional": "#ff7f0e"}
+    for col, what in enumerate(("grid", "actuation", "perception")):
+        for row, metric in enumerate(("brier", "auc")):
+            ax = axes[row, col]
+            groups = [g for g in ("failures", "successes", "all") if metrics[what].get(g)]
+            x = np.arange(len(groups))
+            for k, method in enumerate(("counterfactual", "interventional")):
+                values = [metrics[what][g][f"{metric}_{method}"] for g in groups]
+                values = [np.nan if v is None else v for v in values]
+                ax.bar(x + (k - 0.5) * 0.38, values, 0.38, label=method, color=colours[method])
+            labels = []
+            for g in groups:
+                interval = metrics[what][g][f"{metric}_difference_interval"]
+                span = "" if interval is None else f"\n[{interval[0]:+.3f}, {interval[1]:+.3f}]"
+                labels.append(f"{g} (n={metrics[what][g]['pairs']}){span}")
+            ax.set_xticks(x, labels, fontsize=8)
+            ax.set_title(f"{what}: {'Brier (lower is better)' if metric == 'brier' else 'AUC'}")
+            if metric == "auc":
+                ax.set_ylim(0.4, 1.0)
+            if row == 0 and col == 0:
+                ax.legend(fontsize=8)
+    fig.suptitle(
+        f"Twin worlds in MuJoCo: {report['observed_failures']} observed failures, "
+        f"{report['observed_successes']} successes (intervals: counterfactual − interventional)",
+        fontsize=10,
+    )
+    _save(fig, path)
+
+
+def counterfactual_example_png(report: dict[str, Any], path: Path) -> None:
+    """One observed failure: the interventional Φ, the counterfactual Φ and the twin
+    worlds' outcomes over the grid (the commanded cell outlined)."""
+    records = [r for r in report["records"] if not r["stood"] and r["supported"]]
+    if not records:
+        records = [r for r in report["records"] if r["supported"]]
+    if not records:
+        return
+    # the failure where the two answers differ most
+    record = max(
+        records,
+        key=lambda r: float(np.abs(np.subtract(r["counterfactual"], r["interventional"])).sum()),
+    )
+    length, width = report["settings"]["grid"]
+    panels = [
+        ("interventional Φ (next-best action)", record["interventional"]),
+        ("counterfactual Φ given the outcome", record["counterfactual"]),
+        ("twin worlds in MuJoCo (1 = stood)", [float(t) for t in record["twins"]]),
+    ]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8))
+    cell = record["action_cell"]
+    for ax, (title, values) in zip(axes, panels, strict=True):
+        image = ax.imshow(
+            np.reshape(values, (length, width)).T, origin="lower", vmin=0, vmax=1, cmap="viridis"
+        )
+        for k, v in enumerate(values):
+            ax.text(
+                k // width,
+                k % width,
+                f"{v:.2f}",
+                ha="center",
+                va="center",
+                fontsize=7,
+                color="white" if v < 0.5 else "black",
+            )
+        ax.add_patch(
+            Rectangle(
+                (cell // width - 0.5, cell % width - 0.5), 1, 1, fill=False, lw=2.5, edgecolor="red"
+            )
+        )
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("cell along the top block's x")
+        ax.set_ylabel("cell along y")
+    fig.colorbar(image, ax=axes, shrink=0.8)
+    fig.suptitle(
+        f"trial {record['index']}: it {'stood' if record['stood'] else 'fell'} at the red cell "
+        f"(p_evidence {record['p_evidence']:.2f}, ESS {record['ess']:.0f})",
+        fontsize=10,
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI)
+    plt.close(fig)
