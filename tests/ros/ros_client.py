@@ -7,6 +7,8 @@ by ``--bridge`` and prints one JSON list of outcomes on stdout. Steps:
 - ``{"op": "static_tf", "parent", "child", "translation", "rotation"}``: latch a tf2
   static transform (kept for the life of this process);
 - ``{"op": "stability", "request": {...}}``: call ``<bridge>/stability``;
+- ``{"op": "counterfactual", "request": {...}}``: call ``<bridge>/counterfactual``
+  (``action`` given as [x, y, z]);
 - ``{"op": "action", "goal": {...}, "timeout": s}``: send a goal, wait for the result;
 - ``{"op": "cancel", "goal": {...}, "after": s}``: send a goal, cancel it ``after`` s
   into its "querying" stage, wait for the end;
@@ -31,7 +33,12 @@ import rospy
 import tf2_ros
 from actionlib_msgs.msg import GoalStatus
 from cobra_ppm_ros.msg import Block, NextBestActionAction, NextBestActionGoal, Noise, Tower
-from cobra_ppm_ros.srv import Stability, StabilityRequest
+from cobra_ppm_ros.srv import (
+    Counterfactual,
+    CounterfactualRequest,
+    Stability,
+    StabilityRequest,
+)
 from geometry_msgs.msg import Point, Pose, Quaternion, TransformStamped, Vector3
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -122,6 +129,19 @@ class Session:
             return {"error": str(exc), "seconds": time.monotonic() - started}
         return {"response": plain(response), "seconds": time.monotonic() - started}
 
+    def counterfactual(self, step: dict[str, Any]) -> dict[str, Any]:
+        name = self.bridge + "/counterfactual"
+        rospy.wait_for_service(name, timeout=20.0)
+        proxy = rospy.ServiceProxy(name, Counterfactual)
+        request = fields(step["request"])
+        request["action"] = Point(*request["action"])
+        started = time.monotonic()
+        try:
+            response = proxy(CounterfactualRequest(**request))
+        except rospy.ServiceException as exc:
+            return {"error": str(exc), "seconds": time.monotonic() - started}
+        return {"response": plain(response), "seconds": time.monotonic() - started}
+
     def _send(self, step: dict[str, Any], feedback: list[dict[str, Any]]) -> float:
         self.action.send_goal(
             NextBestActionGoal(**fields(step["goal"])),
@@ -177,6 +197,7 @@ class Session:
         handler = {
             "static_tf": self.static_tf,
             "stability": self.stability,
+            "counterfactual": self.counterfactual,
             "action": self.action_step,
             "cancel": self.cancel,
             "markers": self.markers,

@@ -18,17 +18,20 @@ from typing import Any, Literal
 
 from tqdm import tqdm
 
-Method = Literal["stability", "next_best_action"]
+Method = Literal["stability", "next_best_action", "counterfactual"]
 
 
 def local_answer(method: Method, body: dict[str, Any]) -> dict[str, Any]:
     """The answer of this process's Reasoner (fast mode) to one wire body."""
-    from cobra_ppm.core.queries import action_query, stability_query
+    from cobra_ppm.core.queries import action_query, counterfactual_query, stability_query
     from cobra_ppm.evaluation.pool import reasoner
 
     engine = reasoner()
     if method == "stability":
         return dict(engine.run_stability(stability_query(body, engine.defaults)).to_dict())
+    if method == "counterfactual":
+        query = counterfactual_query(body, engine.defaults)
+        return dict(engine.run_counterfactual(query).to_dict())
     return dict(engine.run_next_best_action(action_query(body, engine.defaults)).to_dict())
 
 
@@ -69,13 +72,18 @@ class ServiceModel:
             )
 
     def answer(self, method: Method, body: dict[str, Any]) -> dict[str, Any]:
-        from cobra_ppm_client import NextBestActionRequest, StabilityRequest
-
-        request: Any = (
-            StabilityRequest.from_dict(body)
-            if method == "stability"
-            else NextBestActionRequest.from_dict(body)
+        from cobra_ppm_client import (
+            CounterfactualRequest,
+            NextBestActionRequest,
+            StabilityRequest,
         )
+
+        kinds: dict[str, Any] = {
+            "stability": StabilityRequest,
+            "next_best_action": NextBestActionRequest,
+            "counterfactual": CounterfactualRequest,
+        }
+        request: Any = kinds[method].from_dict(body)
         return dict(self._client.send(request).to_dict())
 
     def answer_all(

@@ -1,6 +1,8 @@
 """The ``bridge`` node: the COBRA-PPM service as a ROS service, an actionlib action and markers.
 
 - ``~stability`` (``cobra_ppm_ros/Stability``): P(the perceived tower stands);
+- ``~counterfactual`` (``cobra_ppm_ros/Counterfactual``): it fell (or stood) at the
+  commanded placement: P(it would have stood at each grid cell), and the two causes;
 - ``~next_best_action`` (actionlib, ``cobra_ppm_ros/NextBestAction``): where to place the
   next block; feedback while the query runs; cancelling or preempting the goal cancels
   the query on the server; a failed query aborts the goal with the error's text;
@@ -42,7 +44,12 @@ from cobra_ppm_ros.msg import (
     Placement,
     Routes,
 )
-from cobra_ppm_ros.srv import Stability, StabilityResponse
+from cobra_ppm_ros.srv import (
+    Counterfactual,
+    CounterfactualResponse,
+    Stability,
+    StabilityResponse,
+)
 
 # How long past a query's deadline the bridge waits for the client before it gives
 # up on it itself (the client's own read grace and retries stay inside the deadline).
@@ -118,6 +125,7 @@ class Bridge:
         self.tf_buffer = tf_buffer
         self.markers = rospy.Publisher("~markers", MarkerArray, queue_size=1, latch=True)
         self.service = rospy.Service("~stability", Stability, self.handle_stability)
+        self.what_if = rospy.Service("~counterfactual", Counterfactual, self.handle_counterfactual)
         self.action = actionlib.SimpleActionServer(
             rospy.resolve_name("~next_best_action"),
             NextBestActionAction,
@@ -174,6 +182,51 @@ class Bridge:
             seed=answer.seed,
             elapsed_ms=answer.elapsed_ms,
             routes=Routes(**wire.routes(answer)),
+        )
+
+    # -- counterfactual service
+
+    def handle_counterfactual(self, request: Any) -> CounterfactualResponse:
+        try:
+            to_table = self.to_table(request.tower.header)
+            arguments = wire.counterfactual_arguments(request, to_table)
+        except (BridgeError, ValueError) as exc:
+            raise rospy.ServiceException(f"invalid request: {exc}") from exc
+        call = self.calls.submit(self.client.counterfactual(**arguments))
+        if not call.wait(self.settings.timeout + DEADLINE_GRACE_S):
+            call.cancel(CANCEL_WAIT_S)
+            raise rospy.ServiceException(f"no answer within {self.settings.timeout:g} s")
+        try:
+            answer = call.result()
+        except Exception as exc:  # the client's errors, and anything else, go to the caller
+            raise rospy.ServiceException(error_text(exc)) from exc
+        where = wire.seat(arguments["tower"], arguments["block"])
+        found = wire.what_if(answer, where, to_table.inverse())
+
+        def placement(p: wire.Placement | None) -> Placement:
+            if p is None:
+                return Placement()
+            return Placement(position=Point(*p.position), p_stable=p.p_stable)
+
+        header = request.tower.header
+        return CounterfactualResponse(
+            header=Header(stamp=header.stamp, frame_id=self.request_frame(header)),
+            supported=found.supported,
+            reason=found.reason,
+            candidates=[placement(c) for c in found.candidates],
+            baseline=placement(found.baseline),
+            actuation=found.actuation,
+            perception=found.perception,
+            p_evidence=found.p_evidence,
+            ess=found.ess,
+            agreeing=found.agreeing,
+            samples=found.samples,
+            samples_requested=found.samples_requested,
+            seed=found.seed,
+            elapsed_ms=found.elapsed_ms,
+            routes=Routes(**found.routes),
+            posterior_mean=[Point(*m) for m in found.posterior_mean],
+            posterior_sigma=[Vector3(*v) for v in found.posterior_sigma],
         )
 
     # -- next-best-action action

@@ -117,6 +117,29 @@ def next_best_action_arguments(goal: Any, to_table: Transform) -> Body:
     }
 
 
+def counterfactual_arguments(request: Any, to_table: Transform) -> Body:
+    """Keyword arguments of ``client.counterfactual`` for a Counterfactual service request."""
+    length, width = int(request.grid_length), int(request.grid_width)
+    if (length == 0) != (width == 0):
+        raise ValueError(
+            "grid_length, grid_width: give both, or neither for the server's default grid"
+        )
+    x, y, _ = to_table.point(_vector(request.action))
+    placed = block_body(request.block, to_table, placed=True)
+    moved = [int(i) for i in request.moved]
+    return {
+        "tower": tower_body(request.tower, to_table),
+        "action": (x, y),
+        "stood": bool(request.stood),
+        "moved": moved or None,
+        "block": placed or None,
+        "noise": noise_body(request.noise),
+        "grid": (length, width) if length else None,
+        "samples": _optional(int(request.samples)),
+        "seed": _optional(int(request.seed)),
+    }
+
+
 # ---------------------------------------------------------------------------
 # answers
 
@@ -219,3 +242,54 @@ def grid_shape(answer: Any, where: Seat) -> tuple[int, int]:
     length = len({round(p[0], 6) for p in local})
     width = len({round(p[1], 6) for p in local})
     return max(length, 1), max(width, 1)
+
+
+@dataclass(frozen=True)
+class WhatIf:
+    """A counterfactual answer with the grid and the baseline in the request's frame."""
+
+    supported: bool
+    reason: str
+    candidates: list[Placement]
+    baseline: Placement | None
+    actuation: float
+    perception: float
+    p_evidence: float
+    ess: float
+    agreeing: int
+    samples: int
+    samples_requested: int
+    seed: int
+    elapsed_ms: float
+    routes: Routes
+    posterior_mean: list[Vec3]  # table frame, z = 0
+    posterior_sigma: list[Vec3]  # table frame, z = 0
+
+
+def what_if(answer: Any, where: Seat, from_table: Transform) -> WhatIf:
+    """A ``CounterfactualResult`` of the client, its placements in the request's frame."""
+
+    def placement(action: Any) -> Placement:
+        return Placement(
+            from_table.point((action.x, action.y, where.rest_z)), float(action.p_stable)
+        )
+
+    causes = answer.causes
+    return WhatIf(
+        supported=bool(answer.supported),
+        reason=str(answer.reason or ""),
+        candidates=[placement(c) for c in answer.candidates],
+        baseline=None if answer.baseline is None else placement(answer.baseline),
+        actuation=0.0 if causes is None else float(causes.actuation),
+        perception=0.0 if causes is None else float(causes.perception),
+        p_evidence=float(answer.p_evidence),
+        ess=float(answer.ess),
+        agreeing=int(answer.agreeing),
+        samples=int(answer.samples),
+        samples_requested=int(answer.samples_requested),
+        seed=int(answer.seed),
+        elapsed_ms=float(answer.elapsed_ms),
+        routes=routes(answer),
+        posterior_mean=[(float(p.mean[0]), float(p.mean[1]), 0.0) for p in answer.posterior],
+        posterior_sigma=[(float(p.sigma[0]), float(p.sigma[1]), 0.0) for p in answer.posterior],
+    )

@@ -6,6 +6,7 @@ import { DEFAULT_SIZE, resolved, seat, topHeight, verticalHalf, yawOf, yawQuater
 import { curlCommand, endpoint, pythonCode } from "./snippets.js";
 import { drawLegend, drawTopView } from "./topview.js";
 import { View3D } from "./view3d.js";
+import { runWhatIf } from "./whatif.js";
 
 const KEY_STORE = "cobra-ppm-api-key";
 const $ = (id) => document.getElementById(id);
@@ -317,6 +318,38 @@ async function run(kind) {
   }
 }
 
+/** What the "what if" view needs from the page (whatif.js): the form's body, the fetch. */
+const whatIfPage = {
+  body() {
+    clearError();
+    const parsed = parseTower();
+    if (!parsed.ok) {
+      showError({ field: "tower", message: `tower: the tower text is not valid JSON (${parsed.error.message})` });
+      return null;
+    }
+    return buildBody("nba", parsed.tower);
+  },
+  number: fieldValue,
+  defaultGrid: () => state.config.defaults.grid,
+  fail: showError,
+  async post(kind, body) {
+    state.request = { kind, body };
+    renderRequest();
+    const headers = { "content-type": "application/json", accept: "application/json" };
+    if (state.apiKey) headers.authorization = `Bearer ${state.apiKey}`;
+    const response = await fetch(endpoint(kind), { method: "POST", headers, body: JSON.stringify(body) });
+    const text = await response.text();
+    let answer = null;
+    try {
+      answer = JSON.parse(text);
+    } catch {
+      answer = null;
+    }
+    $("response-text").textContent = answer ? pretty(answer) : text;
+    return { ok: response.ok, status: response.status, answer, text };
+  },
+};
+
 // -- rendering ------------------------------------------------------------------------
 
 /** Resolves once the browser has painted what was drawn (the frame after the next). */
@@ -556,6 +589,7 @@ async function start() {
   $("seat-blocks").addEventListener("click", seatBlocks);
   $("run-stability").addEventListener("click", () => run("stability"));
   $("run-nba").addEventListener("click", () => run("nba"));
+  $("run-whatif").addEventListener("click", () => runWhatIf(whatIfPage));
   $("return_samples").addEventListener("change", redraw);
   $("key-form").addEventListener("submit", saveKey);
   for (const tab of document.querySelectorAll("[data-tab]")) {

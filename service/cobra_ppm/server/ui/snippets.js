@@ -1,8 +1,8 @@
 // The request the page sends, as text to copy: JSON, a curl command, Python client code.
 // The API key never appears in them: they read it from $COBRA_API_KEY.
 
-const PATHS = { stability: "/v1/stability", nba: "/v1/next-best-action" };
-const METHODS = { stability: "stability", nba: "next_best_action" };
+const PATHS = { stability: "/v1/stability", nba: "/v1/next-best-action", counterfactual: "/v1/counterfactual" };
+const METHODS = { stability: "stability", nba: "next_best_action", counterfactual: "counterfactual" };
 
 export function endpoint(kind) {
   return PATHS[kind];
@@ -43,7 +43,8 @@ export function pythonLiteral(value, indent = "") {
 }
 
 export function pythonCode(kind, body, origin, auth, timeout) {
-  const { tower, ...options } = body;
+  const { tower, outcome, ...options } = body;
+  if (outcome) Object.assign(options, outcome); // the client takes stood= and moved=
   const args = ["tower"];
   for (const [name, value] of Object.entries(options)) {
     const literal = name === "grid" && Array.isArray(value) && value.length === 2 ? `(${value.map(pythonLiteral).join(", ")})` : pythonLiteral(value, "    ");
@@ -51,10 +52,12 @@ export function pythonCode(kind, body, origin, auth, timeout) {
   }
   if (timeout !== undefined) args.push(`timeout=${pythonLiteral(timeout)}`);
   const key = auth ? `, api_key=os.environ["COBRA_API_KEY"]` : "";
-  const report =
-    kind === "stability"
-      ? `    print(result.p_stable, result.interval, result.ess)`
-      : `    print(result.action, result.feasible, result.best, result.baseline)`;
+  const reports = {
+    stability: `    print(result.p_stable, result.interval, result.ess)`,
+    nba: `    print(result.action, result.feasible, result.best, result.baseline)`,
+    counterfactual: `    print(result.supported, result.causes, [c.p_stable for c in result.candidates])`,
+  };
+  const report = reports[kind];
   return [
     ...(auth ? ["import os", ""] : []),
     "from cobra_ppm_client import HttpClient",
