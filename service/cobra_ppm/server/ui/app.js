@@ -337,6 +337,8 @@ const whatIfPage = {
     renderRequest();
     const headers = { "content-type": "application/json", accept: "application/json" };
     if (state.apiKey) headers.authorization = `Bearer ${state.apiKey}`;
+    const timeout = timeoutSeconds();
+    if (timeout !== undefined) headers["x-timeout-ms"] = String(Math.round(timeout * 1000));
     const response = await fetch(endpoint(kind), { method: "POST", headers, body: JSON.stringify(body) });
     const text = await response.text();
     let answer = null;
