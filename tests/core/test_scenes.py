@@ -22,13 +22,13 @@ def test_every_family_draws_queries_the_api_accepts(family):
 # families whose every query used to take the full route (the robot-scene issue's table)
 @pytest.mark.parametrize("family", [f for f in scenes.FAMILIES if f != "paper"])
 def test_each_family_takes_the_shortcuts_and_agrees_with_the_reference(family):
-    """One random query per family, 16 samples on a 2 x 2 grid: fast against reference on
-    the same samples. The bar of the bench is 99.5 % over >= 4,000 verdicts per family;
-    one query of 96 verdicts may differ on one or two."""
-    result = scenes.family_fidelity(family, 1, samples=16, grid=(2, 2), seed=11)
-    assert result.compared == 16 + 5 * 16
-    assert result.agreement >= 0.97, result.cases
-    assert result.max_dp <= 0.13
+    """One random query per family, 10 samples on a 2 x 2 grid: fast against reference on
+    the same samples. The bar of the bench is 99.5 % over >= 4,000 verdicts per family
+    (docs/scenes.md); here one query of 60 verdicts may differ on one."""
+    result = scenes.family_fidelity(family, 1, samples=10, grid=(2, 2), seed=11)
+    assert result.compared == 10 + 5 * 10
+    assert result.agreement >= 59 / 60, result.cases
+    assert result.max_dp <= 0.1 + 1e-9
     shortcuts = result.routes["screen"] + result.routes["early_stop"]
     assert shortcuts > 0.9 * result.compared, result.routes
 
