@@ -192,7 +192,8 @@ class Admission:
                 retry_after=self.retry_after_s,
             )
         units = work_units(method, query)
-        key = cost_key(method, query) if hasattr(query, "tower") else method
+        priced = getattr(query, "base", query)  # a counterfactual's perception and block
+        key = cost_key(method, priced) if hasattr(priced, "tower") else method
         cost_s = self.costs.estimate(key, units)
         allowed_s = self.headroom * timeout_s
         compute_s = self.predicted_s(cost_s, workers, parallelism)
