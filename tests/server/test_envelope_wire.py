@@ -29,6 +29,11 @@ def test_info_states_the_envelope(live_server):
     assert envelope["thresholds_recorded_at"] == {"edge": 0.075, "gravity": -9.81}
     assert envelope["early_stop"]["rate_hz"] == [240.0, 240.0]
     assert envelope["screen_thresholds"]["stable_margin"] == 0.0025
+    # the general rule's domain: null where it has no bound
+    assert envelope["general"]["blocks"] == [1, 10]
+    assert envelope["general"]["aspect"] is None
+    assert envelope["general"]["observation_sigma_edges"] == [0.0, None]
+    assert envelope["general_rule"]["height_margin"] == 0.06
 
 
 def test_answers_count_the_samples_of_each_route(live_server):

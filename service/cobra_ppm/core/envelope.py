@@ -351,9 +351,17 @@ class Domain:
         return np.asarray((drop <= self.max_drop_edges) & flat & aligned)
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON-ready: a span as [low, high], and None (null) where there is no bound."""
+
+        def bound(value: Any) -> Any:
+            return None if isinstance(value, float) and math.isinf(value) else value
+
         out: dict[str, Any] = {}
         for name, value in asdict(self).items():
-            out[name] = [value["low"], value["high"]] if isinstance(value, dict) else value
+            if isinstance(value, dict):
+                out[name] = [bound(value["low"]), bound(value["high"])]
+            else:
+                out[name] = bound(value)
         return out
 
 
