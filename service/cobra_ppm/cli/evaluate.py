@@ -9,12 +9,13 @@
     cobra-ppm eval counterfactual --failures 200 --successes 200 --out results/counterfactual
     cobra-ppm eval stability --looks 4 --model-noise anisotropic --out results/stability_k4
     cobra-ppm eval looks     --looks 1 2 4 8 --towers 1000 --out results/looks
+    cobra-ppm eval build     --trials 200 --blocks 3 --looks 1 --retries 1 --out results/build
     cobra-ppm eval stability --url http://cobra.example:8000 --concurrency 16   # a deployment
 
 Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
 spreads the cases over spawned processes (default: every core), each with its own
 Reasoner and MuJoCo. ``stability`` and ``action`` take ``--url URL`` or ``--grpc
-HOST:PORT`` to send the model's queries to a deployed service, ``--concurrency``
+HOST:PORT`` (``build`` too) to send the model's queries to a deployed service, ``--concurrency``
 at a time (MuJoCo still runs here); the same seeds give the same figures. Needs the
 server and eval extras (torch, pyro, pybullet, mujoco, matplotlib, tqdm); they are
 imported inside the handlers.
@@ -306,6 +307,54 @@ def _action_oracle(args: argparse.Namespace) -> int:
     return _print_summary({"rate": report["rate"], "elapsed_s": report["elapsed_s"]}, args.out)
 
 
+def _start(path: Path | None) -> tuple[tuple[float, float, float], ...]:
+    """The true start tower's block centres from a tower JSON file; default one cube."""
+    from cobra_ppm.core.types import Tower
+    from cobra_ppm.errors import InvalidInput
+    from cobra_ppm.evaluation.towers import EDGE
+
+    if path is None:
+        return ((0.0, 0.0, EDGE / 2),)
+    data = json.loads(path.read_text())
+    try:
+        tower = Tower.from_dict(data.get("tower", data) if isinstance(data, dict) else data)
+    except InvalidInput as error:
+        raise SystemExit(f"--start {path}: {error}") from error
+    return tuple(b.position for b in tower.blocks)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.build_task import BuildSettings, markdown_table, run_build
+
+    try:
+        settings = BuildSettings(
+            trials=args.trials,
+            blocks=args.blocks,
+            looks=args.looks,
+            retries=args.retries,
+            samples=args.samples,
+            seed=args.seed,
+            grid=args.grid,
+            model_noise=args.model_noise,
+            world_observation_sigma=_perception_sigma(args.perception_noise),
+            placement_noise=args.placement_noise,
+            policies=tuple(args.policies),
+            start=_start(args.start),
+        )
+    except ValueError as error:
+        raise SystemExit(f"cobra-ppm eval build: {error}") from error
+    report = run_build(
+        settings,
+        args.out,
+        workers=args.workers,
+        progress=not args.no_progress,
+        service=_target(args),
+    )
+    print(markdown_table(report), file=sys.stderr)
+    summary = {"summary": report["summary"], "elapsed_s": report["elapsed_s"]}
+    return _print_summary(summary, args.out)
+
+
 def register(subparsers: Any) -> None:
     """Add ``eval`` and its sub-commands (stability, action, heatmap, the oracles, simgap)."""
     parser = subparsers.add_parser(
@@ -410,6 +459,37 @@ def register(subparsers: Any) -> None:
     _model(counterfactual)
     _common(counterfactual, "results/counterfactual")
     counterfactual.set_defaults(func=_counterfactual)
+
+    build = tasks.add_parser(
+        "build", help="the robot loop: build towers block by block in MuJoCo, per policy"
+    )
+    build.add_argument("--trials", type=int, default=200, help="trials per policy")
+    build.add_argument("--blocks", type=int, default=3, help="N: build until N blocks stand")
+    build.add_argument("--looks", type=int, default=1, help="looks per perception (1-32)")
+    build.add_argument(
+        "--retries", type=int, default=1, help="retries of a level whose placed block alone fell"
+    )
+    build.add_argument("--grid", type=_grid, default=(5, 5), help="candidate grid, e.g. 5x5")
+    build.add_argument(
+        "--placement-noise",
+        choices=("anisotropic", "isotropic", "none"),
+        default="anisotropic",
+        help="the world's placement noise: Table I per axis (default), its average, none",
+    )
+    build.add_argument(
+        "--policies",
+        nargs="+",
+        default=["centre", "nba", "nba-adaptive", "nba-cf", "truth"],
+        choices=("centre", "nba", "nba-adaptive", "nba-cf", "truth"),
+    )
+    build.add_argument(
+        "--start", type=Path, default=None, help="a tower JSON to start from (default one cube)"
+    )
+    _model(build)
+    _world(build)
+    _service(build)
+    _common(build, "results/build")
+    build.set_defaults(func=_build)
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")

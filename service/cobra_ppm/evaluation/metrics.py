@@ -195,3 +195,43 @@ def stability_report(labels: np.ndarray, scores: np.ndarray, bins: int = 10) -> 
         "pr": pr_curve(labels, scores).as_dict(),
         "reliability": reliability.as_dict(),
     }
+
+
+def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95 % interval of a proportion ``successes / n`` (n trials)."""
+    from cobra_ppm.core.inference import wilson_interval
+
+    return wilson_interval(successes / n if n else 0.0, float(n), z)
+
+
+def paired_difference(
+    first: np.ndarray, second: np.ndarray, z: float = 1.959964
+) -> dict[str, float | int | list[float]]:
+    """P(first) − P(second) on paired 0/1 outcomes, with Newcombe's interval (method 10).
+
+    ``first`` and ``second`` (n,) are the outcomes of the same trials under two
+    policies; the interval combines each proportion's Wilson interval with the
+    correlation of the pairs (Newcombe 1998, Stat. Med. 17:2635, method 10).
+    """
+    x = np.asarray(first, dtype=bool).ravel()
+    y = np.asarray(second, dtype=bool).ravel()
+    if x.shape != y.shape or x.size == 0:
+        raise ValueError("paired outcomes must be non-empty and of the same length")
+    n = x.size
+    a, b = int(np.sum(x & y)), int(np.sum(x & ~y))
+    c, d = int(np.sum(~x & y)), int(np.sum(~x & ~y))
+    p1, p2 = (a + b) / n, (a + c) / n
+    l1, u1 = wilson(a + b, n, z)
+    l2, u2 = wilson(a + c, n, z)
+    denominator = float(a + b) * (c + d) * (a + c) * (b + d)
+    phi = (a * d - b * c) / np.sqrt(denominator) if denominator > 0 else 0.0
+    below = np.sqrt(max((p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2, 0.0))
+    above = np.sqrt(max((u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2, 0.0))
+    difference = p1 - p2
+    return {
+        "n": n,
+        "difference": difference,
+        "interval": [max(-1.0, difference - below), min(1.0, difference + above)],
+        "first_only": b,
+        "second_only": c,
+    }

@@ -273,3 +273,28 @@ def counterfactual_example_png(report: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
+
+
+def build_png(report: dict[str, Any], path: Path) -> None:
+    """The robot loop: P(reach height n) per policy, with Wilson 95 % intervals."""
+    fig, ax = plt.subplots(figsize=(5.2, 4.0))
+    policies = report["summary"]["policies"]
+    for k, (policy, row) in enumerate(policies.items()):
+        heights = [int(n) for n in row["reach"]]
+        rates = np.array([p["rate"] for p in row["reach"].values()])
+        low = rates - np.array([p["interval"][0] for p in row["reach"].values()])
+        high = np.array([p["interval"][1] for p in row["reach"].values()]) - rates
+        shift = 0.06 * (k - (len(policies) - 1) / 2)
+        ax.errorbar(
+            np.array(heights) + shift, rates, yerr=[low, high], marker="o", capsize=3, label=policy
+        )
+    ax.set_xlabel("tower height n (blocks)")
+    ax.set_ylabel("P(reach height n)")
+    ax.set_xticks([int(n) for n in next(iter(policies.values()))["reach"]])
+    ax.set_ylim(0, 1.02)
+    settings = report["settings"]
+    ax.set_title(
+        f"robot loop: {settings['trials']} trials, {settings['looks']} look(s)", fontsize=9
+    )
+    ax.legend(fontsize=8)
+    _save(fig, path)

@@ -1,0 +1,423 @@
+"""The robot loop end to end (SPEC §8): build a tower block by block, MuJoCo as the world.
+
+Per trial and policy, from one cube at the origin (or a given tower):
+
+1. perceive the true tower ``looks`` times through the world's measurement noise
+   (Table I);
+2. decide where to place the next cube (the policy; all but the centre baseline ask
+   the model for its next-best action, in process or from a deployed service);
+3. release a cube there plus the world's placement noise W_A in MuJoCo and let it
+   settle for the verdict's horizon; the settled bodies are the new true tower;
+4. the IsStable verdict, block by block: it stood (one level up, back to 1); only the
+   placed block fell off and the rest stood (the robot removes it and, with retries
+   left, tries that level again); or the tower fell (the trial ends).
+
+The trial ends at ``blocks`` cubes or a fall. Policies: ``centre`` (the centre of
+the perceived top block), ``nba`` (next-best action, fixed samples), ``nba-adaptive``
+(sequential allocation), ``nba-cf`` (as ``nba``, but a retry asks the counterfactual
+of the failure and carries its ``posterior`` into the retry's query as ``prior``),
+and ``truth`` (the next-best action on the true tower with a negligible perception
+noise: the ceiling of perception). Every policy sees the same perception draws and
+placement draws at the same (trial, level, attempt): common random numbers, so the
+policies are compared on paired trials.
+
+The robot perceives positions only: the perceived cubes are axis-aligned (a settled
+cube keeps a fraction of a degree of tilt in MuJoCo; the world keeps it).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cobra_ppm.core.geometry import placement_batch
+from cobra_ppm.core.physics import tilt_degrees
+from cobra_ppm.core.types import (
+    IDENTITY,
+    Block,
+    PhysicsConfig,
+    PlacedBlock,
+    Tower,
+    Vec3,
+    fuse_looks,
+)
+from cobra_ppm.evaluation.metrics import paired_difference, wilson
+from cobra_ppm.evaluation.noise import (
+    TABLE_I_OBSERVATION_SIGMA,
+    ModelNoiseName,
+    PlacementNoiseName,
+    WorldNoise,
+    model_noise,
+    placement_sigma,
+)
+from cobra_ppm.evaluation.pool import ground_truth, run_records
+from cobra_ppm.evaluation.results import case_seed, provenance, write_json
+from cobra_ppm.evaluation.service import Method, ServiceModel, ServiceTarget, local_answer
+from cobra_ppm.evaluation.towers import EDGE
+
+POLICIES = ("centre", "nba", "nba-adaptive", "nba-cf", "truth")
+# the perception noise the "truth" policy tells the model: the smallest σ it accepts
+TRUTH_SIGMA = 1e-6
+STOOD, PLACED_FELL, TOWER_FELL = "stood", "placed-fell", "tower-fell"
+# draws per (trial, level, attempt): streams of the perception and the placement noise
+_LOOKS_STREAM, _PLACE_STREAM = 1, 2
+_DECISIONS_PER_TRIAL = 4096  # query seeds: a trial's decisions never share a seed
+
+
+@dataclass(frozen=True)
+class BuildSettings:
+    trials: int = 200
+    blocks: int = 3  # N: the height to build to
+    looks: int = 1
+    retries: int = 1
+    samples: int = 50
+    seed: int = 0
+    grid: tuple[int, int] = (5, 5)
+    tau_stable: float = 0.8
+    tau_cluster: float = 0.2
+    model_noise: ModelNoiseName = "isotropic"
+    world_observation_sigma: Vec3 = TABLE_I_OBSERVATION_SIGMA
+    placement_noise: PlacementNoiseName = "anisotropic"
+    policies: tuple[str, ...] = POLICIES
+    # the true start tower's block centres (bottom first): one cube at the origin
+    start: tuple[Vec3, ...] = ((0.0, 0.0, EDGE / 2),)
+
+    def __post_init__(self) -> None:
+        unknown = [p for p in self.policies if p not in POLICIES]
+        if unknown:
+            raise ValueError(f"unknown policies {unknown}; choose from {list(POLICIES)}")
+        if not self.start:
+            raise ValueError("start must hold at least one block")
+        if self.blocks <= len(self.start):
+            raise ValueError(f"blocks must exceed the start tower's {len(self.start)}")
+        if self.looks < 1 or self.retries < 0 or self.trials < 1:
+            raise ValueError("looks and trials must be at least 1, retries at least 0")
+
+
+def start_tower(settings: BuildSettings) -> Tower:
+    return Tower(tuple(Block(position=tuple(p), id=f"b{i}") for i, p in enumerate(settings.start)))
+
+
+@dataclass(frozen=True)
+class Release:
+    """What the world did with one released cube."""
+
+    outcome: str
+    moved: tuple[int, ...]
+    tower: Tower  # the true tower after it: settled, without a cube that fell off
+
+
+def release(tower: Tower, applied: np.ndarray, config: PhysicsConfig | None = None) -> Release:
+    """Release a cube at ``applied`` (x, y, dz) on the true ``tower`` in MuJoCo; let it settle."""
+    config = config or PhysicsConfig()
+    positions = np.array([b.position for b in tower.blocks], dtype=float)[None]
+    batch = placement_batch(positions, tower, PlacedBlock(), np.asarray(applied)[None], config)
+    end_pos, end_orn = ground_truth().simulate(batch, 0)
+    shift = np.linalg.norm(end_pos - batch.rest_positions[0], axis=-1)
+    tilt = tilt_degrees(batch.orientations[0], end_orn)
+    moved = np.flatnonzero((shift >= config.move_threshold) | (tilt >= config.tilt_threshold_deg))
+    settled = tuple(
+        replace(block, position=tuple(p.tolist()), orientation=tuple(q.tolist()))
+        for block, p, q in zip(
+            (*tower.blocks, Block(position=(0.0, 0.0, 0.0), id=f"b{len(tower)}")),
+            end_pos,
+            end_orn,
+            strict=True,
+        )
+    )
+    placed = len(tower)
+    if moved.size == 0:
+        return Release(STOOD, (), Tower(settled))
+    if moved.tolist() == [placed]:
+        return Release(PLACED_FELL, (placed,), Tower(settled[:placed]))
+    return Release(TOWER_FELL, tuple(int(i) for i in moved), Tower(settled))
+
+
+def perceive(tower: Tower, settings: BuildSettings, rng: np.random.Generator) -> list[Tower]:
+    """``looks`` perceptions of the true tower: Table I noise on positions, cubes axis-aligned."""
+    world = WorldNoise(observation_sigma=settings.world_observation_sigma)
+    return [
+        Tower(tuple(replace(b, orientation=IDENTITY) for b in world.perceive(tower, rng).blocks))
+        for _ in range(settings.looks)
+    ]
+
+
+def perception_body(looks: list[Tower]) -> dict[str, Any]:
+    if len(looks) == 1:
+        return {"tower": looks[0].to_dict()}
+    return {"observations": [look.to_dict() for look in looks]}
+
+
+_models: dict[ServiceTarget, ServiceModel] = {}
+
+
+def answer(method: Method, body: dict[str, Any], service: ServiceTarget | None) -> dict[str, Any]:
+    """This process's Reasoner's answer, or the deployed service's (one client per process)."""
+    if service is None:
+        return local_answer(method, body)
+    if service not in _models:
+        _models[service] = ServiceModel(service)
+    return _models[service].answer(method, body)
+
+
+def _draws(settings: BuildSettings, index: int, level: int, attempt: int, stream: int) -> Any:
+    return np.random.default_rng([settings.seed, index, level, attempt, stream])
+
+
+def _query_seed(settings: BuildSettings, index: int, decision: int) -> int:
+    return case_seed(settings.seed, index) * _DECISIONS_PER_TRIAL + decision
+
+
+def decide(
+    policy: str,
+    looks: list[Tower],
+    truth: Tower,
+    prior: list[dict[str, Any]] | None,
+    settings: BuildSettings,
+    seed: int,
+    service: ServiceTarget | None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The policy's next-best-action body and its decision: (x, y), latency, Φ."""
+    if policy == "centre":
+        top = fuse_looks(looks).top.position
+        return {}, {"action": [top[0], top[1]], "latency_s": 0.0, "p_stable": None}
+    noise = model_noise(settings.model_noise)
+    if policy == "truth":
+        noise = replace(noise, observation_sigma=(TRUTH_SIGMA,) * 3)
+        seen = [Tower(tuple(replace(b, orientation=IDENTITY) for b in truth.blocks))]
+    else:
+        seen = looks
+    body: dict[str, Any] = {
+        **perception_body(seen),
+        "grid": list(settings.grid),
+        "samples": settings.samples,
+        "seed": seed,
+        "noise": noise.to_dict(),
+        "tau_stable": settings.tau_stable,
+        "tau_cluster": settings.tau_cluster,
+    }
+    if policy == "nba-adaptive":
+        body["adaptive"] = True
+    if prior:
+        body["prior"] = prior
+    started = time.perf_counter()
+    reply = answer("next_best_action", body, service)
+    latency = time.perf_counter() - started
+    return body, {
+        "action": [reply["action"]["x"], reply["action"]["y"]],
+        "latency_s": latency,
+        "elapsed_ms": reply["elapsed_ms"],
+        "p_stable": reply["action"]["p_stable"],
+        "feasible": reply["feasible"],
+    }
+
+
+def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> dict[str, Any]:
+    """One trial of one policy: build until ``blocks`` cubes stand or the tower falls."""
+    index, policy, settings, service = job
+    truth = start_tower(settings)
+    steps: list[dict[str, Any]] = []
+    level, attempt, decision = len(truth), 0, 0
+    prior: list[dict[str, Any]] | None = None
+    fell = False
+    while len(truth) < settings.blocks:
+        looks = perceive(truth, settings, _draws(settings, index, level, attempt, _LOOKS_STREAM))
+        body, step = decide(
+            policy, looks, truth, prior, settings, _query_seed(settings, index, decision), service
+        )
+        decision += 1
+        w_a = _draws(settings, index, level, attempt, _PLACE_STREAM).normal(size=3)
+        applied = np.array([*step["action"], 0.0]) + w_a * np.asarray(
+            placement_sigma(settings.placement_noise)
+        )
+        result = release(truth, applied)
+        step.update(level=level, attempt=attempt, applied=applied.tolist(), outcome=result.outcome)
+        step["prior"] = prior is not None
+        prior = None
+        steps.append(step)
+        truth = result.tower
+        if result.outcome == STOOD:
+            level, attempt = level + 1, 0
+            continue
+        if result.outcome == TOWER_FELL or attempt >= settings.retries:
+            fell = result.outcome == TOWER_FELL
+            break
+        if policy == "nba-cf":
+            seed = _query_seed(settings, index, decision)
+            prior = _counterfactual_prior(body, step, result, settings, service, seed)
+            decision += 1
+        attempt += 1
+    height = len(truth) if not fell else level
+    return {
+        "index": index * len(POLICIES) + POLICIES.index(policy),
+        "trial": index,
+        "policy": policy,
+        "height": height,
+        "fell": fell,
+        "placed": len(steps),
+        "steps": steps,
+        "true_positions": [list(b.position) for b in truth.blocks],
+    }
+
+
+def _counterfactual_prior(
+    body: dict[str, Any],
+    step: dict[str, Any],
+    result: Release,
+    settings: BuildSettings,
+    service: ServiceTarget | None,
+    seed: int,
+) -> list[dict[str, Any]] | None:
+    """The failure's counterfactual on the decision's own perception: its ``posterior``."""
+    query: dict[str, Any] = {
+        key: body[key] for key in ("tower", "observations", "prior", "noise", "grid") if key in body
+    }
+    query.update(
+        action={"x": step["action"][0], "y": step["action"][1]},
+        outcome={"stood": False, "moved": list(result.moved)},
+        samples=settings.samples,
+        seed=seed,
+    )
+    started = time.perf_counter()
+    reply = answer("counterfactual", query, service)
+    step["counterfactual"] = {
+        "latency_s": time.perf_counter() - started,
+        "supported": reply["supported"],
+        "ess": reply["ess"],
+        "p_evidence": reply["p_evidence"],
+    }
+    return list(reply["posterior"]) if reply["supported"] and reply.get("posterior") else None
+
+
+def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str, Any]:
+    """P(reach height n) per policy with Wilson intervals; paired differences at height N."""
+    start = len(settings.start)
+    heights = range(start + 1, settings.blocks + 1)
+    by_policy = {
+        p: sorted((r for r in records if r["policy"] == p), key=lambda r: r["trial"])
+        for p in settings.policies
+    }
+    table: dict[str, Any] = {}
+    for policy, rows in by_policy.items():
+        reached = np.array([r["height"] for r in rows])
+        placed = np.array([r["placed"] for r in rows])
+        latencies = np.array([s["latency_s"] for r in rows for s in r["steps"]])
+        table[policy] = {
+            "trials": len(rows),
+            "reach": {str(n): _proportion(int(np.sum(reached >= n)), len(rows)) for n in heights},
+            "fell": int(sum(r["fell"] for r in rows)),
+            "placed_mean": float(placed.mean()),
+            "placed_counts": {str(k): int(np.sum(placed == k)) for k in np.unique(placed)},
+            "retries": int(sum(s["attempt"] > 0 for r in rows for s in r["steps"])),
+            "decision_latency_s": _latency(latencies) if policy != "centre" else None,
+            "counterfactual_latency_s": _latency(
+                np.array(
+                    [
+                        s["counterfactual"]["latency_s"]
+                        for r in rows
+                        for s in r["steps"]
+                        if "counterfactual" in s
+                    ]
+                )
+            ),
+        }
+    paired: dict[str, Any] = {}
+    top = settings.blocks
+    for first, second in (
+        ("nba", "centre"),
+        ("nba-adaptive", "centre"),
+        ("nba-cf", "centre"),
+        ("nba-cf", "nba"),
+        ("truth", "nba"),
+    ):
+        if first in by_policy and second in by_policy:
+            a = np.array([r["height"] >= top for r in by_policy[first]])
+            b = np.array([r["height"] >= top for r in by_policy[second]])
+            paired[f"{first} - {second}"] = paired_difference(a, b)
+    return {"policies": table, "paired_at_top": paired}
+
+
+def _proportion(successes: int, n: int) -> dict[str, Any]:
+    return {
+        "successes": successes,
+        "n": n,
+        "rate": successes / n,
+        "interval": list(wilson(successes, n)),
+    }
+
+
+def _latency(values: np.ndarray) -> dict[str, Any] | None:
+    if values.size == 0:
+        return None
+    return {
+        "decisions": int(values.size),
+        "median": float(np.median(values)),
+        "p90": float(np.quantile(values, 0.9)),
+        "mean": float(values.mean()),
+        "max": float(values.max()),
+    }
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """P(reach height n) per policy (Wilson 95 %), blocks placed, decision latency."""
+    settings = report["settings"]
+    heights = list(next(iter(report["summary"]["policies"].values()))["reach"])
+    head = " | ".join(f"P(height ≥ {n})" for n in heights)
+    lines = [
+        f"| policy | {head} | fell | blocks placed / trial | decision median (p90) |",
+        "|---" * (len(heights) + 4) + "|",
+    ]
+    for policy, row in report["summary"]["policies"].items():
+        cells = " | ".join(
+            f"{p['rate']:.3f} [{p['interval'][0]:.3f}, {p['interval'][1]:.3f}]"
+            for p in row["reach"].values()
+        )
+        lat = row["decision_latency_s"]
+        latency = f"{lat['median']:.2f} s ({lat['p90']:.2f} s)" if lat else "–"
+        lines.append(
+            f"| {policy} | {cells} | {row['fell']} | {row['placed_mean']:.2f} | {latency} |"
+        )
+    lines.append("")
+    lines.append(f"Paired at height {settings['blocks']} (Newcombe 95 %):")
+    lines.append("")
+    for name, d in report["summary"]["paired_at_top"].items():
+        lo, hi = d["interval"]
+        lines.append(f"- {name}: {d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}] (n = {d['n']})")
+    return "\n".join(lines)
+
+
+def run_build(
+    settings: BuildSettings,
+    out: Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    service: ServiceTarget | None = None,
+) -> dict[str, Any]:
+    """Run every (trial, policy) loop; write ``build.json``, ``build.md`` and ``build.png``."""
+    started = time.perf_counter()
+    jobs = [(i, p, settings, service) for i in range(settings.trials) for p in settings.policies]
+    records = run_records(
+        build_trial, jobs, workers=workers, description="build", progress=progress
+    )
+    report: dict[str, Any] = {
+        "task": "build",
+        "settings": asdict(settings),
+        "elapsed_s": time.perf_counter() - started,
+        "workers": workers,
+        "service": None if service is None else service.name,
+        "provenance": provenance(),
+    }
+    report["summary"] = summary(records, settings)
+    report["trials"] = records
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "build.json", report)
+    (out / "build.md").write_text(markdown_table(report) + "\n")
+    from cobra_ppm.evaluation.plots import build_png
+
+    build_png(report, out / "build.png")
+    return report
