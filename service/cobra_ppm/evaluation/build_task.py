@@ -99,7 +99,9 @@ class BuildSettings:
 
 
 def start_tower(settings: BuildSettings) -> Tower:
-    return Tower(tuple(Block(position=tuple(p), id=f"b{i}") for i, p in enumerate(settings.start)))
+    return Tower(
+        tuple(Block(position=(p[0], p[1], p[2]), id=f"b{i}") for i, p in enumerate(settings.start))
+    )
 
 
 @dataclass(frozen=True)
