@@ -107,6 +107,8 @@ def test_run_build_writes_the_table_the_plot_and_the_paired_intervals(tmp_path: 
         assert 0.0 <= lo <= row["reach"]["3"]["rate"] <= hi <= 1.0
     assert table["centre"]["decision_latency_s"] is None
     assert table["nba"]["decision_latency_s"]["decisions"] >= 4
+    by_level = table["nba"]["decision_latency_by_level_s"]
+    assert set(by_level) == {"1", "2"} and by_level["1"]["decisions"] >= 2
     assert set(report["summary"]["paired_at_top"]) == {
         "nba - centre",
         "nba-cf - centre",

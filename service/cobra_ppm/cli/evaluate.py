@@ -14,9 +14,10 @@
 
 Each writes a JSON of every figure (and the PNGs) into ``--out``; ``--workers``
 spreads the cases over spawned processes (default: every core), each with its own
-Reasoner and MuJoCo. ``stability`` and ``action`` take ``--url URL`` or ``--grpc
-HOST:PORT`` (``build`` too) to send the model's queries to a deployed service, ``--concurrency``
-at a time (MuJoCo still runs here); the same seeds give the same figures. Needs the
+Reasoner and MuJoCo. ``stability``, ``action`` and ``build`` take ``--url URL`` or
+``--grpc HOST:PORT`` to send the model's queries to a deployed service, ``--concurrency``
+at a time (``build``: one loop per worker, so ``--workers`` at a time; MuJoCo still
+runs here); the same seeds give the same figures. Needs the
 server and eval extras (torch, pyro, pybullet, mujoco, matplotlib, tqdm); they are
 imported inside the handlers.
 """

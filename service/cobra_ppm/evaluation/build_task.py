@@ -316,6 +316,16 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             "placed_counts": {str(k): int(np.sum(placed == k)) for k in np.unique(placed)},
             "retries": int(sum(s["attempt"] > 0 for r in rows for s in r["steps"])),
             "decision_latency_s": _latency(latencies) if policy != "centre" else None,
+            "decision_latency_by_level_s": {
+                str(level): _latency(
+                    np.array(
+                        [s["latency_s"] for r in rows for s in r["steps"] if s["level"] == level]
+                    )
+                )
+                for level in range(start, settings.blocks)
+            }
+            if policy != "centre"
+            else None,
             "counterfactual_latency_s": _latency(
                 np.array(
                     [
