@@ -93,6 +93,8 @@ def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> N
     assert retry["prior"] == failed["counterfactual"]["supported"]
     plain = build_trial((index, "nba", settings, None))
     assert plain["steps"][1]["prior"] is False and "counterfactual" not in plain["steps"][0]
+    # the retry differs by its prior only: the same looks, the same query seed
+    assert [s["seed"] for s in plain["steps"][:2]] == [s["seed"] for s in record["steps"][:2]]
 
 
 def test_run_build_writes_the_table_the_plot_and_the_paired_intervals(tmp_path: Path) -> None:

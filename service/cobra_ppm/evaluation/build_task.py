@@ -65,7 +65,10 @@ TRUTH_SIGMA = 1e-6
 STOOD, PLACED_FELL, TOWER_FELL = "stood", "placed-fell", "tower-fell"
 # draws per (trial, level, attempt): streams of the perception and the placement noise
 _LOOKS_STREAM, _PLACE_STREAM = 1, 2
-_DECISIONS_PER_TRIAL = 4096  # query seeds: a trial's decisions never share a seed
+# query seeds: a trial's decisions never share a seed; the k-th next-best action of a
+# trial has the same seed under every policy (a counterfactual takes one from the upper half)
+_DECISIONS_PER_TRIAL = 4096
+_COUNTERFACTUAL_SEEDS = _DECISIONS_PER_TRIAL // 2
 
 
 @dataclass(frozen=True)
@@ -228,9 +231,9 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
     fell = False
     while len(truth) < settings.blocks:
         looks = perceive(truth, settings, _draws(settings, index, level, attempt, _LOOKS_STREAM))
-        body, step = decide(
-            policy, looks, truth, prior, settings, _query_seed(settings, index, decision), service
-        )
+        seed = _query_seed(settings, index, decision)
+        body, step = decide(policy, looks, truth, prior, settings, seed, service)
+        step["seed"] = seed
         decision += 1
         w_a = _draws(settings, index, level, attempt, _PLACE_STREAM).normal(size=3)
         applied = np.array([*step["action"], 0.0]) + w_a * np.asarray(
@@ -249,9 +252,8 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
             fell = result.outcome == TOWER_FELL
             break
         if policy == "nba-cf":
-            seed = _query_seed(settings, index, decision)
+            seed = _query_seed(settings, index, _COUNTERFACTUAL_SEEDS + decision)
             prior = _counterfactual_prior(body, step, result, settings, service, seed)
-            decision += 1
         attempt += 1
     height = len(truth) if not fell else level
     return {
