@@ -89,6 +89,8 @@ def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> N
         pytest.fail("no placed-fell first step in 12 trials")
     failed, retry = record["steps"][0], record["steps"][1]
     assert failed["counterfactual"]["latency_s"] > 0.0
+    if failed["counterfactual"]["supported"]:
+        assert 0.0 <= failed["counterfactual"]["causes"]["actuation"] <= 1.0
     assert retry["attempt"] == 1 and retry["level"] == failed["level"]
     assert retry["prior"] == failed["counterfactual"]["supported"]
     plain = build_trial((index, "nba", settings, None))

@@ -293,6 +293,7 @@ def _counterfactual_prior(
         "supported": reply["supported"],
         "ess": reply["ess"],
         "p_evidence": reply["p_evidence"],
+        "causes": reply.get("causes"),
     }
     return list(reply["posterior"]) if reply["supported"] and reply.get("posterior") else None
 
