@@ -28,7 +28,7 @@ import numpy as np
 from cobra_ppm.core.geometry import candidate_grid, placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutBatch
 from cobra_ppm.core.pybullet_engine import PyBulletSimulator
-from cobra_ppm.core.screen import static_margins
+from cobra_ppm.core.support import static_margins
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 
 SIGMA_Z, SIGMA_A, CUBE = 0.00469, 0.0157, 0.075

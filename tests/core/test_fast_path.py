@@ -9,7 +9,7 @@ from cobra_ppm.bench.workload import action_fidelity_one, stability_fidelity_one
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
 from cobra_ppm.core.geometry import placement_batch, stability_batch
 from cobra_ppm.core.physics import RolloutBatch, RolloutOptions
-from cobra_ppm.core.screen import _margins_general, contact_margins, static_margins
+from cobra_ppm.core.support import _margins_general, contact_margins, static_margins
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 
 CUBE = 0.075

@@ -223,8 +223,7 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
     three = {"blocks": [{"position": [0.0, 0.0, 0.0375 + 0.075 * k]} for k in range(3)]}
     bricks = {
         "blocks": [
-            {"position": [0.0, 0.0, 0.015 + 0.03 * k], "size": [0.15, 0.05, 0.03]}
-            for k in range(3)
+            {"position": [0.0, 0.0, 0.015 + 0.03 * k], "size": [0.15, 0.05, 0.03]} for k in range(3)
         ]
     }
     calibrated = stability_query({"tower": three, "samples": 50})

@@ -394,6 +394,9 @@ MEASURED_WORLD = replace(
     mass=Span(0.01, 50.0),
     observation_sigma_edges=Span(0.0, 0.125),
     action_sigma_edges=Span(0.0, 0.375),
+    # cubes yawed on each other up to 0.3 rad: the margins are those of the rotated
+    # footprints (exact polygon overlap); the robot-scene "yaw" family measured it
+    max_relative_yaw_deg=17.5,
 )
 
 

@@ -117,9 +117,9 @@ class PyBulletSimulator:
             else envelope.stop_rule.scaled(Scale.of_batch(batch, self.config.gravity))
         )
         early = np.zeros(n, dtype=bool) if envelope is None else envelope.where("early_stop", batch)
-        general = (
-            np.zeros(n, dtype=bool) if envelope is None else envelope.where("general", batch) & ~early
-        )
+        general = np.zeros(n, dtype=bool)
+        if envelope is not None:
+            general = envelope.where("general", batch) & ~early
         general_rule = (
             None
             if envelope is None or not general.any()

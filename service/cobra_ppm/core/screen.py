@@ -39,7 +39,7 @@ from cobra_ppm.core.physics import (
     RolloutResult,
     Simulator,
 )
-from cobra_ppm.core.support import _margins_general, contact_margins, static_margins, substacks
+from cobra_ppm.core.support import contact_margins, substacks
 
 __all__ = ["ScreenThresholds", "ScreenedSimulator", "contact_margins", "screen_applies"]
 

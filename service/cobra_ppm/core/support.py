@@ -209,9 +209,9 @@ def _margins_rotated(
     # the bottom block stands on the table: its own footprint
     inside0 = own[:, 0].min(axis=-1)
     rect = corners[:, 0]
-    outside0 = _segment_distance(
-        above[:, 0, None, :], rect, np.roll(rect, -1, axis=-2)
-    ).min(axis=-1)
+    outside0 = _segment_distance(above[:, 0, None, :], rect, np.roll(rect, -1, axis=-2)).min(
+        axis=-1
+    )
     margins[:, 0] = np.where(inside0 >= 0, inside0, -outside0)
     if b == 1:
         return margins
