@@ -25,9 +25,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from cobra_ppm.bench.scenes import Comparison, Scene, fast_routes, scene_verdicts
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Domain, Envelope, Span
 from cobra_ppm.core.queries import Defaults, Mode
-from cobra_ppm.core.reasoner import Reasoner, merge_parts
+from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
 
 LIMITS = Limits(max_samples=1000)
@@ -267,27 +268,7 @@ def describe(case: Case) -> dict[str, Any]:
 def _verdicts(
     reasoner: Reasoner, case: Case, samples: int, seed: int, grid: tuple[int, int]
 ) -> dict[str, Any]:
-    stab = reasoner.stability(
-        case.tower, samples=samples, seed=seed, noise=case.noise, return_samples=True
-    )
-    verdicts = np.array([d.stable for d in stab.samples_detail or ()])
-    query = reasoner.action_query(
-        case.tower, block=case.placed, samples=samples, seed=seed, grid=grid, noise=case.noise
-    )
-    captured: list[np.ndarray] = []
-
-    def evaluate(q: Any, points: np.ndarray) -> Any:
-        part = reasoner.candidate_part(q, points)
-        captured.append(part.stable)
-        return merge_parts([part])
-
-    answer = reasoner.run_next_best_action(query, evaluate)
-    return {
-        "stability": stab,
-        "stability_verdicts": verdicts,
-        "action": answer,
-        "action_verdicts": captured[0],
-    }
+    return scene_verdicts(reasoner, Scene(case.tower, case.placed, case.noise), samples, seed, grid)
 
 
 @dataclass
@@ -350,26 +331,18 @@ def region_fidelity(
             query_seed = int(rng.integers(0, 2**31))
             fast = _verdicts(reasoner("fast", case.physics), case, samples, query_seed, grid)
             ref = _verdicts(reasoner("reference", case.physics), case, samples, query_seed, grid)
-            for kind in ("stability_verdicts", "action_verdicts"):
-                out.compared += int(np.size(fast[kind]))
-                out.agreeing += int(np.sum(fast[kind] == ref[kind]))
-            dps = [abs(fast["stability"].p_stable - ref["stability"].p_stable)]
-            dps += [
-                abs(a.p_stable - b.p_stable)
-                for a, b in zip(fast["action"].candidates, ref["action"].candidates, strict=True)
-            ]
-            out.max_dp = max(out.max_dp, *dps)
-            agree = [fast[k] == ref[k] for k in ("stability_verdicts", "action_verdicts")]
+            compared = Comparison.of(fast, ref)
+            out.compared += compared.same.size
+            out.agreeing += int(compared.same.sum())
+            out.max_dp = max(out.max_dp, *compared.dps)
             out.cases.append(
                 {
                     **describe(case),
-                    "agreement": float(np.mean(np.concatenate([a.ravel() for a in agree]))),
-                    "max_abs_dp": max(dps),
+                    "agreement": float(np.mean(compared.same)),
+                    "max_abs_dp": max(compared.dps),
                 }
             )
-            for name, value in fast["stability"].routes.to_dict().items():
-                out.routes[name] += value  # type: ignore[index]
-            for name, value in fast["action"].routes.to_dict().items():
+            for name, value in fast_routes(fast).items():
                 out.routes[name] += value  # type: ignore[index]
             out.towers += 1
             if progress is not None:

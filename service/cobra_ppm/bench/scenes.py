@@ -276,6 +276,35 @@ def scene_verdicts(
     }
 
 
+@dataclass(frozen=True)
+class Comparison:
+    """One query answered in both modes on the same samples."""
+
+    same: np.ndarray  # per-sample verdicts that agree, stability then the grid (flat)
+    dps: list[float]  # |Δp| of the stability answer and of every grid cell
+
+    @staticmethod
+    def of(fast: dict[str, Any], ref: dict[str, Any]) -> Comparison:
+        same = [
+            (fast[kind] == ref[kind]).ravel() for kind in ("stability_verdicts", "action_verdicts")
+        ]
+        dps = [abs(fast["stability"].p_stable - ref["stability"].p_stable)]
+        dps += [
+            abs(a.p_stable - b.p_stable)
+            for a, b in zip(fast["action"].candidates, ref["action"].candidates, strict=True)
+        ]
+        return Comparison(np.concatenate(same), dps)
+
+
+def fast_routes(fast: dict[str, Any]) -> dict[str, int]:
+    """The samples each route decided in a fast answer pair (stability and action)."""
+    out = {"screen": 0, "early_stop": 0, "full": 0}
+    for answer in (fast["stability"], fast["action"]):
+        for name, value in answer.routes.to_dict().items():
+            out[name] += value
+    return out
+
+
 @dataclass
 class FamilyFidelity:
     family: str
@@ -342,27 +371,18 @@ def family_fidelity(
             query_seed = int(rng.integers(0, 2**31))
             fast = scene_verdicts(reasoners["fast"], scene, samples, query_seed, grid)
             ref = scene_verdicts(reasoners["reference"], scene, samples, query_seed, grid)
-            agree = []
-            for kind in ("stability_verdicts", "action_verdicts"):
-                same = fast[kind] == ref[kind]
-                out.compared += int(np.size(same))
-                out.agreeing += int(np.sum(same))
-                agree.append(same.ravel())
-            dps = [abs(fast["stability"].p_stable - ref["stability"].p_stable)]
-            dps += [
-                abs(a.p_stable - b.p_stable)
-                for a, b in zip(fast["action"].candidates, ref["action"].candidates, strict=True)
-            ]
-            out.dps.extend(dps)
-            for answer in (fast["stability"], fast["action"]):
-                for name, value in answer.routes.to_dict().items():
-                    out.routes[name] += value
+            compared = Comparison.of(fast, ref)
+            out.compared += compared.same.size
+            out.agreeing += int(compared.same.sum())
+            out.dps.extend(compared.dps)
+            for name, value in fast_routes(fast).items():
+                out.routes[name] += value
             out.cases.append(
                 {
                     "blocks": len(scene.tower),
                     "looks": len(scene.looks) or 1,
-                    "agreement": float(np.mean(np.concatenate(agree))),
-                    "max_abs_dp": max(dps),
+                    "agreement": float(np.mean(compared.same)),
+                    "max_abs_dp": max(compared.dps),
                     "stability_routes": fast["stability"].routes.to_dict(),
                     "action_routes": fast["action"].routes.to_dict(),
                 }

@@ -107,7 +107,7 @@ class ScreenedSimulator:
         t = envelope.screen_thresholds.scaled(Scale.of_batch(batch, self.config.gravity))
         per_contact = contact_margins(batch)
         margins = per_contact.min(axis=1)
-        applies = screen_applies(batch, t)
+        static = screen_applies(batch, t)  # flat blocks, enough friction
         lift = batch.positions[..., 2] - batch.rest_positions[..., 2]  # (M, B)
         drop = lift.max(axis=1)
         dropped = drop > 1e-9
@@ -115,7 +115,7 @@ class ScreenedSimulator:
         in_domain = np.where(
             dropped, envelope.where("released", batch), envelope.where("screen", batch)
         )
-        applies &= in_domain
+        applies = static & in_domain
         needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
         # the top block is the released one, and its own contact is the narrowest
         top = (
@@ -130,7 +130,7 @@ class ScreenedSimulator:
             | ((drop >= t.fall_drop) & (margins < t.fall_margin_drop))
             | (top & (margins < t.top_fall_margin))
         )
-        general = screen_applies(batch, t) & ~in_domain & envelope.where("general", batch)
+        general = static & ~in_domain & envelope.where("general", batch)
         if general.any():
             rule = envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
             stands, falls = general_verdicts(batch, per_contact, drop, rule)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.geometry import rotation_matrices
+from cobra_ppm.core.geometry import rotation_matrices, vertical_half_extents
 from cobra_ppm.core.physics import RolloutBatch
 
 __all__ = ["contact_margins", "static_margins"]
@@ -156,8 +156,6 @@ def substacks(batch: RolloutBatch) -> tuple[np.ndarray, np.ndarray]:
     """Per contact k (block k on what is below it), from the rest poses: the height
     (M, B) of the sub-stack k..top's centre of mass above the face it stands on, m, and
     the sub-stack's mass (B,), kg."""
-    from cobra_ppm.core.geometry import vertical_half_extents
-
     z = batch.rest_positions[..., 2]
     masses = batch.masses
     totals = np.cumsum(masses[::-1])[::-1]
