@@ -15,11 +15,12 @@ import pytest
 
 from cobra_ppm.core.adaptive import (
     Allocation,
+    DrawWindow,
     Outcomes,
     Plan,
+    Triage,
     adaptive_plan,
     allocate,
-    batch_seed,
     beta_cdf,
     budget_plan,
     lower_bound,
@@ -53,15 +54,18 @@ def crn_sampler(true_p: dict[float, float], ambiguous: float = 0.0, *, optimisti
     wrong triage (an undecided sample taken as stable), to show the test can fail.
     """
 
-    def sample(batch_query, points: np.ndarray, triage=None) -> Outcomes:
-        rng = np.random.default_rng(batch_query.seed)
-        n = batch_query.samples
-        u = rng.random(n)
+    def sample(draws, points: np.ndarray, triage=None) -> Outcomes:
+        # the draws of the query's seed; a batch gets its window of them
+        rng = np.random.default_rng(draws.seed)
+        u = rng.random(draws.samples)
+        undecided = ambiguous > rng.random((draws.samples, 64))[:, points[:, 0].astype(int)].T
+        window = slice(None) if triage is None else triage.window
+        u, undecided = u[window], undecided[:, window]
+        n = len(u)
         p = np.array([true_p[float(x)] for x in points[:, 0]])
         stable = u[None, :] < p[:, None]
-        undecided = rng.random((len(points), n)) < ambiguous
         unknown = np.zeros_like(stable)
-        if triage is not None and undecided.any():
+        if isinstance(triage, Triage) and undecided.any():
             if optimistic:
                 skip = triage.settled(stable | undecided, stable | undecided)
                 stable = stable | (undecided & skip[:, None])
@@ -109,13 +113,6 @@ def test_beta_cdf_is_the_binomial_tail() -> None:
         assert beta_cdf(p, x, n - x + 1) == pytest.approx(tail, rel=1e-9)
 
 
-def test_batch_seeds_are_deterministic_distinct_and_in_range() -> None:
-    seeds = [batch_seed(12345, k) for k in range(50)]
-    assert seeds == [batch_seed(12345, k) for k in range(50)]
-    assert len(set(seeds)) == 50 and all(0 <= s < 2**63 for s in seeds)
-    assert batch_seed(1, 0) != batch_seed(2, 0)
-
-
 # -- the allocation on a synthetic CRN sampler -------------------------------------
 
 
@@ -131,20 +128,24 @@ def test_clear_candidates_stop_early_and_close_ones_get_the_maximum() -> None:
     assert estimate.confidence == 0.95
 
 
-def test_no_candidate_gets_more_than_the_maximum_and_batches_share_draws() -> None:
+def test_batches_are_consecutive_windows_of_the_fixed_n_draws() -> None:
     points, true_p = line([0.9, 0.85, 0.75, 0.95])
-    calls: list[tuple[int, int, int]] = []
+    calls: list[tuple[int, int, int, int]] = []
     sampler = crn_sampler(true_p)
 
-    def recording(batch_query, pts, triage):
-        calls.append((batch_query.seed, batch_query.samples, len(pts)))
-        return sampler(batch_query, pts)
+    def recording(draws, pts, triage):
+        calls.append((draws.seed, draws.samples, triage.window.start, triage.window.stop))
+        return sampler(draws, pts, triage)
 
     estimate = allocate(query(seed=9), points, np.ones(4, dtype=bool), adaptive_plan(50), recording)
     assert estimate.samples.max() <= 50
-    seeds = [c[0] for c in calls]
-    assert seeds == [batch_seed(9, k) for k in range(len(calls))]  # one seed per batch
-    assert sum(n * k for _, n, k in calls) == int(estimate.samples.sum())
+    # every batch windows the query's own 50 draws: 0-19, then 20-49
+    assert calls == [(9, 50, 0, 20), (9, 50, 20, 50)][: len(calls)] and len(calls) == 2
+    # a candidate given every batch has exactly the fixed-N estimate on those draws
+    full = estimate.samples == 50
+    fixed = crn_sampler(true_p)(query(seed=9), points)
+    assert full.any()
+    assert estimate.p_stable[full] == pytest.approx(fixed.stable[full].mean(axis=1), abs=1e-12)
 
 
 def stopping_errors(ambiguous: float, *, optimistic: bool = False, runs: int = 400):
@@ -191,11 +192,17 @@ def test_triage_changes_no_decision_only_the_samples_simulated() -> None:
     # same batch; at the cap only points whose side no unknown sample can change skip
     ps = [0.0, 0.05, 0.3, 0.7, 0.78, 0.82, 0.9, 1.0, 1.0, 0.6]
     points, true_p = line(ps)
+    simulated = {"plain": 0, "untriaged": 0}
     for seed in range(40):
         runs = {}
         for name, sampler in (
             ("plain", crn_sampler(true_p, 0.25)),
-            ("untriaged", lambda q, pts, triage: crn_sampler(true_p, 0.25)(q, pts)),
+            (
+                "untriaged",
+                lambda q, pts, triage: crn_sampler(true_p, 0.25)(
+                    q, pts, DrawWindow(triage.window.start, triage.window.stop)
+                ),
+            ),
         ):
             runs[name] = allocate(
                 query(seed=seed), points, np.ones(len(ps), dtype=bool), adaptive_plan(50), sampler
@@ -203,10 +210,13 @@ def test_triage_changes_no_decision_only_the_samples_simulated() -> None:
         triaged, full = runs["plain"], runs["untriaged"]
         assert triaged.samples.tolist() == full.samples.tolist()
         assert ((triaged.p_stable >= 0.8) == (full.p_stable >= 0.8)).all()
-        assert full.unknown.sum() == 0 and triaged.routes.full < full.routes.full
+        assert full.unknown.sum() == 0 and triaged.routes.full <= full.routes.full
+        simulated["plain"] += triaged.routes.full
+        simulated["untriaged"] += full.routes.full
         # a point with unknown samples reports the midpoint of what they allow
         half = triaged.unknown / (2 * triaged.samples)
         assert (np.abs(triaged.p_stable - full.p_stable) <= half + 1e-12).all()
+    assert simulated["plain"] < 0.8 * simulated["untriaged"], simulated
 
 
 def test_budget_variant_spends_at_most_the_fixed_total_and_at_most_4n_per_candidate() -> None:
@@ -225,7 +235,10 @@ def test_paired_difference_uses_the_batches_both_candidates_received() -> None:
     allocation = Allocation(query(), points, np.ones(3, dtype=bool), adaptive_plan(50))
     sampler = crn_sampler(true_p)
     while (request := allocation.request()) is not None:
-        allocation.record(request, sampler(request.query, points[request.point_indices]))
+        allocation.record(
+            request,
+            sampler(request.query, points[request.point_indices], allocation.triage(request)),
+        )
     # 0 stopped after the first batch: its pairs rest on those 10 samples, where 2 alone
     # stood every time (Φ_2 - Φ_0 = 1): one bound per discordant proportion, half the level
     half = allocation.plan.alpha / 2
@@ -248,6 +261,29 @@ def test_an_infeasible_query_settles_the_argmax_fallback() -> None:
     selection = select_action(points, estimate.p_stable, 0.8, 0.2)
     assert not selection.feasible and selection.best_index == 2
     assert estimate.samples[0] < 50  # far below the best: out of the contest early
+
+
+def test_an_infeasible_query_takes_the_argmax_of_fixed_n_on_the_same_draws() -> None:
+    # two contenders a few points apart, both below tau_stable: neither settles as
+    # "close" early (it once did, within tau_cluster, and the argmax then went to a
+    # lucky 20-sample estimate); they go to the cap, where their estimates are fixed-N's
+    points, true_p = line([0.5, 0.56, 0.52, 0.0, 0.1])
+    sampler = crn_sampler(true_p)
+    same = early = 0
+    for seed in range(100):
+        estimate = allocate(
+            query(seed=seed), points, np.ones(5, dtype=bool), adaptive_plan(50), sampler
+        )
+        fixed = sampler(query(seed=seed), points).stable.mean(axis=1)
+        adaptive = select_action(points, estimate.p_stable, 0.8, 0.2)
+        assert not adaptive.feasible
+        same += adaptive.best_index == select_action(points, fixed, 0.8, 0.2).best_index
+        early += estimate.samples[3] == 20  # far below: out of the contest after one batch
+    # 75 of 100 when a contender within tau_cluster settled as "close" after 20 samples;
+    # the rest are candidates settled out of A_tau while the answer still looked
+    # feasible (they keep their 20-sample estimates in the argmax)
+    assert same >= 90, same
+    assert early >= 80, early
 
 
 def test_plan_rejects_impossible_settings() -> None:
@@ -279,6 +315,22 @@ def test_default_answer_is_the_fixed_n_estimator_bit_for_bit() -> None:
     assert default.to_dict() | {"elapsed_ms": 0} == off.to_dict() | {"elapsed_ms": 0}
     assert "confidence" not in default.to_dict()
     assert {c["samples"] for c in default.to_dict()["candidates"]} == {40}
+
+
+def test_a_candidate_sampled_to_the_cap_has_its_fixed_n_estimate() -> None:
+    # the batches window the fixed-N query's own draws, through the Pyro model too
+    reasoner = Reasoner(simulator=PlacementWindowSimulator(0.02))
+    for offset in (0.0, 0.012, 0.02):
+        tower = two_cubes(offset)
+        fixed = reasoner.next_best_action(tower, samples=50, seed=4)
+        adaptive = reasoner.next_best_action(tower, samples=50, seed=4, adaptive=True)
+        capped = [
+            (a.p_stable, f.p_stable)
+            for a, f in zip(adaptive.candidates, fixed.candidates, strict=True)
+            if a.samples == 50 and not a.unsimulated
+        ]
+        assert capped
+        assert all(a == pytest.approx(f, abs=1e-12) for a, f in capped)
 
 
 def test_adaptive_answer_reports_samples_per_candidate_and_the_confidence() -> None:

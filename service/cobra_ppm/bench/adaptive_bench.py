@@ -252,6 +252,11 @@ def render(report: dict[str, Any]) -> list[str]:
                 f"candidate-samples/query {a['candidate_samples_per_query']:7.1f}   "
                 f"rollouts/query {a['rollouts_per_query']:7.1f}"
             )
+    quality = report.get("quality")
+    if quality:
+        from cobra_ppm.bench.adaptive_quality import render as render_quality
+
+        lines += render_quality(quality)
     task2 = report.get("task2")
     if task2:
         iso = task2["isotropic"]

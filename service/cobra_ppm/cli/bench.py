@@ -60,6 +60,15 @@ def register(subparsers: Any) -> None:
         default=0.1,
         help="indifference margin of the third REST run (a second server)",
     )
+    parser.add_argument(
+        "--quality-towers",
+        type=int,
+        default=48,
+        help="adaptive part: towers whose chosen actions are executed in MuJoCo (0: none)",
+    )
+    parser.add_argument(
+        "--quality-trials", type=int, default=20, help="adaptive part: executions per choice"
+    )
     parser.add_argument("--task2-towers", type=int, default=50, help="Task 2, budget variant")
     parser.add_argument("--task2-trials", type=int, default=10)
     parser.add_argument(
@@ -132,6 +141,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.workers = 1
     args.overload_seconds = 3.0
     args.adaptive_towers, args.agreement_towers = 2, 2
+    args.quality_towers, args.quality_trials = 1, 2
     args.task2_towers, args.task2_trials = 1, 2
     args.scene_towers, args.scene_samples, args.scene_speed_towers = 1, 8, 1
 
@@ -401,6 +411,16 @@ def _adaptive(args: argparse.Namespace, n: int) -> dict[str, Any]:
     ]
     rows = _pool_map(adaptive_bench.agreement_one, items, args.jobs)
     part["agreement"] = adaptive_bench.agreement_summary(rows)
+    if args.quality_towers > 0:
+        from cobra_ppm.bench import adaptive_quality as aq
+
+        settings = aq.QualitySettings(
+            towers=args.quality_towers, trials=args.quality_trials, samples=n
+        )
+        run = aq.decision_quality(settings, workers=args.jobs, progress=not args.quick)
+        (Path(args.out) / "adaptive-quality.json").write_text(json.dumps(run, indent=1))
+        part["quality"] = run["summary"]
+        print("\n".join(aq.render(run["summary"])), flush=True)
     return part
 
 

@@ -8,10 +8,17 @@ then keeps sampling only the candidates whose membership is not yet settled at
 the stated confidence, in batches of fresh draws, until every candidate is settled
 or has ``max_samples``.
 
-Common random numbers: batch ``k`` is one vectorised evaluation with its own seed,
-:func:`batch_seed` (query seed, k), so every candidate still in play at batch ``k``
-sees the same draws, and the candidates that left earlier saw a prefix of the same
-batches. A pair's paired (CRN) comparison uses the batches both received.
+The draws are the fixed-N estimator's: the allocation's draw set is the query's
+seed at ``max_samples`` draws (for the adaptive plan, N: exactly the draws a fixed-N
+query scores every candidate on), and batch ``k`` is the next window of it (draws
+20-49 after 0-19). So every candidate still in play at batch ``k`` sees the same
+draws (common random numbers), a candidate that left earlier saw a prefix of the
+ones that stayed, and a candidate given every batch has exactly its fixed-N
+estimate: where the stopping tests settle right, the adaptive answer *is* the
+fixed-N answer, not an independent estimate of it. (Batches drawn from seeds of
+their own were an independent estimator: 1.6-4.4 points of true success behind
+fixed-N on Task 2's towers, docs/adaptive.md.) A pair's paired (CRN) comparison
+uses the batches both received.
 
 Settled, for a candidate ``a`` with Φ_a (SPEC §3 rule, M = max Φ over A_τ):
 
@@ -20,8 +27,8 @@ Settled, for a candidate ``a`` with Φ_a (SPEC §3 rule, M = max Φ over A_τ):
 - in: Φ_a ≥ τ_stable and M - Φ_a ≤ τ_cluster with confidence (unpaired bound
   max_j UB(Φ_j) - LB(Φ_a), else paired bounds against every contender);
 - when every candidate is out of A_τ (infeasible: the answer is the argmax), the
-  best itself: ``a`` is settled once it is below the current best, or within
-  τ_cluster of it either way.
+  best itself: ``a`` is settled once it is below the current best (or, with a
+  margin, within the margin of it either way).
 
 Bounds are one-sided Clopper-Pearson bounds at the effective sample size (exact
 for equal weights, the flat prior's case); a difference Φ_j - Φ_a = p(j only) -
@@ -120,15 +127,36 @@ def budget_plan(samples: int, candidates: int, confidence: float = DEFAULT_CONFI
     )
 
 
-def batch_seed(seed: int, batch: int) -> int:
-    """The seed of batch ``batch``: every candidate evaluated in it shares its draws."""
-    state = np.random.SeedSequence([seed, batch, 0x0ADA]).generate_state(2, np.uint32)
-    return int((int(state[0]) << 31) ^ int(state[1])) % (2**63)
+def draw_set(query: ActionQuery, plan: Plan) -> ActionQuery:
+    """The draws an allocation windows: the query's seed at the plan's ``max_samples``
+    (the adaptive plan's is N: the fixed-N query itself)."""
+    return dataclasses.replace(query, samples=plan.max_samples)
 
 
-def batch_query(query: ActionQuery, index: int, size: int) -> ActionQuery:
-    """The query of batch ``index``: ``size`` samples drawn from its own seed."""
-    return dataclasses.replace(query, samples=size, seed=batch_seed(query.seed, index))
+@dataclass(frozen=True)
+class DrawWindow:
+    """Draws ``start`` to ``stop`` of a query's: a sampler given it simulates and
+    returns those draws only (the screen still judges the others, and drops them)."""
+
+    start: int
+    stop: int
+
+    @property
+    def window(self) -> slice:
+        return slice(self.start, self.stop)
+
+    def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
+        """(P_k, N) bool: the window's draws, for every point."""
+        need = np.zeros(np.shape(surely), dtype=bool)
+        need[:, self.window] = True
+        return need
+
+
+def first_draws(query: ActionQuery, plan: Plan) -> tuple[ActionQuery, DrawWindow]:
+    """The first N draws of the set: where the chosen centroid, when it is not a scored
+    point, is estimated (SPEC §3.5: the draws its candidates got; for the adaptive plan,
+    the fixed-N query's own)."""
+    return draw_set(query, plan), DrawWindow(0, min(query.samples, plan.max_samples))
 
 
 def weighted_mean(outcomes: Outcomes) -> np.ndarray:
@@ -239,11 +267,18 @@ class Outcomes:
 
 @dataclass(frozen=True)
 class BatchRequest:
-    """Draw batch ``index`` (``query`` carries its seed and size) for ``points``."""
+    """Batch ``index``: draws ``start`` to ``stop`` of ``query``'s (the allocation's draw
+    set) for ``points``."""
 
     index: int
     query: ActionQuery
     point_indices: np.ndarray  # (P_k,) into the allocation's points
+    start: int
+    stop: int
+
+    @property
+    def window(self) -> slice:
+        return slice(self.start, self.stop)
 
 
 @dataclass(frozen=True)
@@ -304,6 +339,7 @@ class Allocation:
         self.points = np.asarray(points, dtype=float)
         self.in_rule = np.asarray(in_rule, dtype=bool)
         self.plan = plan
+        self.draws = draw_set(query, plan)
         count = len(self.points)
         self.active = np.ones(count, dtype=bool)
         self.settled = np.zeros(count, dtype=bool)
@@ -334,7 +370,7 @@ class Allocation:
         if size < 1:
             self.active[:] = False
             return None
-        return BatchRequest(index, batch_query(self.query, index, size), live)
+        return BatchRequest(index, self.draws, live, done, done + size)
 
     def fork(self) -> Allocation:
         """A copy to try a batch on: what recording and settling change is copied, the
@@ -364,7 +400,9 @@ class Allocation:
         assert request.index == len(self.batches), "batches are recorded in order"
         stable = np.asarray(outcomes.stable, dtype=float)
         n = stable.shape[1]
-        assert stable.shape == (len(request.point_indices), n)
+        assert stable.shape == (len(request.point_indices), request.stop - request.start), (
+            "a batch's outcomes are its window of the draws"
+        )
         unknown = (
             np.zeros(stable.shape, dtype=bool)
             if outcomes.unknown is None
@@ -480,7 +518,7 @@ class Allocation:
                 settled[a] = True  # the baseline: reported, not part of the decision
                 continue
             if infeasible:
-                settled[a] = self._settled_for_best(best, int(a), tau_c)
+                settled[a] = self._settled_for_best(best, int(a))
                 continue
             # each verdict is the side the estimates are on, settled when a bound keeps
             # the truth on that side (or within the margin of the boundary)
@@ -528,13 +566,20 @@ class Allocation:
             determined[a] = out or in_not_best
         return determined
 
-    def _settled_for_best(self, best: int, a: int, tau_c: float) -> bool:
-        """Infeasible answers fall back to the argmax: is ``a`` out of that contest?"""
+    def _settled_for_best(self, best: int, a: int) -> bool:
+        """Infeasible answers fall back to the argmax: is ``a`` out of that contest?
+
+        Out when it is below the best with confidence, or (with a margin) within the
+        margin of it either way. Not within τ_cluster, as it once was: the argmax is a
+        single cell, so a candidate settled as "close" at 20 samples could win it on a
+        lucky estimate while up to τ_cluster worse than the best; the contenders now go
+        to the cap, where their estimates are fixed-N's own."""
         if a == best:
             return False  # settled when every other candidate is (see below)
         low, high = self.paired_difference(best, a)
+        eps = self.plan.margin
         below = low > 0
-        close = high <= tau_c and -low <= tau_c
+        close = eps > 0 and high <= eps and -low <= eps
         return bool(below or close)
 
 
@@ -565,9 +610,14 @@ class Triage:
     allocation: Allocation
     request: BatchRequest
 
+    @property
+    def window(self) -> slice:
+        """The batch's draws among its query's: the sampler returns these only."""
+        return self.request.window
+
     def settled(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
-        """(P_k,) bool from the screened verdicts (P_k, n): ``surely`` stable, ``maybe``
-        stable or undecided."""
+        """(P_k,) bool from the screened verdicts of the batch's draws (P_k, n):
+        ``surely`` stable, ``maybe`` stable or undecided."""
         if not self.allocation.plan.stop:
             return np.zeros(len(self.request.point_indices), dtype=bool)
         trial = self.allocation.fork()
@@ -581,9 +631,13 @@ class Triage:
         return np.asarray(skip[self.request.point_indices])
 
     def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
-        """(P_k, n) bool: the samples the engine must simulate (those of unsettled points)."""
-        unsettled = ~self.settled(surely, maybe)
-        return np.repeat(unsettled[:, None], np.shape(surely)[1], axis=1)
+        """(P_k, N) bool from the screened verdicts of all the query's draws (P_k, N):
+        the samples the engine must simulate (the window's, of unsettled points)."""
+        window = self.window
+        unsettled = ~self.settled(np.asarray(surely)[:, window], np.asarray(maybe)[:, window])
+        need = np.zeros(np.shape(surely), dtype=bool)
+        need[:, window] = unsettled[:, None]
+        return need
 
 
 @dataclass(frozen=True)
@@ -596,14 +650,16 @@ class RelevantDraws:
     """
 
     draws: np.ndarray
+    window = slice(None)  # every draw is returned (the irrelevant ones unsimulated)
 
     def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
         """(P_k, n) bool: the relevant draws, for every point."""
         return np.broadcast_to(np.asarray(self.draws, dtype=bool), np.shape(surely))
 
 
-# sample(batch query, points (P_k, 2), triage or None) -> the batch's verdicts
-Sampler = Callable[[ActionQuery, np.ndarray, "Triage | None"], Outcomes]
+# sample(query, points (P_k, 2), triage or None) -> the verdicts of the triage's window
+# of the query's draws (all of them without one)
+Sampler = Callable[[ActionQuery, np.ndarray, "Triage | DrawWindow | None"], Outcomes]
 
 
 def allocate(

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from cobra_ppm.core.adaptive import (
+    DrawWindow,
     Estimate,
     Outcomes,
     Plan,
@@ -39,7 +40,7 @@ from cobra_ppm.core.adaptive import (
     Triage,
     adaptive_plan,
     allocate,
-    batch_query,
+    first_draws,
     weighted_mean,
 )
 from cobra_ppm.core.counterfactual import Evidence, Twins
@@ -273,7 +274,7 @@ class Reasoner:
         query: ActionQuery,
         candidates: np.ndarray,
         share: Share = WHOLE,
-        triage: Triage | RelevantDraws | None = None,
+        triage: Triage | RelevantDraws | DrawWindow | None = None,
     ) -> CandidatePart:
         """One share of the work of scoring ``candidates`` (C, 2).
 
@@ -298,15 +299,20 @@ class Reasoner:
                 actions.shape[0],
                 intervention={"action": actions},
             )
-        stable = site_value(trace, "is_stable").numpy() > 0.5  # (C, N)
-        route = site_value(trace, "route").numpy().astype(np.int8)  # (C, N)
+        # an adaptive batch is a window of the query's draws: only its columns are kept
+        # (and counted), its weights normalised over them
+        window = slice(None) if triage is None else triage.window
+        stable = site_value(trace, "is_stable").numpy()[:, window] > 0.5  # (C, n)
+        route = site_value(trace, "route").numpy()[:, window].astype(np.int8)  # (C, n)
+        weights = weighted.weights.numpy()[window]
+        weights = weights / weights.sum()
         decided = route != UNDECIDED
         # a screened verdict is decided by every share: count it once, in the lead share
         counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
         return CandidatePart(
             stable & decided,
             decided,
-            weighted.weights.numpy(),
+            weights,
             Routes.count(counted),
             route == SKIPPED,
         )
@@ -315,9 +321,10 @@ class Reasoner:
         self,
         query: ActionQuery,
         candidates: np.ndarray,
-        triage: Triage | RelevantDraws | None = None,
+        triage: Triage | RelevantDraws | DrawWindow | None = None,
     ) -> Outcomes:
-        """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed."""
+        """Per-sample verdicts of ``candidates`` (C, 2) on the draws of ``query``'s seed
+        (the triage's window of them)."""
         return merge_outcomes([self.candidate_part(query, candidates, WHOLE, triage)])
 
     def candidate_probabilities(
@@ -552,7 +559,7 @@ def _perceived(
 ScreenTriage = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _screen_triage(triage: Triage | RelevantDraws, candidates: int) -> ScreenTriage:
+def _screen_triage(triage: Triage | RelevantDraws | DrawWindow, candidates: int) -> ScreenTriage:
     """The rollout's view of a triage (an adaptive batch's, or a counterfactual's relevant
     draws): the start states come candidate-major (C × N, model.py); simulate the
     ambiguous ones the triage needs."""
@@ -731,24 +738,6 @@ def adaptive_points(
     return grid, points, unique, inverse, in_rule
 
 
-def centroid_queries(query: ActionQuery, estimate: Estimate) -> list[ActionQuery]:
-    """The chosen centroid, when it is not a scored point, is estimated on the draws
-    the candidates shared: the allocation's batches, in order, up to N samples."""
-    queries, total = [], 0
-    for index, size in enumerate(estimate.batch_sizes):
-        if total >= query.samples:
-            break
-        queries.append(batch_query(query, index, size))
-        total += size
-    return queries
-
-
-def pooled_mean(outcomes: Sequence[Outcomes]) -> float:
-    """Φ of one point over several batches, each weighted by its size."""
-    successes = sum(float(weighted_mean(o)[0]) * o.stable.shape[1] for o in outcomes)
-    return successes / sum(o.stable.shape[1] for o in outcomes)
-
-
 def assemble_adaptive(
     query: ActionQuery,
     grid: np.ndarray,
@@ -788,10 +777,9 @@ def decide_adaptive(query: ActionQuery, sample: Sampler, plan: Plan) -> NextBest
     selection, p_action = choose(query, grid, points, p_points)
     routes = estimate.routes
     if p_action is None:
-        xy = np.array([selection.action_xy])
-        outcomes = [sample(q, xy, None) for q in centroid_queries(query, estimate)]
-        p_action = pooled_mean(outcomes)
-        routes = sum((o.routes for o in outcomes), routes)
+        draws, window = first_draws(query, plan)
+        outcomes = sample(draws, np.array([selection.action_xy]), window)
+        p_action, routes = float(weighted_mean(outcomes)[0]), routes + outcomes.routes
     return assemble_adaptive(
         query,
         grid,

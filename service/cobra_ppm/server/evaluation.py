@@ -18,7 +18,15 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core import counterfactual as cf
-from cobra_ppm.core.adaptive import Allocation, Outcomes, RelevantDraws, Triage
+from cobra_ppm.core.adaptive import (
+    Allocation,
+    DrawWindow,
+    Outcomes,
+    RelevantDraws,
+    Triage,
+    first_draws,
+    weighted_mean,
+)
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
 from cobra_ppm.core.reasoner import (
@@ -27,13 +35,11 @@ from cobra_ppm.core.reasoner import (
     adaptive_points,
     assemble,
     assemble_adaptive,
-    centroid_queries,
     choose,
     covers,
     distinct,
     merge_outcomes,
     merge_parts,
-    pooled_mean,
     query_plan,
 )
 from cobra_ppm.errors import WorkerCrashed
@@ -94,7 +100,7 @@ async def stability(call: PoolCall, query: StabilityQuery, spent: Spent) -> dict
 
 # one evaluation of a job: a query's draws for some points, with an adaptive batch's
 # triage (None: simulate every ambiguous sample)
-Evaluation = tuple[ActionQuery, np.ndarray, Triage | RelevantDraws | None]
+Evaluation = tuple[ActionQuery, np.ndarray, Triage | RelevantDraws | DrawWindow | None]
 
 
 async def _run_shares(
@@ -208,12 +214,10 @@ async def adaptive_next_best_action(
     selection, p_action = choose(query, grid, points, p_points)
     routes = estimate.routes
     if p_action is None:
-        # the centroid on the candidates' batches up to N, every batch in one pass
-        xy = np.array([selection.action_xy])
-        evaluations = [(q, xy, None) for q in centroid_queries(query, estimate)]
-        found = await outcomes(call, evaluations, spent)
-        p_action = pooled_mean(found)
-        routes = sum((o.routes for o in found), routes)
+        # the centroid on the candidates' first N draws
+        draws, window = first_draws(query, allocation.plan)
+        (found,) = await outcomes(call, [(draws, np.array([selection.action_xy]), window)], spent)
+        p_action, routes = float(weighted_mean(found)[0]), routes + found.routes
     result = assemble_adaptive(
         query,
         grid,
