@@ -9,6 +9,7 @@ import filecmp
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -39,6 +40,53 @@ def uncached_server() -> Iterator[LiveServer]:
     )
     yield server
     server.stop()
+
+
+# No browser can be downloaded here, so Playwright launches Debian's ``chromium``
+# (``scripts/system_deps.sh`` installs it). Without it the tests skip, which CI
+# (``CI=true``) turns into a failure.
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Any]:
+    """The system Chromium under Playwright, one for the session (the page's tests and
+    the surface-parity test open their own contexts in it)."""
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    if not CHROMIUM.exists():
+        pytest.skip(f"no system browser at {CHROMIUM} (apt-get install chromium)")
+    with sync_api.sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="session")
+def ros_world(uncached_server: LiveServer) -> Iterator[Any]:
+    """A ROS master with the bridge ``/bridge`` (REST, the documented client install) on
+    ``uncached_server``, one for the session: the bridge's tests start their other
+    bridges in it, the surface-parity test queries ``/bridge``. Skips without ROS."""
+    from tests.ros.harness import RosWorld, missing_ros
+
+    reason = missing_ros()
+    if reason is not None:
+        pytest.skip(reason)
+    world = RosWorld.start()
+    try:
+        world.start_bridge("bridge", url=uncached_server.http_url, timeout=20.0)
+        yield world
+    finally:
+        world.stop()
 
 
 # Under CI=true a skipped test is a failure: CI installs every package the suite drives

@@ -15,8 +15,10 @@ by ``--bridge`` and prints one JSON list of outcomes on stdout. Steps:
 - ``{"op": "markers", "timeout": s}``: the latched ``<bridge>/markers`` message.
 
 Towers are ``{"frame_id", "stamp"?, "blocks": [{"position", "orientation"?, "size"?,
-"mass"?, "friction"?, "id"?}]}``; a request or goal carries the message's other fields
-by name. Messages come back as plain JSON (times as float seconds).
+"mass"?, "friction"?, "id"?}]}`` (``observations`` a list of them); ``prior`` entries
+are the wire's ``{"block", "mean": [x, y], "sigma": [sx, sy]}``; a request or goal
+carries the message's other fields by name. Messages come back as plain JSON (times
+as float seconds).
 """
 
 from __future__ import annotations
@@ -32,7 +34,14 @@ import genpy
 import rospy
 import tf2_ros
 from actionlib_msgs.msg import GoalStatus
-from cobra_ppm_ros.msg import Block, NextBestActionAction, NextBestActionGoal, Noise, Tower
+from cobra_ppm_ros.msg import (
+    Block,
+    NextBestActionAction,
+    NextBestActionGoal,
+    Noise,
+    PositionPrior,
+    Tower,
+)
 from cobra_ppm_ros.srv import (
     Counterfactual,
     CounterfactualRequest,
@@ -81,9 +90,18 @@ def tower(spec: dict[str, Any]) -> Tower:
     )
 
 
+def position_prior(spec: dict[str, Any]) -> PositionPrior:
+    (mx, my), (sx, sy) = spec["mean"], spec["sigma"]
+    return PositionPrior(block=spec["block"], mean=Point(mx, my, 0.0), sigma=Vector3(sx, sy, 0.0))
+
+
 def fields(spec: dict[str, Any]) -> dict[str, Any]:
     out = dict(spec)
-    out["tower"] = tower(spec["tower"])
+    out["tower"] = tower(spec["tower"]) if "tower" in spec else Tower()
+    if "observations" in spec:
+        out["observations"] = [tower(look) for look in spec["observations"]]
+    if "prior" in spec:
+        out["prior"] = [position_prior(p) for p in spec["prior"]]
     if "noise" in spec:
         out["noise"] = Noise(**spec["noise"])
     if "block" in spec:

@@ -20,7 +20,7 @@ from cobra_ppm_ros import markers, wire
 from cobra_ppm_ros.calls import CallLoop
 from cobra_ppm_ros.frames import IDENTITY, Transform, multiply, rotate, yaw, yaw_rotation
 
-from cobra_ppm_client.models import Action, NextBestActionResult
+from cobra_ppm_client.models import Action, NextBestActionResult, SampleDetail
 from tests.ros.harness import ROS_DIR
 
 HALF_TURN = (0.0, 0.0, 1.0, 0.0)  # 180° about z: exact in floating point
@@ -118,10 +118,14 @@ def test_fields_left_at_zero_are_left_to_the_server() -> None:
     )
     assert wire.stability_arguments(request, IDENTITY) == {
         "tower": {"blocks": [{"position": [0.0, 0.0, 0.0375]}]},
+        "observations": None,
+        "prior": None,
         "noise": None,
         "samples": None,
         "seed": None,
         "threshold": None,
+        "mode": None,
+        "return_samples": None,
     }
 
 
@@ -179,9 +183,53 @@ def test_a_goal_becomes_the_client_call_and_a_half_grid_is_refused() -> None:
         "seed": 7,
         "tau_stable": 0.7,
         "tau_cluster": None,
+        "observations": None,
+        "prior": None,
+        "mode": None,
+        "adaptive": None,
     }
     with pytest.raises(ValueError, match="grid_length, grid_width: give both"):
         wire.next_best_action_arguments(goal_msg([block_msg()], grid_length=3), IDENTITY)
+
+
+def test_looks_each_in_their_own_frame_a_prior_a_mode_and_the_flags_are_sent() -> None:
+    camera_to_table = Transform((0.5, 0.25, 0.0), HALF_TURN)
+    looks = [
+        SimpleNamespace(blocks=[block_msg((0.0, 0.0, 0.0375))]),
+        SimpleNamespace(blocks=[block_msg((0.484375, 0.2421875, 0.0375))]),
+    ]
+    prior = SimpleNamespace(block=0, mean=vec(0.01, 0.02, 9.0), sigma=vec(0.001, 0.002, 9.0))
+    goal = goal_msg(
+        [], observations=looks, prior=[prior], mode="reference", adaptive=True, samples=8
+    )
+    arguments = wire.next_best_action_arguments(goal, IDENTITY, [IDENTITY, camera_to_table])
+    assert arguments["tower"] is None
+    assert [look["blocks"][0]["position"] for look in arguments["observations"]] == [
+        [0.0, 0.0, 0.0375],
+        [0.015625, 0.0078125, 0.0375],
+    ]
+    assert arguments["prior"] == [{"block": 0, "mean": [0.01, 0.02], "sigma": [0.001, 0.002]}]
+    assert (arguments["mode"], arguments["adaptive"]) == ("reference", True)
+    assert wire.first_look(arguments) is arguments["observations"][0]
+    both = goal_msg([block_msg((0.0, 0.0, 0.0375))], observations=looks)
+    with pytest.raises(ValueError, match="tower, observations: give the tower or its looks"):
+        wire.next_best_action_arguments(both, IDENTITY, [IDENTITY, IDENTITY])
+    request = SimpleNamespace(
+        tower=SimpleNamespace(blocks=[]), observations=looks, prior=[], noise=noise_msg(),
+        samples=0, seed=0, threshold=0.0, mode="", return_samples=True,
+    )  # fmt: skip
+    asked = wire.stability_arguments(request, IDENTITY, [IDENTITY, IDENTITY])
+    assert (asked["mode"], asked["return_samples"], asked["prior"]) == (None, True, None)
+
+
+def test_posterior_samples_move_into_the_request_frame() -> None:
+    detail = (SampleDetail(((0.015625, 0.0078125, 0.0375),), 0.25, True),)
+    answered = SimpleNamespace(samples_detail=detail)
+    table_to_camera = Transform((0.5, 0.25, 0.0), HALF_TURN).inverse()
+    (sample,) = wire.samples_detail(answered, table_to_camera)
+    assert sample.positions == [(0.484375, 0.2421875, 0.0375)]
+    assert (sample.weight, sample.stable) == (0.25, True)
+    assert wire.samples_detail(SimpleNamespace(samples_detail=None), IDENTITY) == []
 
 
 # -- answers
@@ -382,6 +430,8 @@ def test_the_bridge_code_runs_on_python_3_8() -> None:
         "msg/Noise.msg",
         "msg/Placement.msg",
         "msg/Routes.msg",
+        "msg/PositionPrior.msg",
+        "msg/Sample.msg",
         "srv/Stability.srv",
         "action/NextBestAction.action",
         "launch/bridge.launch",

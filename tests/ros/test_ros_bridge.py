@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import httpx
@@ -51,13 +50,9 @@ def server(request: pytest.FixtureRequest) -> LiveServer:
 
 
 @pytest.fixture(scope="module")
-def world(server: LiveServer) -> Iterator[RosWorld]:
-    ros = RosWorld.start()
-    try:
-        ros.start_bridge("bridge", url=server.http_url, timeout=20.0)
-        yield ros
-    finally:
-        ros.stop()
+def world(server: LiveServer, ros_world: RosWorld) -> RosWorld:
+    """The session's ROS world (``tests/conftest.py``): ``/bridge`` on ``server``."""
+    return ros_world
 
 
 def rest(server: LiveServer, path: str, body: dict[str, Any]) -> dict[str, Any]:

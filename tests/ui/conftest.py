@@ -1,44 +1,16 @@
-"""Fixtures of the browser tests: the system Chromium driven by Playwright, a live server.
-
-No browser can be downloaded here, so Playwright launches Debian's ``chromium``
-(``scripts/system_deps.sh`` installs it). Without it the tests skip, which CI
-(``CI=true``) turns into a failure.
-"""
+"""Fixtures of the browser tests: live servers for the page (the session's ``browser``,
+the system Chromium under Playwright, is in ``tests/conftest.py``)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any
 
 import pytest
 
 from tests.conftest import UNCACHED_ENV, LiveServer, start_server
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 API_KEY = "ui-test-key-0123456789"
 SERVER_ENV = UNCACHED_ENV
-
-
-@pytest.fixture(scope="session")
-def browser() -> Iterator[Any]:
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    if not CHROMIUM.exists():
-        pytest.skip(f"no system browser at {CHROMIUM} (apt-get install chromium)")
-    with sync_api.sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
 
 
 @pytest.fixture(scope="session")

@@ -3,3 +3,4 @@
 # in the frame of the enclosing message's header (the request's frame).
 geometry_msgs/Point position
 float64 p_stable
+uint32 samples                  # samples this candidate got (adaptive answers; else 0)

@@ -32,7 +32,8 @@ EXIT_OK, EXIT_ERROR, EXIT_USAGE = 0, 1, 2
 TOWER_FILE_HELP = """\
 TOWER.json is either a full request body, e.g.
   {"tower": {"blocks": [...]}, "samples": 50, "seed": 1, "noise": {"observation_sigma": 0.005}}
-or just a Tower:
+(several looks as "observations": [{"blocks": [...]}, ...] instead of "tower"; known
+positions as "prior": [{"block": 0, "mean": [x, y], "sigma": [sx, sy]}]) or just a Tower:
   {"blocks": [{"position": [0, 0, 0.0375]}, {"position": [0.01, 0, 0.1125]}]}
 Positions are block centres in metres (table top at z = 0), bottom block first;
 orientation [qx, qy, qz, qw], size [sx, sy, sz] (m), mass (kg) and friction are
@@ -147,6 +148,11 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--retries", type=int, default=3, help="attempts on 429/503 (default 3; 1 = none)"
     )
+    parser.add_argument(
+        "--mode",
+        choices=("fast", "reference"),
+        help="fast (the server's default) or reference: every sample simulated in full",
+    )
     parser.add_argument("--json", action="store_true", help="print the response JSON")
 
 
@@ -182,11 +188,13 @@ def load_body(path: str) -> dict[str, Any]:
         raise InputFileError(f"{path} is not JSON: {exc}") from exc
     if not isinstance(data, dict):
         raise InputFileError(f"{path} must hold a JSON object (a request or a tower)")
-    if "tower" in data:
+    if "tower" in data or "observations" in data:
         return data
     if "blocks" in data:
         return {"tower": data}
-    raise InputFileError(f"{path} has neither 'tower' (a request) nor 'blocks' (a tower)")
+    raise InputFileError(
+        f"{path} has neither 'tower' nor 'observations' (a request) nor 'blocks' (a tower)"
+    )
 
 
 def _overrides(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
@@ -199,7 +207,7 @@ def run_stability(args: argparse.Namespace) -> int:
     return _run(
         args,
         lambda body: StabilityRequest.from_dict(body),
-        ("samples", "seed", "threshold", "return_samples"),
+        ("samples", "seed", "threshold", "return_samples", "mode"),
         format_stability,
     )
 
@@ -215,7 +223,7 @@ def run_next_best_action(args: argparse.Namespace) -> int:
     return _run(
         args,
         build,
-        ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive"),
+        ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive", "mode"),
         format_next_best_action,
     )
 
@@ -246,7 +254,7 @@ def run_counterfactual(args: argparse.Namespace) -> int:
     return _run(
         args,
         build,
-        ("samples", "seed", "grid", "action_xy", "stood", "moved"),
+        ("samples", "seed", "grid", "action_xy", "stood", "moved", "mode"),
         format_counterfactual,
     )
 
@@ -318,7 +326,7 @@ def format_stability(result: StabilityResult, body: dict[str, Any], where: str) 
         ("stable", f"{_yes(result.stable)}   (threshold {result.threshold:.2f})"),
         ("samples", f"{result.samples}   (effective sample size {result.ess:.1f})"),
         ("seed", str(result.seed)),
-        ("blocks", str(len(body["tower"].get("blocks", [])))),
+        ("blocks", _blocks(body)),
         ("elapsed", f"{result.elapsed_ms:.1f} ms"),
         ("server", where),
     ]
@@ -333,6 +341,14 @@ def format_stability(result: StabilityResult, body: dict[str, Any], where: str) 
                 f"{x:+.4f} {y:+.4f} {z:+.4f}"
             )
     return "\n".join(lines)
+
+
+def _blocks(body: dict[str, Any]) -> str:
+    """How many blocks the request's tower has (and how many looks gave it)."""
+    looks = body.get("observations")
+    if looks:
+        return f"{len(looks[0].get('blocks', []))}   ({len(looks)} looks)"
+    return str(len(body["tower"].get("blocks", [])))
 
 
 def format_next_best_action(result: NextBestActionResult, body: dict[str, Any], where: str) -> str:

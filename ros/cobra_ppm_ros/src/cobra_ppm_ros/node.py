@@ -43,6 +43,7 @@ from cobra_ppm_ros.msg import (
     NextBestActionResult,
     Placement,
     Routes,
+    Sample,
 )
 from cobra_ppm_ros.srv import (
     Counterfactual,
@@ -170,11 +171,19 @@ class Bridge:
     def request_frame(self, header: Header) -> str:
         return header.frame_id.lstrip("/") or self.settings.table_frame
 
+    def frames(self, request: Any) -> tuple[Header, Transform, list[Transform]]:
+        """The request's header (the tower's, or the first look's), its transform into
+        the table frame, and the transform of every look of ``observations``."""
+        looks = [self.to_table(look.header) for look in request.observations]
+        header = wire.perceived_header(request)
+        return header, self.to_table(header), looks
+
     # -- stability service
 
     def handle_stability(self, request: Any) -> StabilityResponse:
         try:
-            arguments = wire.stability_arguments(request, self.to_table(request.tower.header))
+            _, to_table, looks = self.frames(request)
+            arguments = wire.stability_arguments(request, to_table, looks)
         except (BridgeError, ValueError) as exc:
             raise rospy.ServiceException(f"invalid request: {exc}") from exc
         call = self.calls.submit(self.client.stability(**arguments))
@@ -195,14 +204,18 @@ class Bridge:
             seed=answer.seed,
             elapsed_ms=answer.elapsed_ms,
             routes=Routes(**wire.routes(answer)),
+            samples_detail=[
+                Sample(positions=[Point(*p) for p in s.positions], weight=s.weight, stable=s.stable)
+                for s in wire.samples_detail(answer, to_table.inverse())
+            ],
         )
 
     # -- counterfactual service
 
     def handle_counterfactual(self, request: Any) -> CounterfactualResponse:
         try:
-            to_table = self.to_table(request.tower.header)
-            arguments = wire.counterfactual_arguments(request, to_table)
+            header, to_table, looks = self.frames(request)
+            arguments = wire.counterfactual_arguments(request, to_table, looks)
         except (BridgeError, ValueError) as exc:
             raise rospy.ServiceException(f"invalid request: {exc}") from exc
         call = self.calls.submit(self.client.counterfactual(**arguments))
@@ -213,15 +226,14 @@ class Bridge:
             answer = call.result()
         except Exception as exc:  # the client's errors, and anything else, go to the caller
             raise rospy.ServiceException(error_text(exc)) from exc
-        where = wire.seat(arguments["tower"], arguments["block"])
+        where = wire.seat(wire.first_look(arguments), arguments["block"])
         found = wire.what_if(answer, where, to_table.inverse())
 
         def placement(p: wire.Placement | None) -> Placement:
             if p is None:
                 return Placement()
-            return Placement(position=Point(*p.position), p_stable=p.p_stable)
+            return Placement(position=Point(*p.position), p_stable=p.p_stable, samples=p.samples)
 
-        header = request.tower.header
         return CounterfactualResponse(
             header=Header(stamp=header.stamp, frame_id=self.request_frame(header)),
             supported=found.supported,
@@ -248,8 +260,8 @@ class Bridge:
         started = time.monotonic()
         self._feedback("transforming", started)
         try:
-            to_table = self.to_table(goal.tower.header)
-            arguments = wire.next_best_action_arguments(goal, to_table)
+            header, to_table, looks = self.frames(goal)
+            arguments = wire.next_best_action_arguments(goal, to_table, looks)
         except (BridgeError, ValueError) as exc:
             self.action.set_aborted(text=f"invalid goal: {exc}")
             return
@@ -262,12 +274,11 @@ class Bridge:
         except Exception as exc:  # the client's errors, and anything else, abort the goal
             self.action.set_aborted(text=error_text(exc))
             return
-        where = wire.seat(arguments["tower"], arguments["block"])
-        self.markers.publish(
-            self._marker_array(decision_markers(arguments["tower"], answer, where))
-        )
+        tower = wire.first_look(arguments)
+        where = wire.seat(tower, arguments["block"])
+        self.markers.publish(self._marker_array(decision_markers(tower, answer, where)))
         decision = wire.decision(answer, where, to_table.inverse())
-        self.action.set_succeeded(self._result(decision, goal.tower.header))
+        self.action.set_succeeded(self._result(decision, header))
 
     def _await(self, call: PendingCall, started: float) -> str | None:
         """Wait for ``call`` with feedback; None when it ended, else how the goal ended."""
@@ -298,7 +309,7 @@ class Bridge:
 
     def _result(self, decision: wire.Decision, header: Header) -> NextBestActionResult:
         def placement(p: wire.Placement) -> Placement:
-            return Placement(position=Point(*p.position), p_stable=p.p_stable)
+            return Placement(position=Point(*p.position), p_stable=p.p_stable, samples=p.samples)
 
         return NextBestActionResult(
             header=Header(stamp=header.stamp, frame_id=self.request_frame(header)),
@@ -316,6 +327,7 @@ class Bridge:
             elapsed_ms=decision.elapsed_ms,
             chosen_by=decision.chosen_by,
             routes=Routes(**decision.routes),
+            confidence=decision.confidence,
         )
 
     def _marker_array(self, specs: list[MarkerSpec]) -> MarkerArray:

@@ -64,6 +64,44 @@ def tower_body(tower: Any, to_table: Transform) -> Body:
     return {"blocks": [block_body(b, to_table) for b in tower.blocks]}
 
 
+def perceived_header(request: Any) -> Any:
+    """The header of what was perceived: the tower's, or the first look's (the request's frame)."""
+    observations = list(getattr(request, "observations", None) or [])
+    return observations[0].header if observations else request.tower.header
+
+
+def prior_body(prior: Any) -> Body:
+    """A ``PositionPrior`` message as the wire prior entry (its x, y; table frame)."""
+    return {
+        "block": int(prior.block),
+        "mean": [float(prior.mean.x), float(prior.mean.y)],
+        "sigma": [float(prior.sigma.x), float(prior.sigma.y)],
+    }
+
+
+def perceived_body(request: Any, to_table: Transform, looks: Sequence[Transform] = ()) -> Body:
+    """``tower`` or ``observations`` (each look in the table frame by its transform in
+    ``looks``), and ``prior``, as the client's keyword arguments. A request without the
+    fields (``observations``, ``prior``) sends neither."""
+    observations = list(getattr(request, "observations", None) or [])
+    prior = [prior_body(p) for p in getattr(request, "prior", None) or []]
+    body: Body = {"tower": None, "observations": None, "prior": prior or None}
+    if not observations:
+        body["tower"] = tower_body(request.tower, to_table)
+        return body
+    if request.tower.blocks:
+        raise ValueError("tower, observations: give the tower or its looks, not both")
+    if len(looks) != len(observations):
+        raise ValueError("observations: one transform per look")
+    body["observations"] = [tower_body(t, f) for t, f in zip(observations, looks)]
+    return body
+
+
+def first_look(arguments: Body) -> Body:
+    """The wire tower the answer is seated on: the tower, or the first look."""
+    return arguments["tower"] if arguments["tower"] is not None else arguments["observations"][0]
+
+
 def _sigma(values: Sequence[float]) -> Any:
     return float(values[0]) if len(values) == 1 else [float(v) for v in values]
 
@@ -86,18 +124,32 @@ def _optional(value: Any) -> Any | None:
     return None if value == 0 else value
 
 
-def stability_arguments(request: Any, to_table: Transform) -> Body:
+def _mode(request: Any) -> str | None:
+    """``mode`` as sent: empty (or absent) leaves it to the server."""
+    return str(getattr(request, "mode", "") or "") or None
+
+
+def _flag(request: Any, name: str) -> bool | None:
+    """A bool field: true is sent, false (or absent) leaves it to the server's default."""
+    return True if getattr(request, name, False) else None
+
+
+def stability_arguments(request: Any, to_table: Transform, looks: Sequence[Transform] = ()) -> Body:
     """Keyword arguments of ``client.stability`` for a Stability service request."""
     return {
-        "tower": tower_body(request.tower, to_table),
+        **perceived_body(request, to_table, looks),
         "noise": noise_body(request.noise),
         "samples": _optional(int(request.samples)),
         "seed": _optional(int(request.seed)),
         "threshold": _optional(float(request.threshold)),
+        "mode": _mode(request),
+        "return_samples": _flag(request, "return_samples"),
     }
 
 
-def next_best_action_arguments(goal: Any, to_table: Transform) -> Body:
+def next_best_action_arguments(
+    goal: Any, to_table: Transform, looks: Sequence[Transform] = ()
+) -> Body:
     """Keyword arguments of ``client.next_best_action`` for a NextBestAction goal."""
     length, width = int(goal.grid_length), int(goal.grid_width)
     if (length == 0) != (width == 0):
@@ -106,7 +158,7 @@ def next_best_action_arguments(goal: Any, to_table: Transform) -> Body:
         )
     placed = block_body(goal.block, to_table, placed=True)
     return {
-        "tower": tower_body(goal.tower, to_table),
+        **perceived_body(goal, to_table, looks),
         "block": placed or None,
         "noise": noise_body(goal.noise),
         "grid": (length, width) if length else None,
@@ -114,10 +166,14 @@ def next_best_action_arguments(goal: Any, to_table: Transform) -> Body:
         "seed": _optional(int(goal.seed)),
         "tau_stable": _optional(float(goal.tau_stable)),
         "tau_cluster": _optional(float(goal.tau_cluster)),
+        "mode": _mode(goal),
+        "adaptive": _flag(goal, "adaptive"),
     }
 
 
-def counterfactual_arguments(request: Any, to_table: Transform) -> Body:
+def counterfactual_arguments(
+    request: Any, to_table: Transform, looks: Sequence[Transform] = ()
+) -> Body:
     """Keyword arguments of ``client.counterfactual`` for a Counterfactual service request."""
     length, width = int(request.grid_length), int(request.grid_width)
     if (length == 0) != (width == 0):
@@ -128,7 +184,7 @@ def counterfactual_arguments(request: Any, to_table: Transform) -> Body:
     placed = block_body(request.block, to_table, placed=True)
     moved = [int(i) for i in request.moved]
     return {
-        "tower": tower_body(request.tower, to_table),
+        **perceived_body(request, to_table, looks),
         "action": (x, y),
         "stood": bool(request.stood),
         "moved": moved or None,
@@ -137,6 +193,7 @@ def counterfactual_arguments(request: Any, to_table: Transform) -> Body:
         "grid": (length, width) if length else None,
         "samples": _optional(int(request.samples)),
         "seed": _optional(int(request.seed)),
+        "mode": _mode(request),
     }
 
 
@@ -183,6 +240,28 @@ def seat(tower: Body, placed: Body | None) -> Seat:
 class Placement:
     position: Vec3
     p_stable: float
+    samples: int = 0  # the samples this candidate got (adaptive answers), else 0
+
+
+def _samples(action: Any) -> int:
+    return int(getattr(action, "samples", None) or 0)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A posterior sample of a stability answer, its blocks in the request's frame."""
+
+    positions: list[Vec3]
+    weight: float
+    stable: bool
+
+
+def samples_detail(answer: Any, from_table: Transform) -> list[Sample]:
+    """A stability answer's ``samples_detail`` moved into the request's frame (or [])."""
+    return [
+        Sample([from_table.point(p) for p in d.positions], float(d.weight), bool(d.stable))
+        for d in getattr(answer, "samples_detail", None) or ()
+    ]
 
 
 @dataclass(frozen=True)
@@ -202,6 +281,7 @@ class Decision:
     elapsed_ms: float
     chosen_by: str  # "centroid" or "best"; empty when the server does not say
     routes: Routes
+    confidence: float = 0.0  # adaptive answers: the stopping tests' level
 
 
 def routes(answer: Any) -> Routes:
@@ -215,7 +295,7 @@ def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
 
     def placement(action: Any) -> Placement:
         position = from_table.point((action.x, action.y, where.rest_z))
-        return Placement(position, float(action.p_stable))
+        return Placement(position, float(action.p_stable), _samples(action))
 
     return Decision(
         position=from_table.point((answer.action.x, answer.action.y, where.rest_z)),
@@ -231,6 +311,7 @@ def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
         elapsed_ms=float(answer.elapsed_ms),
         chosen_by=str(getattr(answer, "chosen_by", None) or ""),
         routes=routes(answer),
+        confidence=float(getattr(answer, "confidence", None) or 0.0),
     )
 
 
@@ -271,7 +352,9 @@ def what_if(answer: Any, where: Seat, from_table: Transform) -> WhatIf:
 
     def placement(action: Any) -> Placement:
         return Placement(
-            from_table.point((action.x, action.y, where.rest_z)), float(action.p_stable)
+            from_table.point((action.x, action.y, where.rest_z)),
+            float(action.p_stable),
+            _samples(action),
         )
 
     causes = answer.causes

@@ -220,17 +220,40 @@ function timeoutSeconds() {
   return typeof value === "number" ? value : undefined;
 }
 
+/** A JSON field of the form (looks, prior): undefined when empty; {error} when it is not JSON. */
+function jsonField(id) {
+  const text = $(id).value.trim();
+  if (text === "") return undefined;
+  try {
+    return JSON.parse(text);
+  } catch (error) {
+    return { error: error.message };
+  }
+}
+
+/** The query's body from the form, or {error} naming the form field that is not JSON.
+ * With more looks the tower above is the first of the ``observations``. */
 function buildBody(kind, tower) {
-  const body = { tower };
+  const looks = jsonField("looks");
+  const prior = jsonField("prior");
+  for (const [name, value] of [["observations", looks], ["prior", prior]]) {
+    if (value && value.error !== undefined && !Array.isArray(value)) {
+      return { error: { field: name, message: `${name}: the text is not valid JSON (${value.error})` } };
+    }
+  }
+  const body = looks === undefined ? { tower } : { observations: [tower, ...(Array.isArray(looks) ? looks : [looks])] };
+  if (prior !== undefined) body.prior = prior;
   const noise = noiseField();
   if (noise) body.noise = noise;
   const put = (name, value) => { if (value !== undefined) body[name] = value; };
   put("samples", fieldValue("samples"));
   put("seed", fieldValue("seed"));
+  if ($("mode").value) body.mode = $("mode").value;
   if (kind === "stability") {
     put("threshold", fieldValue("threshold"));
     if ($("return_samples").checked) body.return_samples = true;
   } else {
+    if ($("adaptive").checked) body.adaptive = true;
     const length = fieldValue("grid_l");
     const width = fieldValue("grid_w");
     if (length !== undefined || width !== undefined) body.grid = [length ?? state.config.defaults.grid[0], width ?? state.config.defaults.grid[1]];
@@ -254,6 +277,10 @@ async function run(kind) {
     return;
   }
   const body = buildBody(kind, parsed.tower);
+  if (body.error) {
+    showError(body.error);
+    return;
+  }
   const edits = state.towerEdits; // the tower sent is state.tower (the text, the form) now
   state.request = { kind, body };
   renderRequest();
@@ -337,7 +364,12 @@ const whatIfPage = {
       showError({ field: "tower", message: `tower: the tower text is not valid JSON (${parsed.error.message})` });
       return null;
     }
-    return buildBody("nba", parsed.tower);
+    const body = buildBody("nba", parsed.tower);
+    if (body.error) {
+      showError(body.error);
+      return null;
+    }
+    return body;
   },
   number: fieldValue,
   defaultGrid: () => state.config.defaults.grid,
@@ -486,8 +518,10 @@ function clearError() {
 const FORM_FIELDS = {
   samples: "samples", seed: "seed", threshold: "threshold", tau_stable: "tau_stable", tau_cluster: "tau_cluster",
   "noise.observation_sigma": "observation_sigma", "noise.action_sigma": "action_sigma", grid: "grid_l",
-  "x-timeout-ms": "timeout_s",
+  "x-timeout-ms": "timeout_s", mode: "mode", adaptive: "adaptive",
 };
+// fields of the form's JSON texts: an error anywhere inside one marks its text
+const JSON_FIELDS = { prior: "prior", observations: "looks" };
 
 function showError(error) {
   const box = $("error");
@@ -508,6 +542,8 @@ function showError(error) {
     const base = error.field.replace(/\[\d+\]$/, "");
     const input = FORM_FIELDS[base] || FORM_FIELDS[error.field];
     if (input) $(input).setAttribute("aria-invalid", "true");
+    const root = error.field.split(/[.[]/)[0];
+    if (JSON_FIELDS[root] && !/^observations\[0\]/.test(error.field)) $(JSON_FIELDS[root]).setAttribute("aria-invalid", "true");
     const block = /^tower\.blocks\[(\d+)\]/.exec(error.field);
     if (block) {
       const row = $("blocks").querySelector(`tr[data-index="${block[1]}"]`);

@@ -45,7 +45,7 @@ export function pythonLiteral(value, indent = "") {
 export function pythonCode(kind, body, origin, auth, timeout) {
   const { tower, outcome, ...options } = body;
   if (outcome) Object.assign(options, outcome); // the client takes stood= and moved=
-  const args = ["tower"];
+  const args = tower === undefined ? [] : ["tower"];
   for (const [name, value] of Object.entries(options)) {
     const literal = name === "grid" && Array.isArray(value) && value.length === 2 ? `(${value.map(pythonLiteral).join(", ")})` : pythonLiteral(value, "    ");
     args.push(`${name}=${literal}`);
@@ -62,8 +62,7 @@ export function pythonCode(kind, body, origin, auth, timeout) {
     ...(auth ? ["import os", ""] : []),
     "from cobra_ppm_client import HttpClient",
     "",
-    `tower = ${pythonLiteral(tower)}`,
-    "",
+    ...(tower === undefined ? [] : [`tower = ${pythonLiteral(tower)}`, ""]),
     `with HttpClient(${JSON.stringify(origin)}${key}) as client:`,
     `    result = client.${METHODS[kind]}(${args.join(", ")})`,
     report,

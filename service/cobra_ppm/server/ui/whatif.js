@@ -62,8 +62,12 @@ export async function runWhatIf(page) {
   const y = page.number("whatif_y");
   const action = { x, y };
   const stood = $("whatif_outcome").value === "stood";
-  const body = { tower: base.tower, action, outcome: { stood } };
-  for (const name of ["noise", "samples", "seed", "grid"]) if (base[name] !== undefined) body[name] = base[name];
+  // the counterfactual has no adaptive allocation: both maps on the same fixed draws
+  delete base.adaptive;
+  const body = { action, outcome: { stood } };
+  for (const name of ["tower", "observations", "prior", "noise", "samples", "seed", "grid", "mode"]) {
+    if (base[name] !== undefined) body[name] = base[name];
+  }
   if (body.seed === undefined) body.seed = Math.floor(Math.random() * 2 ** 31); // both on the same draws
   base.seed = body.seed;
   result.dataset.state = "running";
