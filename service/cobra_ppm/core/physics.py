@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -234,6 +234,14 @@ def tilt_degrees(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(cos))
 
 
+def stands(config: PhysicsConfig, displacement: Any, tilt_deg: Any) -> Any:
+    """SPEC §2's ``IsStable`` rule, the one place it is written: moved less than
+    ``move_threshold`` (m) and tilted less than ``tilt_threshold_deg``. On a state's
+    largest displacement and tilt (floats) it is the verdict; on arrays per block, which
+    blocks stayed."""
+    return (displacement < config.move_threshold) & (tilt_deg < config.tilt_threshold_deg)
+
+
 def verdict(
     config: PhysicsConfig,
     rest_positions: np.ndarray,
@@ -244,5 +252,4 @@ def verdict(
     """IsStable of one end state (arrays (B, 3) and (B, 4)): (stable, displacement, tilt)."""
     displacement = float(np.max(np.linalg.norm(end_positions - rest_positions, axis=-1)))
     tilt = float(np.max(tilt_degrees(start_orientations, end_orientations)))
-    stable = displacement < config.move_threshold and tilt < config.tilt_threshold_deg
-    return stable, displacement, tilt
+    return bool(stands(config, displacement, tilt)), displacement, tilt

@@ -43,6 +43,7 @@ from cobra_ppm.core.physics import (
     RolloutBatch,
     RolloutOptions,
     RolloutResult,
+    stands,
     tilt_degrees,
     up_axes,
 )
@@ -201,8 +202,7 @@ class PyBulletSimulator:
             uz = 1 - 2 * (qx * qx + qy * qy)
             min_cos = min(min_cos, ux * up[0] + uy * up[1] + uz * up[2])
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, min_cos))))
-        cfg = self.config
-        return disp < cfg.move_threshold and tilt < cfg.tilt_threshold_deg, disp, tilt
+        return bool(stands(self.config, disp, tilt)), disp, tilt
 
     def _simulate(
         self, batch: RolloutBatch, index: int, rule: EarlyStop | GeneralRule | None
@@ -222,13 +222,13 @@ class PyBulletSimulator:
 
     def _moved(self, batch: RolloutBatch, index: int, bodies: list[int]) -> np.ndarray:
         """Which blocks (B,) are past the verdict's thresholds at their current pose."""
-        p, cid, cfg = self._p, self._client, self.config
+        p, cid = self._p, self._client
         poses = [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
         end = np.array([pos for pos, _ in poses], dtype=float)
         quat = np.array([q for _, q in poses], dtype=float)
         moved_by = np.linalg.norm(end - batch.rest_positions[index], axis=-1)
         tilted = tilt_degrees(batch.orientations[index], quat)
-        return (moved_by >= cfg.move_threshold) | (tilted >= cfg.tilt_threshold_deg)
+        return ~stands(self.config, moved_by, tilted)
 
     def _run_full(
         self, batch: RolloutBatch, index: int, bodies: list[int]

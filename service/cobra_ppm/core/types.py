@@ -427,16 +427,6 @@ class PhysicsConfig:
         return round(self.horizon * self.rate_hz)
 
 
-@dataclass(frozen=True)
-class DecisionConfig:
-    """Next-best-action decision rule of SPEC §3."""
-
-    grid: tuple[int, int] = (5, 5)
-    tau_stable: float = 0.8
-    tau_cluster: float = 0.2
-    stability_threshold: float = 0.5
-
-
 # ---------------------------------------------------------------------------
 # several looks and known positions (SPEC §7)
 

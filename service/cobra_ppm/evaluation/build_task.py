@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core.geometry import placement_batch
-from cobra_ppm.core.physics import tilt_degrees
+from cobra_ppm.core.physics import stands, tilt_degrees
 from cobra_ppm.core.types import (
     IDENTITY,
     Block,
@@ -124,7 +124,7 @@ def release(tower: Tower, applied: np.ndarray, config: PhysicsConfig | None = No
     end_pos, end_orn = ground_truth().simulate(batch, 0)
     shift = np.linalg.norm(end_pos - batch.rest_positions[0], axis=-1)
     tilt = tilt_degrees(batch.orientations[0], end_orn)
-    moved = np.flatnonzero((shift >= config.move_threshold) | (tilt >= config.tilt_threshold_deg))
+    moved = np.flatnonzero(~stands(config, shift, tilt))
     settled = tuple(
         replace(block, position=tuple(p.tolist()), orientation=tuple(q.tolist()))
         for block, p, q in zip(
