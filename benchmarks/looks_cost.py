@@ -98,7 +98,7 @@ def _asker(url: str | None) -> Any:
             return dict(response.json())
 
         return remote
-    from cobra_ppm.evaluation.service import local_answer
+    from cobra_ppm.evaluation.model_target import local_answer
 
     return lambda body: local_answer("stability", body)
 

@@ -23,8 +23,8 @@ from cobra_ppm.evaluation.build_task import (
     release,
     run_build,
 )
-from cobra_ppm.evaluation.metrics import paired_difference, wilson
-from cobra_ppm.evaluation.service import ServiceTarget
+from cobra_ppm.evaluation.model_target import ServiceTarget
+from cobra_ppm.evaluation.scores import paired_difference, wilson
 from cobra_ppm.evaluation.towers import column
 
 SMALL = {"samples": 6, "grid": (2, 2), "blocks": 3}

@@ -11,8 +11,8 @@ import numpy as np
 
 from cobra_ppm.evaluation.action_task import ActionSettings, run_action
 from cobra_ppm.evaluation.looks import LooksSettings, run_looks
+from cobra_ppm.evaluation.model_target import ServiceTarget
 from cobra_ppm.evaluation.oracle import OracleSettings, oracle_case
-from cobra_ppm.evaluation.service import ServiceTarget
 from cobra_ppm.evaluation.stability_task import StabilitySettings, perceive_case, run_stability
 
 

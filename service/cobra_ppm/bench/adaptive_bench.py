@@ -101,7 +101,7 @@ def agreement_one(
     batches (fixed-N on the same draws), so that every disagreement there is a
     stopping error.
     """
-    from cobra_ppm.evaluation.pool import reasoner
+    from cobra_ppm.evaluation.runner import reasoner
 
     r = reasoner()
     options: dict[str, Any] = {"seed": seed, "grid": grid}

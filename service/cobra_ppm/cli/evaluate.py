@@ -82,7 +82,7 @@ def _service(parser: argparse.ArgumentParser) -> None:
 def _target(args: argparse.Namespace) -> Any:
     if args.url is None and args.grpc is None:
         return None
-    from cobra_ppm.evaluation.service import ServiceTarget
+    from cobra_ppm.evaluation.model_target import ServiceTarget
 
     return ServiceTarget(
         url=args.url,

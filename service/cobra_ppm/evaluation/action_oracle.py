@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,10 +20,10 @@ import numpy as np
 
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.types import Block
+from cobra_ppm.evaluation import results
 from cobra_ppm.evaluation.action_task import execute
 from cobra_ppm.evaluation.noise import PlacementNoiseName, placement_sigma
-from cobra_ppm.evaluation.pool import run_records
-from cobra_ppm.evaluation.results import provenance, write_json
+from cobra_ppm.evaluation.runner import run_records
 from cobra_ppm.evaluation.towers import column
 
 
@@ -88,15 +88,13 @@ def run_action_oracle(
     records = run_records(
         oracle_case, jobs, workers=workers, description="action oracle", progress=progress
     )
-    report: dict[str, Any] = {
-        "task": "action-oracle",
-        "source": str(source),
-        "settings": asdict(settings),
-        "rate": float(np.mean([r["rate"] for r in records])),
-        "elapsed_s": time.perf_counter() - started,
-        "provenance": provenance(),
-        "towers": records,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "action_oracle.json", report)
+    report = results.report(
+        "action-oracle",
+        settings,
+        started,
+        records,
+        source=str(source),
+        rate=float(np.mean([r["rate"] for r in records])),
+    )
+    results.save(report, out, "action_oracle.json")
     return report

@@ -6,13 +6,13 @@ of the perceived top block. Each choice is executed ``trials`` times on the true
 tower in MuJoCo under each placement-noise run (the same noise draws for both
 policies), and once without placement noise. Success = the 3-block tower passes
 IsStable after the horizon. With a ``service`` the model's choices come from a
-deployed service (:mod:`.service`); the figures are the same.
+deployed service (:mod:`.model_target`); the figures are the same.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,13 @@ import numpy as np
 from cobra_ppm.core.adaptive import budget_plan
 from cobra_ppm.core.geometry import placement_batch
 from cobra_ppm.core.types import PhysicsConfig, PlacedBlock, Tower, Vec3
+from cobra_ppm.evaluation import results
+from cobra_ppm.evaluation.model_target import (
+    Record,
+    ServiceTarget,
+    campaign_records,
+    local_answer,
+)
 from cobra_ppm.evaluation.noise import (
     TABLE_I_OBSERVATION_SIGMA,
     ModelNoiseName,
@@ -29,9 +36,8 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
     placement_sigma,
 )
-from cobra_ppm.evaluation.pool import ground_truth, run_records
-from cobra_ppm.evaluation.results import case_seed, provenance, write_json
-from cobra_ppm.evaluation.service import ServiceModel, ServiceTarget, local_answer
+from cobra_ppm.evaluation.results import case_seed
+from cobra_ppm.evaluation.runner import ground_truth, run_records
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
 POLICIES = ("model", "baseline")
@@ -134,7 +140,7 @@ def _record(
     extra: dict[str, Any] = {}
     if settings.budget:
         cells = settings.grid[0] * settings.grid[1]
-        from cobra_ppm.evaluation.pool import reasoner
+        from cobra_ppm.evaluation.runner import reasoner
 
         budget = reasoner().next_best_action(
             seen,
@@ -214,35 +220,34 @@ def run_action(
     are drawn and the choices executed here, over ``workers`` processes.
     """
     started = time.perf_counter()
-    jobs = [(i, settings) for i in range(settings.towers)]
-    if service is None:
-        records = run_records(
-            action_case, jobs, workers=workers, description="action", progress=progress
-        )
-    else:
-        perceived = run_records(
-            perceive_case, jobs, workers=workers, description="perceive", progress=progress
-        )
-        with ServiceModel(service) as model:
-            answers = model.answer_all(
-                "next_best_action", [r["body"] for r in perceived], progress=progress
-            )
+
+    def execute_answers(perceived: list[Record], answers: list[Record]) -> list[Record]:
         executions = [(i, settings, a) for i, a in enumerate(answers)]
-        records = run_records(
+        return run_records(
             execute_case, executions, workers=workers, description="execute", progress=progress
         )
-    report: dict[str, Any] = {
-        "task": "action",
-        "settings": asdict(settings),
-        "table": success_table(records),
-        "infeasible": sum(not r["feasible"] for r in records),
-        "paper": PAPER,
-        "elapsed_s": time.perf_counter() - started,
-        "provenance": provenance(),
-        "workers": workers,
-        "service": None if service is None else service.name,
-        "towers": records,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "action.json", report)
+
+    records = campaign_records(
+        [(i, settings) for i in range(settings.towers)],
+        method="next_best_action",
+        local_case=action_case,
+        perceive_case=perceive_case,
+        finish=execute_answers,
+        service=service,
+        workers=workers,
+        description="action",
+        progress=progress,
+    )
+    report = results.report(
+        "action",
+        settings,
+        started,
+        records,
+        table=success_table(records),
+        infeasible=sum(not r["feasible"] for r in records),
+        paper=PAPER,
+        workers=workers,
+        service=None if service is None else service.name,
+    )
+    results.save(report, out, "action.json")
     return report

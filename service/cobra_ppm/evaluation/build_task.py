@@ -45,7 +45,7 @@ from cobra_ppm.core.types import (
     Vec3,
     fuse_looks,
 )
-from cobra_ppm.evaluation.metrics import paired_difference, wilson
+from cobra_ppm.evaluation.model_target import Method, ServiceModel, ServiceTarget, local_answer
 from cobra_ppm.evaluation.noise import (
     TABLE_I_OBSERVATION_SIGMA,
     ModelNoiseName,
@@ -54,9 +54,9 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
     placement_sigma,
 )
-from cobra_ppm.evaluation.pool import ground_truth, run_records
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
-from cobra_ppm.evaluation.service import Method, ServiceModel, ServiceTarget, local_answer
+from cobra_ppm.evaluation.runner import ground_truth, run_records
+from cobra_ppm.evaluation.scores import paired_difference, wilson
 from cobra_ppm.evaluation.towers import EDGE
 
 POLICIES = ("centre", "nba", "nba-adaptive", "nba-cf", "truth")

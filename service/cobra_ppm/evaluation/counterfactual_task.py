@@ -36,7 +36,6 @@ import numpy as np
 
 from cobra_ppm.core.types import Tower, Vec3
 from cobra_ppm.evaluation.action_task import execute
-from cobra_ppm.evaluation.metrics import brier_score, roc_auc
 from cobra_ppm.evaluation.noise import (
     TABLE_I_OBSERVATION_SIGMA,
     ModelNoiseName,
@@ -45,8 +44,9 @@ from cobra_ppm.evaluation.noise import (
     model_noise,
     placement_sigma,
 )
-from cobra_ppm.evaluation.pool import ground_truth, reasoner, run_cases
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
+from cobra_ppm.evaluation.runner import ground_truth, reasoner, run_cases
+from cobra_ppm.evaluation.scores import brier_score, roc_auc
 from cobra_ppm.evaluation.towers import ACTION_OFFSET_SIGMA, standing_tower
 
 GROUPS = ("failures", "successes", "all")

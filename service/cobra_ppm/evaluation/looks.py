@@ -20,10 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.evaluation import metrics, plots
+from cobra_ppm.evaluation import plots
 from cobra_ppm.evaluation.noise import ModelNoiseName
 from cobra_ppm.evaluation.oracle import OracleSettings, run_oracle
 from cobra_ppm.evaluation.results import provenance, write_json
+from cobra_ppm.evaluation.scores import stability_report
 from cobra_ppm.evaluation.stability_task import PAPER, StabilitySettings, run_stability
 
 
@@ -85,7 +86,7 @@ def run_looks(
             scores = np.array([t["p_stable"] for t in subset])
             row["oracle_towers"] = n
             row["oracle"] = headline(oracle["metrics"])
-            row["model_on_oracle_towers"] = headline(metrics.stability_report(labels, scores))
+            row["model_on_oracle_towers"] = headline(stability_report(labels, scores))
         rows.append(row)
         rows.sort(key=lambda r: r["looks"])
         _write(settings, rows, out, started)  # each K as it lands: a long run is never lost

@@ -20,16 +20,16 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cobra_ppm.core.geometry import stability_batch
-from cobra_ppm.evaluation import metrics, plots
-from cobra_ppm.evaluation.pool import ground_truth, run_records
-from cobra_ppm.evaluation.results import provenance, write_json
+from cobra_ppm.evaluation import plots, results
+from cobra_ppm.evaluation.runner import ground_truth, run_records
+from cobra_ppm.evaluation.scores import stability_report
 from cobra_ppm.evaluation.towers import column
 
 
@@ -99,16 +99,14 @@ def run_oracle(
     )
     labels = np.array([r["label"] for r in records], dtype=bool)
     scores = np.array([r["p_stable"] for r in records])
-    report: dict[str, Any] = {
-        "task": "stability-oracle",
-        "source": str(source),
-        "settings": asdict(settings),
-        "metrics": metrics.stability_report(labels, scores),
-        "elapsed_s": time.perf_counter() - started,
-        "provenance": provenance(),
-        "towers": records,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "oracle.json", report)
+    report = results.report(
+        "stability-oracle",
+        settings,
+        started,
+        records,
+        source=str(source),
+        metrics=stability_report(labels, scores),
+    )
+    results.save(report, out, "oracle.json")
     plots.roc_png(report["metrics"], out / "roc.png", "Task 1, Bayes oracle (MuJoCo)")
     return report

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -62,3 +64,24 @@ def provenance() -> dict[str, Any]:
         "torch": torch.__version__,
         "mujoco": mujoco.__version__,
     }
+
+
+def report(
+    task: str, settings: Any, started: float, records: list[dict[str, Any]], **figures: Any
+) -> dict[str, Any]:
+    """A run's report: the task and its settings (a dataclass), its figures, the time since
+    ``started`` (``time.perf_counter()``), where the numbers came from, and every record."""
+    return {
+        "task": task,
+        "settings": asdict(settings),
+        **figures,
+        "elapsed_s": time.perf_counter() - started,
+        "provenance": provenance(),
+        "towers": records,
+    }
+
+
+def save(report: dict[str, Any], out: Path, name: str) -> None:
+    """Write ``report`` as ``out/name`` (creating ``out``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / name, report)

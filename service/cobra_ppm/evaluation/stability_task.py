@@ -4,36 +4,37 @@ Each tower is labelled by MuJoCo on its true, noise-free state; the model sees i
 through the world's anisotropic measurement noise (Table I) and answers
 ``Φ_stable`` with its own configured noise (isotropic averages by default).
 Figures: accuracy, F1, precision and recall at the Youden threshold, ROC AUC,
-Brier score, PR and reliability curves (:mod:`.metrics`).
+Brier score, PR and reliability curves (:mod:`.scores`).
 
 With ``looks = K`` the robot sees each tower K times, each look with independent
 world noise, and the model observes all K (``observations``); the first look is
 the one a one-look run sees, so runs at several K share their towers. The model's
 noise is one of :func:`.noise.model_noise` or a calibrated noise file. With a
-``service`` the model's queries go to a deployed service (:mod:`.service`)
+``service`` the model's queries go to a deployed service (:mod:`.model_target`)
 instead of this process's workers; the figures are the same.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cobra_ppm.core.types import Noise, Tower, Vec3
-from cobra_ppm.evaluation import metrics, plots
+from cobra_ppm.evaluation import plots, results
+from cobra_ppm.evaluation.model_target import ServiceTarget, campaign_records, local_answer
 from cobra_ppm.evaluation.noise import (
     TABLE_I_OBSERVATION_SIGMA,
     ModelNoiseName,
     WorldNoise,
     model_noise,
 )
-from cobra_ppm.evaluation.pool import ground_truth, run_records
-from cobra_ppm.evaluation.results import case_seed, provenance, write_json
-from cobra_ppm.evaluation.service import ServiceModel, ServiceTarget, local_answer
+from cobra_ppm.evaluation.results import case_seed
+from cobra_ppm.evaluation.runner import ground_truth
+from cobra_ppm.evaluation.scores import stability_report
 from cobra_ppm.evaluation.towers import STABILITY_OFFSET_SIGMA, random_tower, stands
 
 PAPER = {
@@ -127,35 +128,32 @@ def run_stability(
 ) -> dict[str, Any]:
     """Run Task 1, write ``stability.json`` and the ROC, PR and reliability PNGs."""
     started = time.perf_counter()
-    jobs = [(i, settings) for i in range(settings.towers)]
-    if service is None:
-        records = run_records(
-            stability_case, jobs, workers=workers, description="stability", progress=progress
-        )
-    else:
-        perceived = run_records(
-            perceive_case, jobs, workers=workers, description="perceive", progress=progress
-        )
-        with ServiceModel(service) as model:
-            answers = model.answer_all(
-                "stability", [r["body"] for r in perceived], progress=progress
-            )
-        records = [_scored(r, a) for r, a in zip(perceived, answers, strict=True)]
+    records = campaign_records(
+        [(i, settings) for i in range(settings.towers)],
+        method="stability",
+        local_case=stability_case,
+        perceive_case=perceive_case,
+        finish=lambda perceived, answers: [
+            _scored(r, a) for r, a in zip(perceived, answers, strict=True)
+        ],
+        service=service,
+        workers=workers,
+        description="stability",
+        progress=progress,
+    )
     labels = np.array([r["label"] for r in records], dtype=bool)
     scores = np.array([r["p_stable"] for r in records])
-    report: dict[str, Any] = {
-        "task": "stability",
-        "settings": asdict(settings),
-        "metrics": metrics.stability_report(labels, scores),
-        "paper": PAPER,
-        "elapsed_s": time.perf_counter() - started,
-        "provenance": provenance(),
-        "workers": workers,
-        "service": None if service is None else service.name,
-        "towers": records,
-    }
-    out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "stability.json", report)
+    report = results.report(
+        "stability",
+        settings,
+        started,
+        records,
+        metrics=stability_report(labels, scores),
+        paper=PAPER,
+        workers=workers,
+        service=None if service is None else service.name,
+    )
+    results.save(report, out, "stability.json")
     noise_name = settings.model_noise_file or settings.model_noise
     title = f"Task 1, model noise {noise_name}, {settings.looks} look(s)"
     plots.roc_png(report["metrics"], out / "roc.png", title)

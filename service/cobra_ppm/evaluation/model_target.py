@@ -11,20 +11,23 @@ depends only on its body (the service's fast path is the in-process one).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, Literal
 
 from tqdm import tqdm
 
+from cobra_ppm.evaluation.runner import run_records
+
 Method = Literal["stability", "next_best_action", "counterfactual"]
+Record = dict[str, Any]
 
 
 def local_answer(method: Method, body: dict[str, Any]) -> dict[str, Any]:
     """The answer of this process's Reasoner (fast mode) to one wire body."""
     from cobra_ppm.core.queries import action_query, counterfactual_query, stability_query
-    from cobra_ppm.evaluation.pool import reasoner
+    from cobra_ppm.evaluation.runner import reasoner
 
     engine = reasoner()
     if method == "stability":
@@ -114,3 +117,34 @@ class ServiceModel:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def campaign_records(
+    jobs: list[Any],
+    *,
+    method: Method,
+    local_case: Callable[[Any], Record],
+    perceive_case: Callable[[Any], Record],
+    finish: Callable[[list[Record], list[Record]], list[Record]],
+    service: ServiceTarget | None,
+    workers: int,
+    description: str,
+    progress: bool = True,
+) -> list[Record]:
+    """Every case's record, the model's queries answered here or by ``service``.
+
+    In process, ``local_case`` does a whole case (perceive, ask this process's
+    Reasoner, score) in the pool. With a service, the cases are perceived in the pool
+    (``perceive_case``: a record with the query's ``body``), every body is sent to the
+    service, and ``finish(perceived, answers)`` scores them (it may use the pool again).
+    """
+    if service is None:
+        return run_records(
+            local_case, jobs, workers=workers, description=description, progress=progress
+        )
+    perceived = run_records(
+        perceive_case, jobs, workers=workers, description="perceive", progress=progress
+    )
+    with ServiceModel(service) as model:
+        answers = model.answer_all(method, [r["body"] for r in perceived], progress=progress)
+    return finish(perceived, answers)
