@@ -30,6 +30,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -200,7 +201,9 @@ def _async_client(server: LiveServer, method: str, body: dict[str, Any]) -> dict
         async with AsyncGrpcClient(server.grpc_target, timeout=120) as client:
             return dict((await getattr(client, name)(**kwargs)).to_dict())
 
-    return asyncio.run(ask())
+    # a thread of its own: the page's Playwright keeps an event loop in this one
+    with ThreadPoolExecutor(1) as thread:
+        return thread.submit(lambda: asyncio.run(ask())).result()
 
 
 # the CLI's flags for the fields that have one; the rest go in the request file
@@ -289,7 +292,7 @@ def _page(browser: Any, server: LiveServer, method: str, body: dict[str, Any]) -
         sent = json.loads(response.request.post_data)
         page.wait_for_selector(f"#{result}[data-state=done]", timeout=QUERY_TIMEOUT_MS)
         for name, value in body.items():  # the form sent the feature as the wire names it
-            assert sent[name] == value, name
+            assert sent.get(name) == value, name
         return dict(response.json())
     finally:
         context.close()
@@ -376,13 +379,28 @@ def ros_answers(ros_world: Any) -> dict[str, dict[str, Any]]:
 # -- the tests ---------------------------------------------------------------------------
 
 
+@pytest.fixture(scope="module")
+def over_rest(uncached_server: LiveServer) -> Callable[[str], dict[str, Any]]:
+    """The numbers of a row's request over REST, computed once per row."""
+    seen: dict[str, dict[str, Any]] = {}
+
+    def numbers_of(feature: str) -> dict[str, Any]:
+        if feature not in seen:
+            row = TABLE[feature]
+            seen[feature] = numbers(row.method, rest(uncached_server, row.method, row.body))
+        return seen[feature]
+
+    return numbers_of
+
+
 @pytest.mark.parametrize("feature", [n for n, f in TABLE.items() if f.without is not None])
-def test_the_feature_changes_the_answer(feature: str, uncached_server: LiveServer) -> None:
+def test_the_feature_changes_the_answer(
+    feature: str, uncached_server: LiveServer, over_rest: Callable[[str], dict[str, Any]]
+) -> None:
     row = TABLE[feature]
     assert row.without is not None
-    given = numbers(row.method, rest(uncached_server, row.method, row.body))
     left_out = numbers(row.method, rest(uncached_server, row.method, row.without))
-    assert given != left_out
+    assert over_rest(feature) != left_out
 
 
 @pytest.mark.parametrize("surface", SURFACES)
@@ -391,6 +409,7 @@ def test_every_surface_answers_a_feature_as_rest_does(
     feature: str,
     surface: str,
     uncached_server: LiveServer,
+    over_rest: Callable[[str], dict[str, Any]],
     request: pytest.FixtureRequest,
     tmp_path: Path,
 ) -> None:
@@ -412,5 +431,4 @@ def test_every_surface_answers_a_feature_as_rest_does(
         answer = _page(request.getfixturevalue("browser"), server, row.method, row.body)
     else:
         answer = request.getfixturevalue("ros_answers")[feature]
-    expected = numbers(row.method, rest(server, row.method, row.body))
-    assert numbers(row.method, answer) == expected
+    assert numbers(row.method, answer) == over_rest(feature)

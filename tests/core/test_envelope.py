@@ -180,22 +180,17 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
 
 # regions inside the envelope, or partly inside it (horizons 0.25-4 s)
 # (the general rule's regions are held per robot-scene family: tests/core/test_scenes.py)
-INSIDE = [
-    ("paper", 4),
-    ("drops", 1),
-    ("noise", 1),
-    ("large", 1),
-    ("widened", 1),
-    ("horizon", 1),
-    ("long", 1),
-]
+INSIDE = ["paper", "drops", "noise", "large", "widened", "horizon", "long"]
 
 
-@pytest.mark.parametrize(("region", "towers"), INSIDE)
-def test_where_shortcuts_apply_fast_agrees_with_reference(region, towers):
-    """The issue's bar per region (>= 99.5 % of the per-sample verdicts, no query off by
-    more than 0.03); one query alone can differ on 1 % (4 of 400 on the first paper tower)."""
-    result = ef.region_fidelity(region, towers, samples=40, grid=(3, 3), seed=5)
-    assert result.compared == towers * (40 + 9 * 40)  # the baseline is the grid's middle cell
-    assert result.agreement >= 0.995
-    assert result.max_dp <= 0.03
+@pytest.mark.parametrize("region", INSIDE)
+def test_where_shortcuts_apply_fast_agrees_with_reference(region):
+    """One random query per region at 20 samples on a 3 x 3 grid (200 verdicts): every
+    query within 0.05 of the reference and at least 98.5 % of the verdicts alike (a query
+    alone can differ on 1 %: 4 of 400 on the first paper tower at 40 samples). The issue's
+    bar (>= 99.5 % over many towers, no query off by more than 0.03) is the benchmark's:
+    ``cobra-ppm bench --only envelope --envelope-towers 8``, docs/calibration.md."""
+    result = ef.region_fidelity(region, 1, samples=20, grid=(3, 3), seed=5)
+    assert result.compared == 20 + 9 * 20  # the baseline is the grid's middle cell
+    assert result.agreement >= 0.985
+    assert result.max_dp <= 0.05

@@ -94,6 +94,7 @@ def test_the_stability_service_answers_as_rest_does(world: RosWorld, server: Liv
     request = {"tower": TOWER, "samples": 30, "seed": 5, "threshold": 0.6}
     (outcome,) = world.client([{"op": "stability", "request": request}])
     bridged = outcome["response"]
+    assert bridged.pop("samples_detail") == []  # not asked for (return_samples false)
     expected = rest(server, "stability", request)
     assert {k: v for k, v in bridged.items() if k not in REST_ONLY} == {
         k: v for k, v in expected.items() if k not in REST_ONLY

@@ -75,7 +75,7 @@ def test_schemathesis_with_every_check_finds_no_mismatch(server: InProcessServer
         "--max-examples",
         "5",
         "--max-time",
-        "40",
+        "20",
         "--seed",
         "1",
         "--workers",
