@@ -35,7 +35,7 @@ from playwright.sync_api import Page, sync_playwright
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.conftest import CHROMIUM_ARGS  # the browser the page's tests use
+from tests.ui.conftest import CHROMIUM_ARGS  # the browser the page's tests use
 
 CHROMIUM = "/usr/bin/chromium"
 TIMEOUT_MS = 300_000

@@ -42,35 +42,6 @@ def uncached_server() -> Iterator[LiveServer]:
     server.stop()
 
 
-# No browser can be downloaded here, so Playwright launches Debian's ``chromium``
-# (``scripts/system_deps.sh`` installs it). Without it the tests skip, which CI
-# (``CI=true``) turns into a failure.
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
-
-
-@pytest.fixture(scope="session")
-def browser() -> Iterator[Any]:
-    """The system Chromium under Playwright, one for the session (the page's tests and
-    the surface-parity test open their own contexts in it)."""
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    if not CHROMIUM.exists():
-        pytest.skip(f"no system browser at {CHROMIUM} (apt-get install chromium)")
-    with sync_api.sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
-
-
 @pytest.fixture(scope="session")
 def ros_world(uncached_server: LiveServer) -> Iterator[Any]:
     """A ROS master with the bridge ``/bridge`` (REST, the documented client install) on

@@ -29,7 +29,7 @@ import asyncio
 import json
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +40,7 @@ import httpx
 import pytest
 
 from tests.conftest import LiveServer
+from tests.ui.conftest import chromium
 
 STABILITY, NBA, COUNTERFACTUAL = "stability", "next-best-action", "counterfactual"
 SURFACES = ("rest", "grpc", "client", "async_client", "cli", "python", "page", "ros")
@@ -237,6 +238,14 @@ def _cli(server: LiveServer, method: str, body: dict[str, Any], folder: Path) ->
 
 
 @pytest.fixture(scope="module")
+def page_browser() -> Iterator[Any]:
+    """Chromium for this module only: closed at its end, so the event loop Playwright
+    keeps on the main thread does not outlive it (async tests after it use asyncio.run)."""
+    with chromium() as browser:
+        yield browser
+
+
+@pytest.fixture(scope="module")
 def reasoner() -> Any:
     from cobra_ppm.core.reasoner import Reasoner
 
@@ -428,7 +437,7 @@ def test_every_surface_answers_a_feature_as_rest_does(
     elif surface == "python":
         answer = _python(request.getfixturevalue("reasoner"), row.method, row.body)
     elif surface == "page":
-        answer = _page(request.getfixturevalue("browser"), server, row.method, row.body)
+        answer = _page(request.getfixturevalue("page_browser"), server, row.method, row.body)
     else:
         answer = request.getfixturevalue("ros_answers")[feature]
     assert numbers(row.method, answer) == over_rest(feature)

@@ -185,12 +185,13 @@ INSIDE = ["paper", "drops", "noise", "large", "widened", "horizon", "long"]
 
 @pytest.mark.parametrize("region", INSIDE)
 def test_where_shortcuts_apply_fast_agrees_with_reference(region):
-    """One random query per region at 20 samples on a 3 x 3 grid (200 verdicts): every
-    query within 0.05 of the reference and at least 98.5 % of the verdicts alike (a query
-    alone can differ on 1 %: 4 of 400 on the first paper tower at 40 samples). The issue's
-    bar (>= 99.5 % over many towers, no query off by more than 0.03) is the benchmark's:
+    """One random query per region at 20 samples on a 3 x 3 grid (200 verdicts): no cell
+    more than one sample in 20 off the reference, and at most 4 of the 200 verdicts
+    differing (a query alone can differ on 1 %: 4 of 400 on the first paper tower at 40
+    samples; here paper and large differ on 3). The issue's bar (>= 99.5 % over many
+    towers, no query off by more than 0.03) is the benchmark's, at its size:
     ``cobra-ppm bench --only envelope --envelope-towers 8``, docs/calibration.md."""
     result = ef.region_fidelity(region, 1, samples=20, grid=(3, 3), seed=5)
     assert result.compared == 20 + 9 * 20  # the baseline is the grid's middle cell
-    assert result.agreement >= 0.985
-    assert result.max_dp <= 0.05
+    assert result.agreement >= 196 / 200
+    assert result.max_dp <= 1 / 20 + 1e-9

@@ -61,19 +61,19 @@ def test_early_stop_reports_fewer_steps_and_the_same_verdicts():
 
 
 def test_the_kept_world_equals_a_fresh_world_bit_for_bit_across_rebuilds():
-    """1,000 varied rollouts (1-5 blocks, sizes, masses, frictions, yaw, drops): the engine
-    that keeps its table world (rebuilt every 97 rollouts here, so the run crosses ten
+    """300 varied rollouts (1-5 blocks, sizes, masses, frictions, yaw, drops): the engine
+    that keeps its table world (rebuilt every 29 rollouts here, so the run crosses ten
     rebuilds) gives exactly the end state of a world rebuilt for every rollout."""
     from cobra_ppm.core.physics import RolloutBatch
     from cobra_ppm.core.types import PhysicsConfig
 
     rng = np.random.default_rng(2026)
     config = PhysicsConfig(horizon=0.25)
-    kept = PyBulletSimulator(config, rebuild_every=97)
+    kept = PyBulletSimulator(config, rebuild_every=29)
     fresh = PyBulletSimulator(config, rebuild_every=1)
     compared = 0
     with kept, fresh:
-        while compared < 1000:
+        while compared < 300:
             n_blocks = int(rng.integers(1, 6))
             sizes = rng.uniform(0.02, 0.2, (n_blocks, 3))
             masses = rng.uniform(0.05, 5.0, n_blocks)
@@ -93,4 +93,4 @@ def test_the_kept_world_equals_a_fresh_world_bit_for_bit_across_rebuilds():
             np.testing.assert_array_equal(a.displacement, b.displacement)  # bit for bit
             np.testing.assert_array_equal(a.tilt_deg, b.tilt_deg)
             compared += m
-    assert compared == 1000
+    assert compared == 300

@@ -168,13 +168,42 @@ def check_mode(value: Any) -> Mode | None:
     return value
 
 
+# A query's fields come as wire values (the transports' and the CLI's dicts) or as the
+# core's typed values (the Python API's Tower, PlacedBlock, Noise, PositionPrior): a
+# typed value is checked as it is (``validated``), never turned into a dict to be parsed.
+
+
+def _tower(value: Any, name: str, limits: Limits) -> Tower:
+    if isinstance(value, Tower):
+        return value.validated(name, limits)
+    return Tower.from_dict(value, name, limits)
+
+
+def _placed(value: Any, limits: Limits) -> PlacedBlock:
+    if isinstance(value, PlacedBlock):
+        return value.validated("block", limits)
+    return PlacedBlock.from_dict(value, "block", limits)
+
+
+def _noise(value: Any, defaults: Defaults) -> Noise:
+    if isinstance(value, Noise):
+        return value.validated("noise", defaults.limits)
+    return Noise.from_dict(value, "noise", defaults.limits, defaults.noise)
+
+
+def _prior_entry(value: Any, name: str, n_blocks: int, limits: Limits) -> PositionPrior:
+    if isinstance(value, PositionPrior):
+        return value.validated(name, n_blocks, limits)
+    return PositionPrior.from_dict(value, name, n_blocks, limits)
+
+
 def _looks(data: Mapping[str, Any], limits: Limits) -> tuple[Tower, ...]:
     """The perceived towers: ``tower`` (one look) or ``observations`` (1 to 32), not both."""
     tower, observations = data.get("tower"), data.get("observations")
     if tower is not None and observations is not None:
         raise InvalidInput("observations", "give either tower or observations, not both")
     if tower is not None:
-        return (Tower.from_dict(tower, "tower", limits),)
+        return (_tower(tower, "tower", limits),)
     if observations is None:
         raise InvalidInput("tower", "is required (or observations, a list of looks)")
     if isinstance(observations, str | bytes) or not isinstance(observations, list | tuple):
@@ -183,9 +212,7 @@ def _looks(data: Mapping[str, Any], limits: Limits) -> tuple[Tower, ...]:
         raise InvalidInput(
             "observations", f"must hold 1 to {MAX_OBSERVATIONS} towers, got {len(observations)}"
         )
-    looks = tuple(
-        Tower.from_dict(raw, f"observations[{i}]", limits) for i, raw in enumerate(observations)
-    )
+    looks = tuple(_tower(raw, f"observations[{i}]", limits) for i, raw in enumerate(observations))
     for i, look in enumerate(looks[1:], start=1):
         if len(look) != len(looks[0]):
             raise InvalidInput(
@@ -203,7 +230,7 @@ def _prior(data: Mapping[str, Any], n_blocks: int, limits: Limits) -> tuple[Posi
     if isinstance(raw, str | bytes) or not isinstance(raw, list | tuple):
         raise InvalidInput("prior", "must be a list of {block, mean, sigma}")
     priors = tuple(
-        PositionPrior.from_dict(item, f"prior[{i}]", n_blocks, limits) for i, item in enumerate(raw)
+        _prior_entry(item, f"prior[{i}]", n_blocks, limits) for i, item in enumerate(raw)
     )
     seen: set[int] = set()
     for i, entry in enumerate(priors):
@@ -229,7 +256,7 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
     threshold = data.get("threshold")
     return StabilityQuery(
         tower=fuse_looks(looks),
-        noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
+        noise=_noise(data.get("noise"), defaults),
         samples=defaults.samples
         if samples is None
         else check_int(samples, "samples", 1, limits.max_samples),
@@ -266,12 +293,12 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     grid = data.get("grid")
     tau_stable = data.get("tau_stable")
     tau_cluster = data.get("tau_cluster")
-    block = PlacedBlock.from_dict(data.get("block"), "block", limits)
+    block = _placed(data.get("block"), limits)
     check_mass_ratio(block.mass, tower.top.mass, "block.mass", limits)
     return ActionQuery(
         tower=tower,
         block=block,
-        noise=Noise.from_dict(data.get("noise"), "noise", limits, defaults.noise),
+        noise=_noise(data.get("noise"), defaults),
         grid=defaults.grid if grid is None else check_grid(grid, limits),
         samples=defaults.samples
         if samples is None

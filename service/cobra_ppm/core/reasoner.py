@@ -184,16 +184,18 @@ class Reasoner:
         return_samples: bool = False,
         mode: Mode | None = None,
     ) -> StabilityQuery:
-        body: dict[str, Any] = {
+        fields: dict[str, Any] = {
             "mode": mode,
-            **_perceived(tower, observations, prior),
-            "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
+            "tower": tower,
+            "observations": observations,
+            "prior": prior,
+            "noise": noise,
             "samples": samples,
             "seed": seed,
             "threshold": threshold,
             "return_samples": return_samples,
         }
-        return stability_query(body, self.defaults)
+        return stability_query(fields, self.defaults)
 
     def action_query(
         self,
@@ -211,13 +213,14 @@ class Reasoner:
         mode: Mode | None = None,
         adaptive: bool | None = None,
     ) -> ActionQuery:
-        body: dict[str, Any] = {
-            **_placement_body(tower, observations, prior, block, noise, grid, samples, seed, mode),
+        fields: dict[str, Any] = {
+            **_placement_fields(tower, observations, prior, block, noise, grid, samples, seed),
+            "mode": mode,
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
             "adaptive": adaptive,
         }
-        return action_query(body, self.defaults)
+        return action_query(fields, self.defaults)
 
     # -- stability ---------------------------------------------------------------
 
@@ -390,13 +393,14 @@ class Reasoner:
     ) -> CounterfactualQuery:
         if not isinstance(action, dict):
             action = {"x": action[0], "y": action[1]}
-        body: dict[str, Any] = {
-            **_placement_body(tower, observations, prior, block, noise, grid, samples, seed, mode),
+        fields: dict[str, Any] = {
+            **_placement_fields(tower, observations, prior, block, noise, grid, samples, seed),
+            "mode": mode,
             "action": action,
             "outcome": {"stood": stood, "moved": None if moved is None else list(moved)},
             "achieved": achieved,
         }
-        return counterfactual_query(body, self.defaults)
+        return counterfactual_query(fields, self.defaults)
 
     def run_counterfactual(self, query: CounterfactualQuery) -> CounterfactualResult:
         return answer_counterfactual(
@@ -497,7 +501,7 @@ class Reasoner:
         return Twins(verdicts[0], verdicts[1], routes)
 
 
-def _placement_body(
+def _placement_fields(
     tower: Tower | dict[str, Any] | None,
     observations: Sequence[Tower | dict[str, Any]] | None,
     prior: Sequence[PositionPrior | dict[str, Any]] | None,
@@ -506,46 +510,19 @@ def _placement_body(
     grid: Sequence[int] | None,
     samples: int | None,
     seed: int | None,
-    mode: Mode | None,
 ) -> dict[str, Any]:
-    """The wire fields a placement query (next-best action, counterfactual) shares."""
+    """The fields a placement query (next-best action, counterfactual) shares, as given:
+    typed values are checked by the query's parser as they are (their ids kept)."""
     return {
-        **_perceived(tower, observations, prior),
-        "block": _block_dict(block),
-        "noise": noise.to_dict() if isinstance(noise, Noise) else noise,
+        "tower": tower,
+        "observations": observations,
+        "prior": prior,
+        "block": block,
+        "noise": noise,
         "grid": None if grid is None else list(grid),
         "samples": samples,
         "seed": seed,
-        "mode": mode,
     }
-
-
-def _block_dict(block: PlacedBlock | dict[str, Any] | None) -> dict[str, Any] | None:
-    """The wire form of the block to place (the parser checks it)."""
-    if not isinstance(block, PlacedBlock):
-        return block
-    return {
-        "size": list(block.size),
-        "mass": block.mass,
-        "friction": block.friction,
-        "orientation": None if block.orientation is None else list(block.orientation),
-    }
-
-
-def _perceived(
-    tower: Tower | dict[str, Any] | None,
-    observations: Sequence[Tower | dict[str, Any]] | None,
-    prior: Sequence[PositionPrior | dict[str, Any]] | None,
-) -> dict[str, Any]:
-    """The wire fields of what the robot perceived and knows: the parser checks them."""
-    body: dict[str, Any] = {}
-    if tower is not None:
-        body["tower"] = tower.to_dict() if isinstance(tower, Tower) else tower
-    if observations is not None:
-        body["observations"] = [t.to_dict() if isinstance(t, Tower) else t for t in observations]
-    if prior is not None:
-        body["prior"] = [p.to_dict() if isinstance(p, PositionPrior) else p for p in prior]
-    return body
 
 
 # what a rollout's triage is called with: (sure_stable (M,), ambiguous (M,)) -> simulate (M,)

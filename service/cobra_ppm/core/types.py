@@ -275,9 +275,17 @@ class Tower:
             raise InvalidInput(
                 f"{name}.blocks", f"holds {len(blocks)} blocks; the limit is {limits.max_blocks}"
             )
-        return Tower(
+        checked = Tower(
             tuple(b.validated(f"{name}.blocks[{i}]", limits) for i, b in enumerate(blocks))
         )
+        checked.check_mass_ratios(name, limits)
+        return checked
+
+    def check_mass_ratios(self, name: str = "tower", limits: Limits = DEFAULT_LIMITS) -> None:
+        """Refuse a block too much heavier or lighter than the one it rests on."""
+        for i in range(1, len(self.blocks)):
+            below, block = self.blocks[i - 1], self.blocks[i]
+            check_mass_ratio(block.mass, below.mass, f"{name}.blocks[{i}].mass", limits)
 
     @classmethod
     def from_dict(
@@ -294,9 +302,9 @@ class Tower:
                 f"{name}.blocks", f"holds {len(raw)} blocks; the limit is {limits.max_blocks}"
             )
         blocks = tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
-        for i in range(1, len(blocks)):
-            check_mass_ratio(blocks[i].mass, blocks[i - 1].mass, f"{name}.blocks[{i}].mass", limits)
-        return cls(blocks)
+        tower = cls(blocks)
+        tower.check_mass_ratios(name, limits)
+        return tower
 
     @property
     def top(self) -> Block:
@@ -433,6 +441,13 @@ class PhysicsConfig:
 MAX_OBSERVATIONS = 32
 
 
+def _check_block_index(index: Any, name: str, n_blocks: int | None) -> None:
+    if isinstance(index, bool) or not isinstance(index, int):
+        raise InvalidInput(name, "must be a block index (an integer)")
+    if n_blocks is not None and not 0 <= index < n_blocks:
+        raise InvalidInput(name, f"must be a block index from 0 to {n_blocks - 1}")
+
+
 @dataclass(frozen=True)
 class PositionPrior:
     """A known horizontal position of one block: N(mean, diag sigma²) on its (x, y).
@@ -453,21 +468,26 @@ class PositionPrior:
         index = data.get("block")
         if isinstance(index, float) and index.is_integer():
             index = int(index)
-        if isinstance(index, bool) or not isinstance(index, int):
-            raise InvalidInput(f"{name}.block", "must be a block index (an integer)")
-        if not 0 <= index < n_blocks:
-            raise InvalidInput(f"{name}.block", f"must be a block index from 0 to {n_blocks - 1}")
+        _check_block_index(index, f"{name}.block", n_blocks)
         if data.get("mean") is None:
             raise InvalidInput(f"{name}.mean", "is required")
         if data.get("sigma") is None:
             raise InvalidInput(f"{name}.sigma", "is required")
-        mx, my = _vector(data["mean"], f"{name}.mean", 2)
+        return cls(index, data["mean"], data["sigma"]).validated(name, n_blocks, limits)
+
+    def validated(
+        self, name: str = "prior[0]", n_blocks: int | None = None, limits: Limits = DEFAULT_LIMITS
+    ) -> PositionPrior:
+        """This prior with its numbers checked; ``n_blocks``: the tower's, for the index."""
+        index = self.block
+        _check_block_index(index, f"{name}.block", n_blocks)
+        mx, my = _vector(self.mean, f"{name}.mean", 2)
         for i, m in enumerate((mx, my)):
             if abs(m) > limits.max_abs_position:
                 raise InvalidInput(
                     f"{name}.mean[{i}]", f"must be within ±{limits.max_abs_position} m"
                 )
-        sx, sy = _vector(data["sigma"], f"{name}.sigma", 2)
+        sx, sy = _vector(self.sigma, f"{name}.sigma", 2)
         for i, s in enumerate((sx, sy)):
             if s <= 0.0:
                 raise InvalidInput(f"{name}.sigma[{i}]", "must be positive")
@@ -476,7 +496,7 @@ class PositionPrior:
                     f"{name}.sigma[{i}]",
                     f"must be between {limits.min_sigma} and {limits.max_sigma} m",
                 )
-        return cls(index, (mx, my), (sx, sy))
+        return PositionPrior(index, (mx, my), (sx, sy))
 
     def to_dict(self) -> dict[str, Any]:
         return {"block": self.block, "mean": list(self.mean), "sigma": list(self.sigma)}
