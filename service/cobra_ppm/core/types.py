@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 from cobra_ppm.errors import InvalidInput
 
@@ -473,7 +473,7 @@ class PositionPrior:
             raise InvalidInput(f"{name}.mean", "is required")
         if data.get("sigma") is None:
             raise InvalidInput(f"{name}.sigma", "is required")
-        return cls(index, data["mean"], data["sigma"]).validated(name, n_blocks, limits)
+        return cls(cast(int, index), data["mean"], data["sigma"]).validated(name, n_blocks, limits)
 
     def validated(
         self, name: str = "prior[0]", n_blocks: int | None = None, limits: Limits = DEFAULT_LIMITS
