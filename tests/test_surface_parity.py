@@ -11,10 +11,11 @@ sends the row's request through each surface, the way that surface's user gives 
 (keyword arguments, flags and the request file, the page's form, ROS messages), and
 compares the numbers with REST's, field for field.
 
-Every surface has every feature, so the table has no gaps. Two cells are
-absent on purpose and are not columns of it: ``adaptive`` on a counterfactual (the
-server refuses it on every surface: its posterior needs every draw's verdict), and a
-feature a transport cannot carry (none).
+Every surface has every feature, so the table has no gaps. One combination is absent
+on purpose on every surface alike, so it is no cell of the table: ``adaptive`` on a
+counterfactual (the server refuses it with the field named: the evidence's posterior
+needs every draw's verdict, ``core/queries.py``). Each row exercises its feature on one
+method (the one where it shows most); the other methods share the parsing of it.
 
 Real components only: the session's one-worker server with the cache off
 (``uncached_server``, so both sides compute), the system Chromium, a ROS master with
