@@ -9,6 +9,7 @@ import filecmp
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -39,6 +40,24 @@ def uncached_server() -> Iterator[LiveServer]:
     )
     yield server
     server.stop()
+
+
+@pytest.fixture(scope="session")
+def ros_world(uncached_server: LiveServer) -> Iterator[Any]:
+    """A ROS master with the bridge ``/bridge`` (REST, the documented client install) on
+    ``uncached_server``, one for the session: the bridge's tests start their other
+    bridges in it, the surface-parity test queries ``/bridge``. Skips without ROS."""
+    from tests.ros.harness import RosWorld, missing_ros
+
+    reason = missing_ros()
+    if reason is not None:
+        pytest.skip(reason)
+    world = RosWorld.start()
+    try:
+        world.start_bridge("bridge", url=uncached_server.http_url, timeout=20.0)
+        yield world
+    finally:
+        world.stop()
 
 
 # Under CI=true a skipped test is a failure: CI installs every package the suite drives

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import re
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import httpx
@@ -51,13 +50,9 @@ def server(request: pytest.FixtureRequest) -> LiveServer:
 
 
 @pytest.fixture(scope="module")
-def world(server: LiveServer) -> Iterator[RosWorld]:
-    ros = RosWorld.start()
-    try:
-        ros.start_bridge("bridge", url=server.http_url, timeout=20.0)
-        yield ros
-    finally:
-        ros.stop()
+def world(server: LiveServer, ros_world: RosWorld) -> RosWorld:
+    """The session's ROS world (``tests/conftest.py``): ``/bridge`` on ``server``."""
+    return ros_world
 
 
 def rest(server: LiveServer, path: str, body: dict[str, Any]) -> dict[str, Any]:
@@ -99,6 +94,7 @@ def test_the_stability_service_answers_as_rest_does(world: RosWorld, server: Liv
     request = {"tower": TOWER, "samples": 30, "seed": 5, "threshold": 0.6}
     (outcome,) = world.client([{"op": "stability", "request": request}])
     bridged = outcome["response"]
+    assert bridged.pop("samples_detail") == []  # not asked for (return_samples false)
     expected = rest(server, "stability", request)
     assert {k: v for k, v in bridged.items() if k not in REST_ONLY} == {
         k: v for k, v in expected.items() if k not in REST_ONLY
