@@ -38,7 +38,7 @@ from cobra_ppm.evaluation.action_task import (
     placement_draws,
     query_body,
 )
-from cobra_ppm.evaluation.pool import reasoner, run_records
+from cobra_ppm.evaluation.runner import reasoner, run_records
 
 # the model policies: how each answers a query (the Python API, one process)
 MODEL_POLICIES: dict[str, Callable[[Any, ActionQuery], NextBestActionResult]] = {
