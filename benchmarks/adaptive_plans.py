@@ -23,8 +23,9 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.bench import workload as wl
-from cobra_ppm.core.adaptive import Plan
-from cobra_ppm.core.reasoner import Reasoner, action_points, choose, decide_adaptive
+from cobra_ppm.core.adaptive import DrawWindow, Plan, Triage
+from cobra_ppm.core.procedure import action_points, choose
+from cobra_ppm.core.reasoner import Reasoner
 
 # name -> (first batch, step) as shares of N, and whether the triage runs
 PLANS: dict[str, tuple[float, float, bool]] = {
@@ -61,11 +62,13 @@ def run(towers: int, samples: int, seed: int) -> dict[str, Any]:
             passes: list[bool] = []
 
             def sample(batch, points, tri, triage=triage, passes=passes):  # type: ignore[no-untyped-def]
-                passes.append(tri is None)
-                return reasoner.batch_outcomes(batch, points, tri if triage else None)
+                passes.append(not isinstance(tri, Triage))  # the centroid's window
+                if not triage and isinstance(tri, Triage):
+                    tri = DrawWindow(tri.window.start, tri.window.stop)  # simulate them all
+                return reasoner.batch_outcomes(batch, points, tri)
 
             started = time.perf_counter()
-            answer = decide_adaptive(query, sample, plan)
+            answer = reasoner.run_next_best_action(query, plan=plan, sample=sample)
             ms = (time.perf_counter() - started) * 1e3
             batches = passes.count(False)
             centroid = int(True in passes)  # the centroid's batches go in one pass

@@ -107,7 +107,7 @@ def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
 @pytest.mark.parametrize(("edge", "cells"), [(0.075, 5), (0.05, 3), (0.1, 3), (0.03, 9), (0.12, 9)])
 def test_an_odd_grid_scores_the_centre_baseline_once(edge, cells):
     from cobra_ppm.core.geometry import candidate_grid
-    from cobra_ppm.core.reasoner import distinct
+    from cobra_ppm.core.procedure import distinct
 
     top = Block(
         (0.0123, -0.0071, 0.1125),

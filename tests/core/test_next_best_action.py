@@ -84,8 +84,11 @@ def test_grid_lies_in_the_top_blocks_own_frame():
 def test_a_centroid_below_tau_stable_gives_way_to_the_best_cell():
     """A stable set in two lobes: its centroid falls in the gap between them."""
     from cobra_ppm.core.physics import Routes
+    from cobra_ppm.core.procedure import drive, next_best_action
     from cobra_ppm.core.queries import action_query
-    from cobra_ppm.core.reasoner import decide_next_best_action
+
+    def decide_next_best_action(query, evaluate):
+        return drive(next_best_action(query), evaluate, sample=None)
 
     tower = {"blocks": [{"position": [0.0, 0.0, 0.0375]}, {"position": [0.0, 0.0, 0.1125]}]}
     query = action_query({"tower": tower, "grid": [5, 1], "samples": 10, "seed": 1})

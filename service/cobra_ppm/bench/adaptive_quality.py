@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core.adaptive import budget_plan
+from cobra_ppm.core.procedure import query_plan
 from cobra_ppm.core.queries import ActionQuery, action_query
-from cobra_ppm.core.reasoner import query_plan
 from cobra_ppm.core.results import NextBestActionResult
 from cobra_ppm.evaluation.action_task import (
     ActionSettings,

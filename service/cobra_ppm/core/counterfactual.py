@@ -145,7 +145,7 @@ def posterior_positions(found: Posterior, horizontal: np.ndarray) -> tuple[Posit
 def points_of(query: ActionQuery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid (C, 2), the distinct points to score (grid cells and the centre
     baseline) and each grid cell's then the baseline's index among them."""
-    from cobra_ppm.core.reasoner import action_points, distinct
+    from cobra_ppm.core.procedure import action_points, distinct
 
     grid, points = action_points(query)
     unique, inverse = distinct(points)

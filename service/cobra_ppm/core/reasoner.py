@@ -30,24 +30,18 @@ from typing import Any
 import numpy as np
 import torch
 
+from cobra_ppm.core import procedure
 from cobra_ppm.core.adaptive import (
     DrawWindow,
-    Estimate,
     Outcomes,
     Plan,
     RelevantDraws,
     Sampler,
     Triage,
-    adaptive_plan,
-    allocate,
-    first_draws,
-    weighted_mean,
 )
 from cobra_ppm.core.counterfactual import Evidence, Twins
 from cobra_ppm.core.counterfactual import answer as answer_counterfactual
-from cobra_ppm.core.decision import Selection, select_action
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
-from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.inference import (
     importance,
     posterior_mean,
@@ -66,6 +60,7 @@ from cobra_ppm.core.physics import (
     Share,
     Simulator,
 )
+from cobra_ppm.core.procedure import Evaluator, drive
 from cobra_ppm.core.queries import (
     ActionQuery,
     CounterfactualQuery,
@@ -80,14 +75,9 @@ from cobra_ppm.core.results import (
     CounterfactualResult,
     NextBestActionResult,
     SampleDetail,
-    ScoredAction,
     StabilityResult,
 )
 from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
-
-# evaluate(query, candidates (C, 2)) -> (p_stable (C,), ess, routes); the service
-# passes one that spreads the candidates over its worker pool
-Evaluator = Callable[[ActionQuery, np.ndarray], tuple[np.ndarray, float, Routes]]
 
 
 def make_simulator(physics: PhysicsConfig) -> Simulator:
@@ -307,8 +297,9 @@ class Reasoner:
         window = slice(None) if triage is None else triage.window
         stable = site_value(trace, "is_stable").numpy()[:, window] > 0.5  # (C, n)
         route = site_value(trace, "route").numpy()[:, window].astype(np.int8)  # (C, n)
-        weights = weighted.weights.numpy()[window]
-        weights = weights / weights.sum()
+        weights = weighted.weights.numpy()
+        if window != slice(None):
+            weights = weights[window] / weights[window].sum()
         decided = route != UNDECIDED
         # a screened verdict is decided by every share: count it once, in the lead share
         counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
@@ -360,10 +351,11 @@ class Reasoner:
         plan: Plan | None = None,
         sample: Sampler | None = None,
     ) -> NextBestActionResult:
-        if plan is not None or query.adaptive:
-            plan = plan or query_plan(query)
-            return decide_adaptive(query, sample or self.batch_outcomes, plan)
-        return decide_next_best_action(query, evaluate or self.candidate_probabilities)
+        return drive(
+            procedure.next_best_action(query, plan),
+            evaluate or self.candidate_probabilities,
+            sample or self.batch_outcomes,
+        )
 
     # -- counterfactuals (SPEC §8) -------------------------------------------------
 
@@ -593,178 +585,3 @@ def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Rout
     ess = float(1.0 / torch.sum(weights * weights))
     p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
     return p, ess, sum((part.routes for part in parts), Routes())
-
-
-def action_points(query: ActionQuery) -> tuple[np.ndarray, np.ndarray]:
-    """The grid (C, 2) and the points of the first pass: the grid plus the baseline."""
-    grid = candidate_grid(query.tower.top, query.grid)
-    baseline = np.array(query.tower.top.position[:2], dtype=float)
-    return grid, np.vstack([grid, baseline[None]])
-
-
-def distinct(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The distinct rows of ``points`` in first-seen order, and each row's index among them.
-
-    The baseline is the middle cell of an odd grid: scored once, not twice (a point's
-    Φ depends only on the point and the seed, so the copy would be identical).
-    """
-    first: dict[bytes, int] = {}
-    inverse = np.array([first.setdefault(row.tobytes(), len(first)) for row in points])
-    keep = np.unique(inverse, return_index=True)[1]
-    return points[keep], inverse
-
-
-def choose(
-    query: ActionQuery, grid: np.ndarray, points: np.ndarray, p_points: np.ndarray
-) -> tuple[Selection, float | None]:
-    """Apply the decision rule; also Φ of the chosen point if the first pass scored it."""
-    selection = select_action(grid, p_points[:-1], query.tau_stable, query.tau_cluster)
-    known = np.flatnonzero(np.all(points == np.array(selection.action_xy), axis=1))
-    return selection, (float(p_points[known[0]]) if known.size else None)
-
-
-def assemble(
-    query: ActionQuery,
-    grid: np.ndarray,
-    p_points: np.ndarray,
-    selection: Selection,
-    p_action: float,
-    *,
-    ess: float,
-    routes: Routes,
-    started: float,
-    samples: np.ndarray | None = None,
-    confidence: float | None = None,
-    unsimulated: np.ndarray | None = None,
-) -> NextBestActionResult:
-    """The answer, with SPEC §3's rule and its one edge case settled.
-
-    A stable set in two lobes (cells on both sides of a gap) has its centroid in the
-    gap, where Φ may be below τ_stable. The answer never places a block there while
-    calling the placement feasible: when the centroid's own Φ is below τ_stable, the
-    chosen action is the best cell a* (which is in A_τ, so ``feasible`` stays true) and
-    ``chosen_by`` says ``"best"``; otherwise it is the centroid (``"centroid"``). An
-    infeasible answer falls back to the best cell as before (``"best"``).
-
-    ``samples`` (C,): the samples of each grid candidate (default N each, fixed-N);
-    ``confidence`` and ``unsimulated`` (C,): set on adaptive answers.
-    """
-    counts = np.full(len(grid), query.samples) if samples is None else samples
-    skipped = [None] * len(grid) if unsimulated is None else [int(u) for u in unsimulated]
-    candidates = tuple(
-        ScoredAction(float(x), float(y), float(p), int(k), u)
-        for (x, y), p, k, u in zip(grid, p_points[:-1], counts, skipped, strict=True)
-    )
-    best = candidates[selection.best_index]
-    action = ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action)
-    chosen_by = "centroid" if selection.feasible else "best"
-    if selection.feasible and p_action < query.tau_stable:
-        action, chosen_by = best, "best"
-    x, y = query.tower.top.position[:2]
-    return NextBestActionResult(
-        action=action,
-        feasible=selection.feasible,
-        best=best,
-        baseline=ScoredAction(float(x), float(y), float(p_points[-1])),
-        candidates=candidates,
-        stable_set=selection.stable_set,
-        samples=query.samples,
-        seed=query.seed,
-        elapsed_ms=(time.perf_counter() - started) * 1e3,
-        ess=ess,
-        routes=routes,
-        chosen_by=chosen_by,
-        confidence=confidence,
-    )
-
-
-def decide_next_best_action(query: ActionQuery, evaluate: Evaluator) -> NextBestActionResult:
-    """SPEC §3 over any evaluator: grid + baseline in one pass, then the centroid's Φ.
-
-    The service runs the same three steps (``action_points``, ``choose``,
-    ``assemble``) with its worker pool as the evaluator.
-    """
-    started = time.perf_counter()
-    grid, points = action_points(query)
-    unique, inverse = distinct(points)
-    p_unique, ess, routes = evaluate(query, unique)
-    p_points = p_unique[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    if p_action is None:
-        p_extra, _, extra = evaluate(query, np.array([selection.action_xy]))
-        p_action, routes = float(p_extra[0]), routes + extra
-    return assemble(
-        query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
-    )
-
-
-def query_plan(query: ActionQuery) -> Plan:
-    """The adaptive plan of a query: its samples as the cap, its confidence and margin."""
-    return adaptive_plan(query.samples, query.adaptive_confidence, query.adaptive_margin)
-
-
-def adaptive_points(
-    query: ActionQuery,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Grid, first-pass points, their distinct rows and each point's index among them,
-    and which distinct rows the decision rule ranges over (the grid cells)."""
-    grid, points = action_points(query)
-    unique, inverse = distinct(points)
-    in_rule = np.zeros(len(unique), dtype=bool)
-    in_rule[inverse[:-1]] = True
-    return grid, points, unique, inverse, in_rule
-
-
-def assemble_adaptive(
-    query: ActionQuery,
-    grid: np.ndarray,
-    p_points: np.ndarray,
-    selection: Selection,
-    p_action: float,
-    estimate: Estimate,
-    inverse: np.ndarray,
-    *,
-    routes: Routes,
-    started: float,
-) -> NextBestActionResult:
-    return assemble(
-        query,
-        grid,
-        p_points,
-        selection,
-        p_action,
-        ess=estimate.ess,
-        routes=routes,
-        started=started,
-        samples=estimate.samples[inverse][:-1],
-        confidence=estimate.confidence,
-        unsimulated=estimate.unknown[inverse][:-1],
-    )
-
-
-def decide_adaptive(query: ActionQuery, sample: Sampler, plan: Plan) -> NextBestActionResult:
-    """SPEC §3 with the candidates' samples allocated sequentially (core/adaptive.py).
-
-    The service runs the same steps with its worker pool as the sampler.
-    """
-    started = time.perf_counter()
-    grid, points, unique, inverse, in_rule = adaptive_points(query)
-    estimate = allocate(query, unique, in_rule, plan, sample)
-    p_points = estimate.p_stable[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    routes = estimate.routes
-    if p_action is None:
-        draws, window = first_draws(query, plan)
-        outcomes = sample(draws, np.array([selection.action_xy]), window)
-        p_action, routes = float(weighted_mean(outcomes)[0]), routes + outcomes.routes
-    return assemble_adaptive(
-        query,
-        grid,
-        p_points,
-        selection,
-        p_action,
-        estimate,
-        inverse,
-        routes=routes,
-        started=started,
-    )

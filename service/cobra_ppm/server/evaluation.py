@@ -18,30 +18,11 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core import counterfactual as cf
-from cobra_ppm.core.adaptive import (
-    Allocation,
-    DrawWindow,
-    Outcomes,
-    RelevantDraws,
-    Triage,
-    first_draws,
-    weighted_mean,
-)
+from cobra_ppm.core import procedure
+from cobra_ppm.core.adaptive import DrawWindow, Outcomes, RelevantDraws, Triage
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
-from cobra_ppm.core.reasoner import (
-    CandidatePart,
-    action_points,
-    adaptive_points,
-    assemble,
-    assemble_adaptive,
-    choose,
-    covers,
-    distinct,
-    merge_outcomes,
-    merge_parts,
-    query_plan,
-)
+from cobra_ppm.core.reasoner import CandidatePart, covers, merge_outcomes, merge_parts
 from cobra_ppm.errors import WorkerCrashed
 from cobra_ppm.server.deal import fixed_deal
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
@@ -180,57 +161,20 @@ async def _parts(
 
 
 async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
-    if query.adaptive:
-        return await adaptive_next_best_action(call, query, spent)
-    started = time.perf_counter()
-    grid, points = action_points(query)
-    unique, inverse = distinct(points)
-    p_unique, ess, routes = await candidates(call, query, unique, spent)
-    p_points = p_unique[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    if p_action is None:
-        p_extra, _, extra = await candidates(call, query, np.array([selection.action_xy]), spent)
-        p_action, routes = float(p_extra[0]), routes + extra
-    result = assemble(
-        query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
-    )
-    answer: dict[str, Any] = result.to_dict()
-    return answer
-
-
-async def adaptive_next_best_action(
-    call: PoolCall, query: ActionQuery, spent: Spent
-) -> dict[str, Any]:
-    """``decide_adaptive`` with the pool as the sampler: each batch is one split
-    evaluation of the points still in play."""
-    started = time.perf_counter()
-    grid, points, unique, inverse, in_rule = adaptive_points(query)
-    allocation = Allocation(query, unique, in_rule, query_plan(query))
-    while (request := allocation.request()) is not None:
-        batch = (request.query, unique[request.point_indices], allocation.triage(request))
-        allocation.record(request, (await outcomes(call, [batch], spent))[0])
-    estimate = allocation.estimate()
-    p_points = estimate.p_stable[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    routes = estimate.routes
-    if p_action is None:
-        # the centroid on the candidates' first N draws
-        draws, window = first_draws(query, allocation.plan)
-        (found,) = await outcomes(call, [(draws, np.array([selection.action_xy]), window)], spent)
-        p_action, routes = float(weighted_mean(found)[0]), routes + found.routes
-    result = assemble_adaptive(
-        query,
-        grid,
-        p_points,
-        selection,
-        p_action,
-        estimate,
-        inverse,
-        routes=routes,
-        started=started,
-    )
-    answer: dict[str, Any] = result.to_dict()
-    return answer
+    """The procedure of ``core/procedure.py`` with the pool as its evaluator and sampler:
+    each step is one split evaluation over every worker."""
+    steps = procedure.next_best_action(query)
+    reply: Any = None
+    while True:
+        try:
+            step = steps.send(reply)
+        except StopIteration as done:
+            answer: dict[str, Any] = done.value.to_dict()
+            return answer
+        if isinstance(step, procedure.Score):
+            reply = await candidates(call, step.query, step.points, spent)
+        else:
+            (reply,) = await outcomes(call, [(step.query, step.points, step.triage)], spent)
 
 
 async def counterfactual(
