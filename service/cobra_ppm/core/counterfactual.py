@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -236,14 +236,44 @@ GridAt = Callable[[ActionQuery, np.ndarray, RelevantDraws], Outcomes]
 TwinsAt = Callable[[CounterfactualQuery, int, np.ndarray], Twins]
 
 
-def answer(
-    query: CounterfactualQuery, evidence_at: EvidenceAt, grid_at: GridAt, twins_at: TwinsAt
-) -> CounterfactualResult:
-    """The procedure, driven synchronously (the server drives the same steps async)."""
+@dataclass(frozen=True)
+class EvidenceStep:
+    """Abduction's inputs on ``samples`` draws of the query's seed (:class:`Evidence`)."""
+
+    query: CounterfactualQuery
+    samples: int
+
+
+@dataclass(frozen=True)
+class GridStep:
+    """Every grid point's verdicts on the draws that carry weight (:class:`Outcomes`)."""
+
+    query: ActionQuery
+    points: np.ndarray
+    draws: RelevantDraws
+
+
+@dataclass(frozen=True)
+class TwinsStep:
+    """The two cause worlds on the relevant draws (:class:`Twins`)."""
+
+    query: CounterfactualQuery
+    samples: int
+    relevant: np.ndarray
+
+
+Step = EvidenceStep | GridStep | TwinsStep
+Procedure = Generator[Step, Any, CounterfactualResult]
+
+
+def procedure(query: CounterfactualQuery) -> Procedure:
+    """The counterfactual, without I/O: it yields each evaluation it needs and is sent its
+    result (as ``core/procedure.py``'s next best action); :func:`answer` drives it
+    synchronously, the server over its worker pool."""
     started = time.perf_counter()
     drawn, routes = query.samples, Routes()
     while True:
-        evidence = evidence_at(query, drawn)
+        evidence: Evidence = yield EvidenceStep(query, drawn)
         routes = routes + evidence.routes
         found = posterior(evidence)
         more = more_samples(query, drawn, found)
@@ -254,7 +284,26 @@ def answer(
         return replace(unsupported(query, evidence, found, started), routes=routes)
     base = replace(query.base, samples=drawn)
     _, unique, _ = points_of(base)
-    outcomes = grid_at(base, unique, RelevantDraws(found.relevant))
-    twins = twins_at(query, drawn, found.relevant)
+    outcomes: Outcomes = yield GridStep(base, unique, RelevantDraws(found.relevant))
+    twins: Twins = yield TwinsStep(query, drawn, found.relevant)
     routes = routes + outcomes.routes + twins.routes
     return assemble(query, evidence, found, outcomes, twins, started, routes)
+
+
+def answer(
+    query: CounterfactualQuery, evidence_at: EvidenceAt, grid_at: GridAt, twins_at: TwinsAt
+) -> CounterfactualResult:
+    """:func:`procedure`, driven synchronously."""
+    steps = procedure(query)
+    reply: Any = None
+    while True:
+        try:
+            step = steps.send(reply)
+        except StopIteration as done:
+            return done.value  # type: ignore[no-any-return]
+        if isinstance(step, EvidenceStep):
+            reply = evidence_at(step.query, step.samples)
+        elif isinstance(step, GridStep):
+            reply = grid_at(step.query, step.points, step.draws)
+        else:
+            reply = twins_at(step.query, step.samples, step.relevant)

@@ -10,9 +10,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -180,26 +179,21 @@ async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> 
 async def counterfactual(
     call: PoolCall, query: CounterfactualQuery, spent: Spent
 ) -> dict[str, Any]:
-    """:func:`cobra_ppm.core.counterfactual.answer` with the pool: the evidence and the
-    cause worlds as one job each, the grid split over every worker like a next-best
-    action's (only the draws that carry weight go to the engine)."""
-    started = time.perf_counter()
-    drawn, routes = query.samples, Routes()
+    """:func:`cobra_ppm.core.counterfactual.procedure` with the pool: the evidence and
+    the cause worlds as one job each, the grid split over every worker like a
+    next-best action's (only the draws that carry weight go to the engine)."""
+    steps = cf.procedure(query)
+    reply: Any = None
     while True:
-        evidence = (await run_job(call, "cf_evidence", (query, drawn), spent)).result
-        routes = routes + evidence.routes
-        found = cf.posterior(evidence)
-        more = cf.more_samples(query, drawn, found)
-        if more is None:
-            break
-        drawn = more
-    if found.ess < query.min_ess:
-        result = replace(cf.unsupported(query, evidence, found, started), routes=routes)
-        return dict(result.to_dict())
-    base = replace(query.base, samples=drawn)
-    _, unique, _ = cf.points_of(base)
-    (grid,) = await outcomes(call, [(base, unique, RelevantDraws(found.relevant))], spent)
-    twins = (await run_job(call, "cf_twins", (query, drawn, found.relevant), spent)).result
-    routes = routes + grid.routes + twins.routes
-    result = cf.assemble(query, evidence, found, grid, twins, started, routes)
-    return dict(result.to_dict())
+        try:
+            step = steps.send(reply)
+        except StopIteration as done:
+            return dict(done.value.to_dict())
+        if isinstance(step, cf.EvidenceStep):
+            job = (step.query, step.samples)
+            reply = (await run_job(call, "cf_evidence", job, spent)).result
+        elif isinstance(step, cf.GridStep):
+            (reply,) = await outcomes(call, [(step.query, step.points, step.draws)], spent)
+        else:
+            job = (step.query, step.samples, step.relevant)
+            reply = (await run_job(call, "cf_twins", job, spent)).result
