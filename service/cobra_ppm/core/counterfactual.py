@@ -294,16 +294,13 @@ def answer(
     query: CounterfactualQuery, evidence_at: EvidenceAt, grid_at: GridAt, twins_at: TwinsAt
 ) -> CounterfactualResult:
     """:func:`procedure`, driven synchronously."""
-    steps = procedure(query)
-    reply: Any = None
-    while True:
-        try:
-            step = steps.send(reply)
-        except StopIteration as done:
-            return done.value  # type: ignore[no-any-return]
+    from cobra_ppm.core.procedure import run
+
+    def handle(step: Step) -> Any:
         if isinstance(step, EvidenceStep):
-            reply = evidence_at(step.query, step.samples)
-        elif isinstance(step, GridStep):
-            reply = grid_at(step.query, step.points, step.draws)
-        else:
-            reply = twins_at(step.query, step.samples, step.relevant)
+            return evidence_at(step.query, step.samples)
+        if isinstance(step, GridStep):
+            return grid_at(step.query, step.points, step.draws)
+        return twins_at(step.query, step.samples, step.relevant)
+
+    return run(procedure(query), handle)

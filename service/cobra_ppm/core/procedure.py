@@ -20,7 +20,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -77,18 +77,30 @@ def next_best_action(query: ActionQuery, plan: Plan | None = None) -> Procedure:
     return _fixed(query) if plan is None else _adaptive(query, plan)
 
 
-def drive(procedure: Procedure, evaluate: Evaluator, sample: Sampler) -> NextBestActionResult:
-    """Run a procedure to its answer with a synchronous evaluator and sampler."""
+S = TypeVar("S")
+R = TypeVar("R")
+
+
+def run(steps: Generator[S, Any, R], handle: Callable[[S], Any]) -> R:
+    """Run a sans-I/O procedure to its answer, ``handle(step)`` answering each step."""
     reply: Any = None
     while True:
         try:
-            step = procedure.send(reply)
+            step = steps.send(reply)
         except StopIteration as done:
-            return done.value  # type: ignore[no-any-return]
+            return done.value
+        reply = handle(step)
+
+
+def drive(procedure: Procedure, evaluate: Evaluator, sample: Sampler) -> NextBestActionResult:
+    """Run a next-best-action procedure with a synchronous evaluator and sampler."""
+
+    def handle(step: Step) -> Any:
         if isinstance(step, Score):
-            reply = evaluate(step.query, step.points)
-        else:
-            reply = sample(step.query, step.points, step.triage)
+            return evaluate(step.query, step.points)
+        return sample(step.query, step.points, step.triage)
+
+    return run(procedure, handle)
 
 
 def _fixed(query: ActionQuery) -> Procedure:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from collections.abc import Sequence
+from collections.abc import Awaitable, Callable, Generator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -159,21 +159,33 @@ async def _parts(
     return results
 
 
-async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
-    """The procedure of ``core/procedure.py`` with the pool as its evaluator and sampler:
-    each step is one split evaluation over every worker."""
-    steps = procedure.next_best_action(query)
+S = TypeVar("S")
+R = TypeVar("R")
+
+
+async def run(steps: Generator[S, Any, R], handle: Callable[[S], Awaitable[Any]]) -> R:
+    """Run a sans-I/O procedure of the core to its answer, awaiting ``handle(step)``."""
     reply: Any = None
     while True:
         try:
             step = steps.send(reply)
         except StopIteration as done:
-            answer: dict[str, Any] = done.value.to_dict()
-            return answer
+            return done.value
+        reply = await handle(step)
+
+
+async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
+    """The procedure of ``core/procedure.py`` with the pool as its evaluator and sampler:
+    each step is one split evaluation over every worker."""
+
+    async def handle(step: procedure.Step) -> Any:
         if isinstance(step, procedure.Score):
-            reply = await candidates(call, step.query, step.points, spent)
-        else:
-            (reply,) = await outcomes(call, [(step.query, step.points, step.triage)], spent)
+            return await candidates(call, step.query, step.points, spent)
+        (found,) = await outcomes(call, [(step.query, step.points, step.triage)], spent)
+        return found
+
+    answer: dict[str, Any] = (await run(procedure.next_best_action(query), handle)).to_dict()
+    return answer
 
 
 async def counterfactual(
@@ -182,18 +194,15 @@ async def counterfactual(
     """:func:`cobra_ppm.core.counterfactual.procedure` with the pool: the evidence and
     the cause worlds as one job each, the grid split over every worker like a
     next-best action's (only the draws that carry weight go to the engine)."""
-    steps = cf.procedure(query)
-    reply: Any = None
-    while True:
-        try:
-            step = steps.send(reply)
-        except StopIteration as done:
-            return dict(done.value.to_dict())
+
+    async def handle(step: cf.Step) -> Any:
         if isinstance(step, cf.EvidenceStep):
-            job = (step.query, step.samples)
-            reply = (await run_job(call, "cf_evidence", job, spent)).result
-        elif isinstance(step, cf.GridStep):
-            (reply,) = await outcomes(call, [(step.query, step.points, step.draws)], spent)
-        else:
-            job = (step.query, step.samples, step.relevant)
-            reply = (await run_job(call, "cf_twins", job, spent)).result
+            job: Any = (step.query, step.samples)
+            return (await run_job(call, "cf_evidence", job, spent)).result
+        if isinstance(step, cf.GridStep):
+            (found,) = await outcomes(call, [(step.query, step.points, step.draws)], spent)
+            return found
+        job = (step.query, step.samples, step.relevant)
+        return (await run_job(call, "cf_twins", job, spent)).result
+
+    return dict((await run(cf.procedure(query), handle)).to_dict())
