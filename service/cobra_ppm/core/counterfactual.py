@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Generator
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -145,7 +145,7 @@ def posterior_positions(found: Posterior, horizontal: np.ndarray) -> tuple[Posit
 def points_of(query: ActionQuery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid (C, 2), the distinct points to score (grid cells and the centre
     baseline) and each grid cell's then the baseline's index among them."""
-    from cobra_ppm.core.reasoner import action_points, distinct
+    from cobra_ppm.core.procedure import action_points, distinct
 
     grid, points = action_points(query)
     unique, inverse = distinct(points)
@@ -236,14 +236,44 @@ GridAt = Callable[[ActionQuery, np.ndarray, RelevantDraws], Outcomes]
 TwinsAt = Callable[[CounterfactualQuery, int, np.ndarray], Twins]
 
 
-def answer(
-    query: CounterfactualQuery, evidence_at: EvidenceAt, grid_at: GridAt, twins_at: TwinsAt
-) -> CounterfactualResult:
-    """The procedure, driven synchronously (the server drives the same steps async)."""
+@dataclass(frozen=True)
+class EvidenceStep:
+    """Abduction's inputs on ``samples`` draws of the query's seed (:class:`Evidence`)."""
+
+    query: CounterfactualQuery
+    samples: int
+
+
+@dataclass(frozen=True)
+class GridStep:
+    """Every grid point's verdicts on the draws that carry weight (:class:`Outcomes`)."""
+
+    query: ActionQuery
+    points: np.ndarray
+    draws: RelevantDraws
+
+
+@dataclass(frozen=True)
+class TwinsStep:
+    """The two cause worlds on the relevant draws (:class:`Twins`)."""
+
+    query: CounterfactualQuery
+    samples: int
+    relevant: np.ndarray
+
+
+Step = EvidenceStep | GridStep | TwinsStep
+Procedure = Generator[Step, Any, CounterfactualResult]
+
+
+def procedure(query: CounterfactualQuery) -> Procedure:
+    """The counterfactual, without I/O: it yields each evaluation it needs and is sent its
+    result (as ``core/procedure.py``'s next best action); :func:`answer` drives it
+    synchronously, the server over its worker pool."""
     started = time.perf_counter()
     drawn, routes = query.samples, Routes()
     while True:
-        evidence = evidence_at(query, drawn)
+        evidence: Evidence = yield EvidenceStep(query, drawn)
         routes = routes + evidence.routes
         found = posterior(evidence)
         more = more_samples(query, drawn, found)
@@ -254,7 +284,23 @@ def answer(
         return replace(unsupported(query, evidence, found, started), routes=routes)
     base = replace(query.base, samples=drawn)
     _, unique, _ = points_of(base)
-    outcomes = grid_at(base, unique, RelevantDraws(found.relevant))
-    twins = twins_at(query, drawn, found.relevant)
+    outcomes: Outcomes = yield GridStep(base, unique, RelevantDraws(found.relevant))
+    twins: Twins = yield TwinsStep(query, drawn, found.relevant)
     routes = routes + outcomes.routes + twins.routes
     return assemble(query, evidence, found, outcomes, twins, started, routes)
+
+
+def answer(
+    query: CounterfactualQuery, evidence_at: EvidenceAt, grid_at: GridAt, twins_at: TwinsAt
+) -> CounterfactualResult:
+    """:func:`procedure`, driven synchronously."""
+    from cobra_ppm.core.procedure import run
+
+    def handle(step: Step) -> Any:
+        if isinstance(step, EvidenceStep):
+            return evidence_at(step.query, step.samples)
+        if isinstance(step, GridStep):
+            return grid_at(step.query, step.points, step.draws)
+        return twins_at(step.query, step.samples, step.relevant)
+
+    return run(procedure(query), handle)

@@ -10,38 +10,18 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
-from typing import Any
+from collections.abc import Awaitable, Callable, Generator, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
 from cobra_ppm.core import counterfactual as cf
-from cobra_ppm.core.adaptive import (
-    Allocation,
-    DrawWindow,
-    Outcomes,
-    RelevantDraws,
-    Triage,
-    first_draws,
-    weighted_mean,
-)
+from cobra_ppm.core import procedure
+from cobra_ppm.core.adaptive import DrawWindow, Outcomes, RelevantDraws, Triage
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
-from cobra_ppm.core.reasoner import (
-    CandidatePart,
-    action_points,
-    adaptive_points,
-    assemble,
-    assemble_adaptive,
-    choose,
-    covers,
-    distinct,
-    merge_outcomes,
-    merge_parts,
-    query_plan,
-)
+from cobra_ppm.core.reasoner import CandidatePart, covers, merge_outcomes, merge_parts
 from cobra_ppm.errors import WorkerCrashed
 from cobra_ppm.server.deal import fixed_deal
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
@@ -179,83 +159,50 @@ async def _parts(
     return results
 
 
+S = TypeVar("S")
+R = TypeVar("R")
+
+
+async def run(steps: Generator[S, Any, R], handle: Callable[[S], Awaitable[Any]]) -> R:
+    """Run a sans-I/O procedure of the core to its answer, awaiting ``handle(step)``."""
+    reply: Any = None
+    while True:
+        try:
+            step = steps.send(reply)
+        except StopIteration as done:
+            return done.value
+        reply = await handle(step)
+
+
 async def next_best_action(call: PoolCall, query: ActionQuery, spent: Spent) -> dict[str, Any]:
-    if query.adaptive:
-        return await adaptive_next_best_action(call, query, spent)
-    started = time.perf_counter()
-    grid, points = action_points(query)
-    unique, inverse = distinct(points)
-    p_unique, ess, routes = await candidates(call, query, unique, spent)
-    p_points = p_unique[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    if p_action is None:
-        p_extra, _, extra = await candidates(call, query, np.array([selection.action_xy]), spent)
-        p_action, routes = float(p_extra[0]), routes + extra
-    result = assemble(
-        query, grid, p_points, selection, p_action, ess=ess, routes=routes, started=started
-    )
-    answer: dict[str, Any] = result.to_dict()
-    return answer
+    """The procedure of ``core/procedure.py`` with the pool as its evaluator and sampler:
+    each step is one split evaluation over every worker."""
 
+    async def handle(step: procedure.Step) -> Any:
+        if isinstance(step, procedure.Score):
+            return await candidates(call, step.query, step.points, spent)
+        (found,) = await outcomes(call, [(step.query, step.points, step.triage)], spent)
+        return found
 
-async def adaptive_next_best_action(
-    call: PoolCall, query: ActionQuery, spent: Spent
-) -> dict[str, Any]:
-    """``decide_adaptive`` with the pool as the sampler: each batch is one split
-    evaluation of the points still in play."""
-    started = time.perf_counter()
-    grid, points, unique, inverse, in_rule = adaptive_points(query)
-    allocation = Allocation(query, unique, in_rule, query_plan(query))
-    while (request := allocation.request()) is not None:
-        batch = (request.query, unique[request.point_indices], allocation.triage(request))
-        allocation.record(request, (await outcomes(call, [batch], spent))[0])
-    estimate = allocation.estimate()
-    p_points = estimate.p_stable[inverse]
-    selection, p_action = choose(query, grid, points, p_points)
-    routes = estimate.routes
-    if p_action is None:
-        # the centroid on the candidates' first N draws
-        draws, window = first_draws(query, allocation.plan)
-        (found,) = await outcomes(call, [(draws, np.array([selection.action_xy]), window)], spent)
-        p_action, routes = float(weighted_mean(found)[0]), routes + found.routes
-    result = assemble_adaptive(
-        query,
-        grid,
-        p_points,
-        selection,
-        p_action,
-        estimate,
-        inverse,
-        routes=routes,
-        started=started,
-    )
-    answer: dict[str, Any] = result.to_dict()
+    answer: dict[str, Any] = (await run(procedure.next_best_action(query), handle)).to_dict()
     return answer
 
 
 async def counterfactual(
     call: PoolCall, query: CounterfactualQuery, spent: Spent
 ) -> dict[str, Any]:
-    """:func:`cobra_ppm.core.counterfactual.answer` with the pool: the evidence and the
-    cause worlds as one job each, the grid split over every worker like a next-best
-    action's (only the draws that carry weight go to the engine)."""
-    started = time.perf_counter()
-    drawn, routes = query.samples, Routes()
-    while True:
-        evidence = (await run_job(call, "cf_evidence", (query, drawn), spent)).result
-        routes = routes + evidence.routes
-        found = cf.posterior(evidence)
-        more = cf.more_samples(query, drawn, found)
-        if more is None:
-            break
-        drawn = more
-    if found.ess < query.min_ess:
-        result = replace(cf.unsupported(query, evidence, found, started), routes=routes)
-        return dict(result.to_dict())
-    base = replace(query.base, samples=drawn)
-    _, unique, _ = cf.points_of(base)
-    (grid,) = await outcomes(call, [(base, unique, RelevantDraws(found.relevant))], spent)
-    twins = (await run_job(call, "cf_twins", (query, drawn, found.relevant), spent)).result
-    routes = routes + grid.routes + twins.routes
-    result = cf.assemble(query, evidence, found, grid, twins, started, routes)
-    return dict(result.to_dict())
+    """:func:`cobra_ppm.core.counterfactual.procedure` with the pool: the evidence and
+    the cause worlds as one job each, the grid split over every worker like a
+    next-best action's (only the draws that carry weight go to the engine)."""
+
+    async def handle(step: cf.Step) -> Any:
+        if isinstance(step, cf.EvidenceStep):
+            job: Any = (step.query, step.samples)
+            return (await run_job(call, "cf_evidence", job, spent)).result
+        if isinstance(step, cf.GridStep):
+            (found,) = await outcomes(call, [(step.query, step.points, step.draws)], spent)
+            return found
+        job = (step.query, step.samples, step.relevant)
+        return (await run_job(call, "cf_twins", job, spent)).result
+
+    return dict((await run(cf.procedure(query), handle)).to_dict())
