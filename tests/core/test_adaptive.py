@@ -21,11 +21,9 @@ from cobra_ppm.core.adaptive import (
     Triage,
     adaptive_plan,
     allocate,
-    beta_cdf,
     budget_plan,
-    lower_bound,
-    upper_bound,
 )
+from cobra_ppm.core.bounds import beta_cdf, lower_bound, upper_bound
 from cobra_ppm.core.decision import select_action
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import action_query

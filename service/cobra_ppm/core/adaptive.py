@@ -48,13 +48,13 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from cobra_ppm.core.bounds import lower_bound, upper_bound
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery
 
@@ -162,90 +162,6 @@ def first_draws(query: ActionQuery, plan: Plan) -> tuple[ActionQuery, DrawWindow
 def weighted_mean(outcomes: Outcomes) -> np.ndarray:
     """Φ (P_k,) of one batch's points."""
     return np.asarray(outcomes.stable, dtype=float) @ np.asarray(outcomes.weights, dtype=float)
-
-
-# -- exact binomial bounds ---------------------------------------------------------
-
-
-def _betacf(a: float, b: float, x: float) -> float:
-    """Continued fraction of the regularised incomplete beta (modified Lentz)."""
-    tiny, eps = 1e-300, 1e-14
-    qab, qap, qam = a + b, a + 1.0, a - 1.0
-    c, d = 1.0, 1.0 - qab * x / qap
-    d = 1.0 / (d if abs(d) > tiny else tiny)
-    h = d
-    for m in range(1, 500):
-        m2 = 2 * m
-        aa = m * (b - m) * x / ((qam + m2) * (a + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        h *= d * c
-        aa = -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2))
-        d = 1.0 + aa * d
-        d = 1.0 / (d if abs(d) > tiny else tiny)
-        c = 1.0 + aa / c
-        c = c if abs(c) > tiny else tiny
-        step = d * c
-        h *= step
-        if abs(step - 1.0) < eps:
-            break
-    return h
-
-
-def beta_cdf(x: float, a: float, b: float) -> float:
-    """Regularised incomplete beta I_x(a, b)."""
-    if x <= 0.0:
-        return 0.0
-    if x >= 1.0:
-        return 1.0
-    log_front = (
-        math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x)
-    )
-    front = math.exp(log_front)
-    if x < (a + 1.0) / (a + b + 2.0):
-        return front * _betacf(a, b, x) / a
-    return 1.0 - front * _betacf(b, a, 1.0 - x) / b
-
-
-@functools.lru_cache(maxsize=65536)
-def _beta_quantile(q: float, a: float, b: float) -> float:
-    """x with I_x(a, b) = q: Newton steps on the density, kept inside a bisection
-    bracket (a step that leaves it bisects instead), to 1e-15 in x."""
-    log_norm = math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
-    lo, hi, x = 0.0, 1.0, a / (a + b)
-    for _ in range(200):
-        f = beta_cdf(x, a, b) - q
-        if f < 0:
-            lo = x
-        else:
-            hi = x
-        if f == 0 or hi - lo < 1e-15:
-            break
-        density = math.exp(log_norm + (a - 1.0) * math.log(x) + (b - 1.0) * math.log1p(-x))
-        step = x - f / density if density > 0 else -1.0
-        if abs(step - x) < 1e-15:
-            break
-        x = step if lo < step < hi else 0.5 * (lo + hi)
-    return x
-
-
-def lower_bound(successes: float, n: float, alpha: float) -> float:
-    """One-sided Clopper-Pearson lower bound of a proportion at level ``alpha``."""
-    # rounded first: a weighted count a hair off an integer is that integer
-    n, x = round(n, 9), round(min(successes, n), 9)
-    if n <= 0 or x <= 0:
-        return 0.0
-    return _beta_quantile(alpha, x, round(n - x + 1.0, 9))
-
-
-def upper_bound(successes: float, n: float, alpha: float) -> float:
-    """One-sided Clopper-Pearson upper bound of a proportion at level ``alpha``."""
-    n, x = round(n, 9), round(max(successes, 0.0), 9)
-    if n <= 0 or x >= n:
-        return 1.0
-    return _beta_quantile(1.0 - alpha, round(x + 1.0, 9), round(n - x, 9))
 
 
 # -- the allocation ------------------------------------------------------------------
