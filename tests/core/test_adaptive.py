@@ -242,12 +242,13 @@ def test_paired_difference_uses_the_batches_both_candidates_received() -> None:
     half = allocation.plan.alpha / 2
     low, high = allocation.paired_difference(2, 0)
     first = allocation.plan.first
-    assert allocation.samples[0] == first and allocation.samples[1] > first
+    samples = allocation.state.samples
+    assert samples[0] == first and samples[1] > first
     assert low == pytest.approx(lower_bound(first, first, half) - upper_bound(0, first, half))
     assert high == 1.0
     # CRN: with u shared, 2 stands whenever 1 does, so "1 alone" never happens
     low, high = allocation.paired_difference(1, 2)
-    common = min(allocation.samples[1], allocation.samples[2])
+    common = min(samples[1], samples[2])
     assert 0 < high <= upper_bound(0, common, half) + 1e-12
 
 
@@ -376,14 +377,16 @@ def test_adaptive_decision_agrees_with_fixed_4n_on_many_towers() -> None:
     assert spent < 0.7 * towers * 25 * 4 * n
 
 
-def test_the_triage_tries_a_batch_on_a_copy_and_leaves_the_allocation_as_it_was() -> None:
+def test_the_triage_tries_a_batch_on_the_state_and_leaves_the_allocation_as_it_was() -> None:
     points, _ = line([0.0, 1.0, 0.8])
     allocation = Allocation(query(), points, np.ones(3, dtype=bool), adaptive_plan(50))
     request = allocation.request()
-    before = {k: v.copy() for k, v in vars(allocation).items() if isinstance(v, np.ndarray)}
+    before = allocation.state
+    arrays = {k: v.copy() for k, v in vars(before).items() if isinstance(v, np.ndarray)}
     surely = np.array([[False] * 20, [True] * 20, [True] * 18 + [False] * 2])
     settled = allocation.triage(request).settled(surely, surely)
     assert settled.tolist() == [True, True, False]  # 0/20 and 20/20 settle, 18/20 does not
-    after = {k: v for k, v in vars(allocation).items() if isinstance(v, np.ndarray)}
-    assert all((before[k] == after[k]).all() for k in before)
-    assert allocation.batches == [] and allocation.spent == 0
+    # the state is a value: the same one, and none of its arrays changed in place
+    assert allocation.state is before
+    assert all((arrays[k] == getattr(before, k)).all() for k in arrays)
+    assert before.batches == () and before.spent == 0

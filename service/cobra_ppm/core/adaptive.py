@@ -46,7 +46,6 @@ the same object from its event loop over the worker pool.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from collections.abc import Callable
@@ -231,8 +230,28 @@ class _Batch:
         return int(self.surely.shape[1])
 
 
-# the per-point arrays an allocation updates as it records and settles
-_STATE = ("active", "settled", "samples", "unknown", "surely", "maybe", "weight", "weight_sq")
+@dataclass(frozen=True)
+class State:
+    """Where an allocation stands, as a value: recording a batch makes a new one, and
+    no array in it is changed in place (so a triage can try a batch and drop it)."""
+
+    active: np.ndarray  # (P,) bool: still sampled
+    settled: np.ndarray  # (P,) bool: settled at the confidence
+    samples: np.ndarray  # (P,) samples each point got
+    unknown: np.ndarray  # (P,) samples left unsimulated by the triage
+    surely: np.ndarray  # (P,) Σ w̃ s, an unknown sample counted unstable
+    maybe: np.ndarray  # (P,) Σ w̃ s, an unknown sample counted stable
+    weight: np.ndarray  # (P,) Σ w̃
+    weight_sq: np.ndarray  # (P,) Σ w̃²
+    batches: tuple[_Batch, ...] = ()
+    routes: Routes = dataclasses.field(default_factory=Routes)
+    spent: int = 0
+
+    @staticmethod
+    def start(count: int) -> State:
+        ints, floats = np.zeros(count, dtype=np.int64), np.zeros(count)
+        bools = np.zeros(count, dtype=bool)
+        return State(~bools, bools, ints, ints, floats, floats, floats, floats)
 
 
 class Allocation:
@@ -241,6 +260,11 @@ class Allocation:
     ``points`` (P, 2); ``in_rule`` (P,) marks the points the decision rule ranges
     over (the grid; the baseline, when it is a separate point, gets the first
     batch only).
+
+    What it knows is its :class:`State`, a value: :meth:`added` and :meth:`settled`
+    are pure functions of a state, and recording a batch replaces ``state`` with the
+    new one (so a triage tries a batch on the state as it stands and drops the
+    result). The rest (query, points, plan) never changes.
 
     A sample may be recorded as unknown (a triaged one, see :class:`Triage`): it
     counts as unstable in every lower bound and as stable in every upper bound, and
@@ -256,64 +280,66 @@ class Allocation:
         self.in_rule = np.asarray(in_rule, dtype=bool)
         self.plan = plan
         self.draws = draw_set(query, plan)
-        count = len(self.points)
-        self.active = np.ones(count, dtype=bool)
-        self.settled = np.zeros(count, dtype=bool)
-        self.samples = np.zeros(count, dtype=np.int64)
-        self.unknown = np.zeros(count, dtype=np.int64)
-        self.surely = np.zeros(count)  # Σ w̃ s, an unknown sample counted unstable
-        self.maybe = np.zeros(count)  # Σ w̃ s, an unknown sample counted stable
-        self.weight = np.zeros(count)  # Σ w̃
-        self.weight_sq = np.zeros(count)  # Σ w̃²
-        self.batches: list[_Batch] = []
-        self.routes = Routes()
-        self.spent = 0
+        self.state = State.start(len(self.points))
 
     # -- driving -----------------------------------------------------------------
 
     def request(self) -> BatchRequest | None:
         """The next batch to draw, or None when the allocation is done."""
-        live = np.flatnonzero(self.active)
+        state = self.state
+        live = np.flatnonzero(state.active)
         if live.size == 0:
             return None
-        index = len(self.batches)
+        index = len(state.batches)
         # every live point has had the same batches, hence the same count
-        done = int(self.samples[live[0]])
+        done = int(state.samples[live[0]])
         size = self.plan.first if index == 0 else self.plan.step
         size = min(size, self.plan.max_samples - done)
         if self.plan.budget is not None and index > 0:
-            size = min(size, (self.plan.budget - self.spent) // live.size)
+            size = min(size, (self.plan.budget - state.spent) // live.size)
         if size < 1:
-            self.active[:] = False
+            self.state = dataclasses.replace(state, active=np.zeros_like(state.active))
             return None
         return BatchRequest(index, self.draws, live, done, done + size)
-
-    def fork(self) -> Allocation:
-        """A copy to try a batch on: what recording and settling change is copied, the
-        rest (the query, the points, the recorded batches) shared."""
-        trial = copy.copy(self)
-        for name in _STATE:
-            setattr(trial, name, getattr(self, name).copy())
-        trial.batches = list(self.batches)
-        return trial
 
     def triage(self, request: BatchRequest) -> Triage:
         """What the sampler of ``request`` needs to skip the ambiguous samples of the
         points that its screened verdicts already settle."""
-        return Triage(self, request)
+        return Triage(self, self.state, request)
 
     def record(self, request: BatchRequest, outcomes: Outcomes) -> None:
         """Take one batch's verdicts; settle what it settles. A point with unknown
         samples was settled by the triage: it is settled here too."""
-        unknown = self._add(request, outcomes)
+        state, unknown = self.added(self.state, request, outcomes)
         if self.plan.stop:
             triaged = request.point_indices[unknown.any(axis=1)]
-            self._settle(forced=triaged[self.samples[triaged] < self.plan.max_samples])
+            state = self.settled(state, triaged[state.samples[triaged] < self.plan.max_samples])
         else:
-            self.active &= self.samples < self.plan.max_samples
+            capped = state.samples >= self.plan.max_samples
+            state = dataclasses.replace(state, active=state.active & ~capped)
+        self.state = state
 
-    def _add(self, request: BatchRequest, outcomes: Outcomes) -> np.ndarray:
-        assert request.index == len(self.batches), "batches are recorded in order"
+    def estimate(self) -> Estimate:
+        state = self.state
+        most = int(np.argmax(state.samples))
+        return Estimate(
+            p_stable=_point_estimates(state),
+            samples=state.samples.copy(),
+            settled=state.settled.copy(),
+            unknown=state.unknown.copy(),
+            ess=float(_n_eff(state)[most]),
+            routes=state.routes,
+            batch_sizes=tuple(b.size for b in state.batches),
+            confidence=self.plan.confidence,
+        )
+
+    # -- the statistics: pure functions of a state ---------------------------------
+
+    def added(
+        self, state: State, request: BatchRequest, outcomes: Outcomes
+    ) -> tuple[State, np.ndarray]:
+        """The state with one batch's verdicts in it, and the batch's unknown samples."""
+        assert request.index == len(state.batches), "batches are recorded in order"
         stable = np.asarray(outcomes.stable, dtype=float)
         n = stable.shape[1]
         assert stable.shape == (len(request.point_indices), request.stop - request.start), (
@@ -331,49 +357,30 @@ class Allocation:
             raise RuntimeError("triaged samples need equal importance weights")
         surely = np.where(unknown, 0.0, stable)
         maybe = np.where(unknown, 1.0, stable)
-        self.batches.append(_Batch(request.point_indices, surely, maybe, weights))
         idx = request.point_indices
-        self.samples[idx] += n
-        self.unknown[idx] += unknown.sum(axis=1)
-        self.surely[idx] += surely @ weights
-        self.maybe[idx] += maybe @ weights
-        self.weight[idx] += weights.sum()
-        self.weight_sq[idx] += (weights * weights).sum()
-        self.routes = self.routes + outcomes.routes
-        self.spent += n * len(idx)
-        return unknown
 
-    def estimate(self) -> Estimate:
-        most = int(np.argmax(self.samples))
-        return Estimate(
-            p_stable=self._point_estimates(),
-            samples=self.samples.copy(),
-            settled=self.settled.copy(),
-            unknown=self.unknown.copy(),
-            ess=float(self._n_eff()[most]),
-            routes=self.routes,
-            batch_sizes=tuple(b.size for b in self.batches),
-            confidence=self.plan.confidence,
+        def plus(values: np.ndarray, more: np.ndarray | float) -> np.ndarray:
+            out = values.copy()
+            out[idx] += more
+            return out
+
+        new = dataclasses.replace(
+            state,
+            samples=plus(state.samples, n),
+            unknown=plus(state.unknown, unknown.sum(axis=1)),
+            surely=plus(state.surely, surely @ weights),
+            maybe=plus(state.maybe, maybe @ weights),
+            weight=plus(state.weight, weights.sum()),
+            weight_sq=plus(state.weight_sq, (weights * weights).sum()),
+            batches=(*state.batches, _Batch(idx, surely, maybe, weights)),
+            routes=state.routes + outcomes.routes,
+            spent=state.spent + n * len(idx),
         )
+        return new, unknown
 
-    # -- the statistics ------------------------------------------------------------
-
-    def _n_eff(self) -> np.ndarray:
-        return np.divide(
-            self.weight**2, self.weight_sq, out=np.zeros_like(self.weight), where=self.weight > 0
-        )
-
-    def _share(self, successes: np.ndarray) -> np.ndarray:
-        return np.divide(
-            successes, self.weight, out=np.zeros_like(successes), where=self.weight > 0
-        )
-
-    def _point_estimates(self) -> np.ndarray:
-        return self._share(0.5 * (self.surely + self.maybe))
-
-    def _bounds(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n_eff = self._n_eff()
-        surely, maybe = self._share(self.surely), self._share(self.maybe)
+    def _bounds(self, state: State) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        n_eff = _n_eff(state)
+        surely, maybe = _share(state, state.surely), _share(state, state.maybe)
         alpha = self.plan.alpha
         lo = np.array(
             [lower_bound(pi * ni, ni, alpha) for pi, ni in zip(surely, n_eff, strict=True)]
@@ -381,13 +388,15 @@ class Allocation:
         hi = np.array(
             [upper_bound(pi * ni, ni, alpha) for pi, ni in zip(maybe, n_eff, strict=True)]
         )
-        return self._point_estimates(), lo, hi
+        return _point_estimates(state), lo, hi
 
-    def paired_difference(self, j: int, a: int) -> tuple[float, float]:
-        """(LB, UB) of Φ_j - Φ_a on the batches both received (CRN pairs)."""
+    def paired_difference(self, j: int, a: int, state: State | None = None) -> tuple[float, float]:
+        """(LB, UB) of Φ_j - Φ_a on the batches both received (CRN pairs), in ``state``
+        (default: the allocation's own)."""
+        state = self.state if state is None else state
         # discordant proportions, each counted at least (low) and at most (high)
         j_low = j_high = a_low = a_high = total = total_sq = 0.0
-        for batch in self.batches:
+        for batch in state.batches:
             rows = np.flatnonzero(batch.points == j), np.flatnonzero(batch.points == a)
             if rows[0].size == 0 or rows[1].size == 0:
                 continue
@@ -407,9 +416,10 @@ class Allocation:
         high = upper_bound(j_high * scale, n, half) - lower_bound(a_low * scale, n, half)
         return low, high
 
-    def _settle(self, forced: np.ndarray | None = None) -> None:
+    def settled(self, state: State, forced: np.ndarray | None = None) -> State:
+        """The state with what its bounds settle settled (and ``forced`` too)."""
         tau_s, tau_c = self.query.tau_stable, self.query.tau_cluster
-        p, lo, hi = self._bounds()
+        p, lo, hi = self._bounds(state)
         rule = self.in_rule
         out_tau = hi < tau_s
         in_tau = lo >= tau_s
@@ -426,42 +436,41 @@ class Allocation:
         infeasible = bool(rule.any() and out_tau[rule].all())
         p_m = float(p[best])
         eps = self.plan.margin
-        settled = self.settled.copy()
+
+        def paired(j: int, a: int) -> tuple[float, float]:
+            return self.paired_difference(j, a, state)
+
+        settled = state.settled.copy()
         if forced is not None:
             settled[forced] = True
-        for a in np.flatnonzero(self.active & ~settled):
+        for a in np.flatnonzero(state.active & ~settled):
             if not rule[a]:
                 settled[a] = True  # the baseline: reported, not part of the decision
                 continue
             if infeasible:
-                settled[a] = self._settled_for_best(best, int(a))
+                settled[a] = self._settled_for_best(best, int(a), paired)
                 continue
             # each verdict is the side the estimates are on, settled when a bound keeps
             # the truth on that side (or within the margin of the boundary)
             out_by_tau = p[a] < tau_s and hi[a] < tau_s + eps
             out_by_cluster = p_m - p[a] > tau_c and (
-                lo_m - hi[a] > tau_c - eps
-                or (best != a and self.paired_difference(best, int(a))[0] > tau_c - eps)
+                lo_m - hi[a] > tau_c - eps or (best != a and paired(best, int(a))[0] > tau_c - eps)
             )
             in_by_tau = p[a] >= tau_s and lo[a] >= tau_s - eps
             in_by_cluster = in_by_tau and (
                 hi_m - lo[a] <= tau_c + eps
-                or all(
-                    j == a or self.paired_difference(int(j), int(a))[1] <= tau_c + eps
-                    for j in contenders
-                )
+                or all(j == a or paired(int(j), int(a))[1] <= tau_c + eps for j in contenders)
             )
             settled[a] = out_by_tau or out_by_cluster or in_by_cluster
         if infeasible:
             # the current best is settled once every other rule point is
-            live = np.flatnonzero(self.active & rule & ~settled)
+            live = np.flatnonzero(state.active & rule & ~settled)
             if live.size == 1 and live[0] == best:
                 settled[best] = True
-        self.settled = settled
-        capped = self.samples >= self.plan.max_samples
-        self.active &= ~settled & ~capped
+        capped = state.samples >= self.plan.max_samples
+        return dataclasses.replace(state, settled=settled, active=state.active & ~settled & ~capped)
 
-    def _determined(self) -> np.ndarray:
+    def determined(self, state: State) -> np.ndarray:
         """(P,) the points at the cap whose place in the decision no unknown sample can
         change: surely out of A_τ, or surely in it and surely not the argmax, in an
         answer another point makes feasible. Only where the band follows from A_τ
@@ -470,9 +479,9 @@ class Allocation:
         determined = np.zeros(len(self.points), dtype=bool)
         if tau_s + self.query.tau_cluster < 1.0:
             return determined
-        low, high = self._share(self.surely), self._share(self.maybe)
+        low, high = _share(state, state.surely), _share(state, state.maybe)
         surely_in = self.in_rule & (low >= tau_s)
-        for a in np.flatnonzero(self.in_rule & (self.samples >= self.plan.max_samples)):
+        for a in np.flatnonzero(self.in_rule & (state.samples >= self.plan.max_samples)):
             others = surely_in.copy()
             others[a] = False
             if not others.any():
@@ -482,7 +491,9 @@ class Allocation:
             determined[a] = out or in_not_best
         return determined
 
-    def _settled_for_best(self, best: int, a: int) -> bool:
+    def _settled_for_best(
+        self, best: int, a: int, paired: Callable[[int, int], tuple[float, float]]
+    ) -> bool:
         """Infeasible answers fall back to the argmax: is ``a`` out of that contest?
 
         Out when it is below the best with confidence, or (with a margin) within the
@@ -492,11 +503,25 @@ class Allocation:
         to the cap, where their estimates are fixed-N's own."""
         if a == best:
             return False  # settled when every other candidate is (see below)
-        low, high = self.paired_difference(best, a)
+        low, high = paired(best, a)
         eps = self.plan.margin
         below = low > 0
         close = eps > 0 and high <= eps and -low <= eps
         return bool(below or close)
+
+
+def _n_eff(state: State) -> np.ndarray:
+    w = state.weight
+    return np.divide(w**2, state.weight_sq, out=np.zeros_like(w), where=w > 0)
+
+
+def _share(state: State, successes: np.ndarray) -> np.ndarray:
+    w = state.weight
+    return np.divide(successes, w, out=np.zeros_like(successes), where=w > 0)
+
+
+def _point_estimates(state: State) -> np.ndarray:
+    return _share(state, 0.5 * (state.surely + state.maybe))
 
 
 @dataclass(frozen=True)
@@ -511,11 +536,11 @@ class Triage:
     and the ambiguous samples of those points are left unsimulated (unknown). At the
     cap, where no bound decides any more, a point is also left so when its place in
     the decision is the same whatever its unknown samples say
-    (:meth:`Allocation._determined`): the decision is then exactly the one the
+    (:meth:`Allocation.determined`): the decision is then exactly the one the
     simulated verdicts would give. A point with unknown samples reports the midpoint
     of the range they allow as its Φ.
 
-    It carries the allocation as it stood before the batch, so a worker computes the
+    It carries the allocation's state as it stood before the batch, so a worker computes the
     same answer as the driver from the same screened verdicts: every share of a deal
     leaves the same samples to the engine, and the answer does not depend on which
     worker did what. The screen runs before the importance weights are known; the
@@ -524,6 +549,7 @@ class Triage:
     """
 
     allocation: Allocation
+    state: State
     request: BatchRequest
 
     @property
@@ -534,16 +560,16 @@ class Triage:
     def settled(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
         """(P_k,) bool from the screened verdicts of the batch's draws (P_k, n):
         ``surely`` stable, ``maybe`` stable or undecided."""
-        if not self.allocation.plan.stop:
+        allocation = self.allocation
+        if not allocation.plan.stop:
             return np.zeros(len(self.request.point_indices), dtype=bool)
-        trial = self.allocation.fork()
         surely = np.asarray(surely, dtype=bool)
         unknown = np.asarray(maybe, dtype=bool) & ~surely
         n = surely.shape[1]
-        trial._add(self.request, Outcomes(surely, np.full(n, 1.0 / n), Routes(), unknown))
-        trial._settle()
+        outcomes = Outcomes(surely, np.full(n, 1.0 / n), Routes(), unknown)
+        trial = allocation.settled(allocation.added(self.state, self.request, outcomes)[0])
         # the baseline's Φ is reported in full; the grid's is needed only for the rule
-        skip = (trial.settled | trial._determined()) & trial.in_rule
+        skip = (trial.settled | allocation.determined(trial)) & allocation.in_rule
         return np.asarray(skip[self.request.point_indices])
 
     def needed(self, surely: np.ndarray, maybe: np.ndarray) -> np.ndarray:
