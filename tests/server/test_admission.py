@@ -183,29 +183,51 @@ def _admission(headroom: float = 1.0) -> Admission:
     return Admission(max_inflight=100, retry_after_s=1.0, headroom=headroom, costs=costs)
 
 
-def test_the_first_request_on_an_empty_backlog_is_admitted_however_large() -> None:
-    admission = _admission()
-    query = action_query({"tower": TOWER, "samples": 1000, "grid": [5, 5]})
+def test_a_request_whose_own_cost_alone_passes_its_deadline_is_refused_on_an_idle_pool() -> None:
+    admission = _admission(headroom=0.8)
+    query = action_query({"tower": TOWER, "samples": 100, "grid": [5, 5]})  # 75 pool-s
+    with pytest.raises(Overloaded) as refused:
+        admission.admit(
+            "next_best_action", query, timeout_s=30, serving=True, workers=2, parallelism=2
+        )
+    # 37.5 s on two workers > 0.8 x 30 s: said so, and nothing was admitted
+    assert "its own computation, about 37.50 s on 2 worker(s)" in refused.value.message
+    assert "0.8 x its deadline of 30.00 s" in refused.value.message
+    assert refused.value.retry_after >= 1.0
+    assert admission.inflight == 0 and admission.backlog_s == 0
     ticket = admission.admit(
-        "next_best_action", query, timeout_s=0.1, serving=True, workers=2, parallelism=2
-    )
+        "next_best_action", query, timeout_s=60, serving=True, workers=2, parallelism=2
+    )  # 37.5 s <= 0.8 x 60 s
     assert ticket.cost_s == pytest.approx(0.01 * work_units("next_best_action", query))
-    assert ticket.cost_s > 0.1
 
 
 def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -> None:
     admission = _admission(headroom=0.5)
     query = stability_query({"tower": TOWER, "samples": 50})  # 100 units: 1 pool-second
-    for _ in range(4):  # 4 pool-seconds on 2 workers: 2 s of backlog
-        admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
+    for _ in range(3):  # 3 pool-seconds on 2 workers, each answered within 0.5 x 4.2 s
+        admission.admit("stability", query, timeout_s=4.2, serving=True, workers=2, parallelism=1)
     with pytest.raises(Overloaded) as refused:
-        # predicted 2 s + 1 s > 0.5 x 4 s
-        admission.admit("stability", query, timeout_s=4, serving=True, workers=2, parallelism=1)
-    assert refused.value.retry_after == pytest.approx(1.0)
+        # behind them (a later deadline): predicted 1.5 s + 1 s > 0.5 x 4.4 s
+        admission.admit("stability", query, timeout_s=4.4, serving=True, workers=2, parallelism=1)
+    assert refused.value.retry_after == pytest.approx(0.3, abs=1e-3)
     admitted = admission.admit(
         "stability", query, timeout_s=6, serving=True, workers=2, parallelism=1
-    )  # 3 s <= 0.5 x 6 s
+    )  # 2.5 s <= 0.5 x 6 s
     assert admitted.cost_s == pytest.approx(1.0)
+
+
+def test_an_urgent_request_goes_ahead_of_patient_ones_in_the_same_class() -> None:
+    admission = _admission(headroom=0.5)
+    query = stability_query({"tower": TOWER, "samples": 50})  # 1 pool-second
+    for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry
+        admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
+    # first come it would answer in 3 s > 0.5 x 4 s; earliest deadline first, in 2 s:
+    # its own second and at most one running job's
+    urgent = admission.admit(
+        "stability", query, timeout_s=4, serving=True, workers=2, parallelism=1
+    )
+    assert admission._queue[0] is urgent
+    assert urgent.predicted_s == pytest.approx(2.0, abs=1e-3)
 
 
 def test_the_cost_model_follows_measured_compute() -> None:
@@ -229,8 +251,8 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
     calibrated = stability_query({"tower": three, "samples": 50})
     general = stability_query({"tower": bricks, "samples": 50})
     reference = stability_query({"tower": three, "samples": 50, "mode": "reference"})
-    assert cost_key("stability", calibrated) == "stability:calibrated"
-    assert cost_key("stability", general) == "stability:general"
+    assert cost_key("stability", calibrated) == "stability:calibrated:3"
+    assert cost_key("stability", general) == "stability:general:3"
     assert cost_key("stability", reference) == "stability"  # its units count 100x already
     costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
     admission = Admission(max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs)
@@ -241,7 +263,97 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
         "stability", general, timeout_s=60, serving=True, workers=2, parallelism=1
     )
     assert second.cost_s == pytest.approx(first.cost_s * WORLD_PRIOR["general"])
-    # each rule set learns its own cost from what the pool measures
+    # each rule set and tower size learns its own cost from what the pool measures
     admission.leave(second, compute_s=second.cost_s * 2)
-    assert costs.s_per_unit["stability:general"] > 0.01 * WORLD_PRIOR["general"]
-    assert costs.s_per_unit["stability:calibrated"] == pytest.approx(0.01)
+    assert costs.s_per_unit["stability:general:3"] > 0.01 * WORLD_PRIOR["general"]
+    assert costs.s_per_unit["stability:calibrated:3"] == pytest.approx(0.01)
+
+
+def test_a_new_tower_size_starts_from_what_its_rule_set_has_learnt() -> None:
+    costs = CostModel({"stability": 0.01}, smoothing=0.5, rise=0.5)
+    costs.observe("stability:calibrated:3", 10, 1.0)  # 0.1 s per unit measured, prior 0.01
+    assert costs.s_per_unit["stability:calibrated:3"] == pytest.approx(0.055)
+    assert costs.estimate("stability:calibrated:5", 1) == pytest.approx(0.055)
+    assert costs.s_per_unit["stability"] == pytest.approx(0.01)  # the prior stays
+
+
+# -- the order the pool runs work in, and who goes ahead ----------------------------
+
+
+def _stability(samples: int) -> Any:
+    return stability_query({"tower": TOWER, "samples": samples})  # 2 x samples units
+
+
+def _action(samples: int) -> Any:
+    return action_query({"tower": TOWER, "samples": samples, "grid": [5, 5]})  # 75 x samples
+
+
+def test_a_cheap_query_goes_ahead_of_dear_ones_and_is_priced_by_what_is_ahead_of_it() -> None:
+    admission = _admission(headroom=0.8)
+    for _ in range(2):  # 2 x 3.75 pool-s of next-best action: 3.75 s on two workers
+        admission.admit(
+            "next_best_action", _action(5), timeout_s=4.9, serving=True, workers=2, parallelism=2
+        )
+    # a next-best action behind them would answer in 3.75 + 1.9 s > 0.8 x 5 s: refused
+    with pytest.raises(Overloaded, match="until an answer"):
+        admission.admit(
+            "next_best_action", _action(5), timeout_s=5, serving=True, workers=2, parallelism=2
+        )
+    # a stability query of 0.1 pool-s with the same 5 s deadline runs first: admitted,
+    # predicted at its own cost plus the running dear job it may have to wait for
+    cheap = admission.admit(
+        "stability", _stability(5), timeout_s=5, serving=True, workers=2, parallelism=1
+    )
+    assert cheap.priority < admission._queue[-1].priority
+    assert admission._queue[0] is cheap
+    assert cheap.predicted_s == pytest.approx(1.875 + 0.1, abs=1e-3)
+    # the dear ones behind it are told they are 0.05 s later, still within 0.8 x 4.9 s
+    assert [t.predicted_s for t in admission._queue[1:]] == pytest.approx([1.925, 3.8], abs=1e-3)
+
+
+def test_a_cheap_query_that_would_make_an_admitted_one_late_is_refused() -> None:
+    admission = _admission(headroom=1.0)
+    # 3.75 s on two workers against a 3.8 s deadline: 0.05 s of slack
+    admission.admit(
+        "next_best_action", _action(10), timeout_s=3.8, serving=True, workers=2, parallelism=2
+    )
+    with pytest.raises(Overloaded, match="would delay an admitted request past its deadline"):
+        admission.admit(  # 0.5 pool-s ahead of it on two workers: 0.25 s later
+            "stability", _stability(25), timeout_s=60, serving=True, workers=2, parallelism=1
+        )
+    admitted = admission.admit(  # 0.04 pool-s: 0.02 s later, within the slack
+        "stability", _stability(2), timeout_s=60, serving=True, workers=2, parallelism=1
+    )
+    assert admission._queue[0] is admitted
+
+
+def test_one_clients_burst_leaves_a_share_for_another() -> None:
+    admission = _admission(headroom=1.0)
+    one = _stability(50)  # 1 pool-s each; 10 s deadlines on 2 workers: 20 pool-s fit
+
+    def ask(client: str) -> None:
+        admission.admit(
+            "stability", one, timeout_s=10, serving=True, workers=2, parallelism=1, client=client
+        )
+
+    for _ in range(10):
+        ask("key:0")  # alone, a client may take the whole pool
+    ask("key:1")  # another client's first request: 6 s ahead of it, admitted
+    with pytest.raises(Overloaded, match=r"its share is 10\.00 pool-s while 2 clients want work"):
+        ask("key:0")  # holding 10 pool-s, half the 20 that fit: no more for now
+    ask("key:1")
+    assert admission.shares.held_s == pytest.approx({"key:0": 10.0, "key:1": 2.0})
+    for ticket in list(admission._queue):
+        admission.leave(ticket, None)
+    assert admission.shares.held_s == {} and admission.inflight == 0
+
+
+def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency() -> None:
+    admission = _admission(headroom=1.0)
+    ticket = admission.admit(
+        "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
+    )
+    ticket.admitted_at -= 2.0  # as if answered 2 s after admission: predicted 1 s
+    ratio = admission.leave(ticket, compute_s=1.0)
+    assert ratio == pytest.approx(2.0, rel=0.01)
+    assert admission.slowdown == pytest.approx(1.5, rel=0.01)  # rises half-way

@@ -1,25 +1,34 @@
-"""Admission by cost: refuse at once a request that would miss its deadline.
+"""Admission by predicted completion: admit only what the pool will finish in time.
 
 Counting requests does not bound the wait: a next-best-action query keeps every
-worker busy, a small stability query one worker for a moment. So the admitted work
-is counted in estimated pool-seconds (worker compute), and a request is refused
-with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a ``retry_after``) when the
-work ahead of it plus its own would end past its deadline:
+worker busy, a small stability query one worker for a moment. So admitted work is
+priced in estimated pool-seconds (worker compute) and kept in the order the pool
+will run it (:func:`priority`: shortest job first, earliest deadline first within a
+class of similar cost; ``pool.py`` dispatches waiting jobs in that same order). A
+request is refused with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a
+``retry_after``) at once when
 
-    (backlog / workers + cost / parallelism) x slowdown  >  headroom x timeout
+* its own cost alone, on the workers it can use, ends past ``headroom`` x its
+  deadline (even on an idle pool: it would only end in a 504);
+* the work ahead of it in that order plus its own ends past ``headroom`` x its
+  deadline;
+* it would push an admitted request that is predicted on time past *its* deadline
+  (a cheap query goes ahead of dearer ones only where they have the slack);
+* its client already holds more than its share of what the pool can finish within
+  a deadline, while other clients want work too (:class:`Shares`).
 
-``parallelism`` is the number of workers the request's jobs run on at once (the
-whole pool for a next-best-action split, one for stability). The cost of a request
-is a running average, per method, of the measured compute per unit of work
-(samples x blocks, times the grid's cells for a next-best-action query), so it
-follows the machine: slower under contention, faster when alone. ``slowdown`` is a
-running average of answered requests' real latency over their prediction: it covers
-what compute time does not see (pipes, pickling, the event loop, CPU taken by other
-processes), so predictions stay honest when the host is busy. Both averages rise
-fast and fall slowly: a wrong "too slow" costs a few refusals, a wrong "too fast" a
-queue of requests that miss their deadline. A request arriving on an empty backlog
-is always admitted, however large, so a heavy query on an idle server is answered
-(or times out) instead of being refused for ever.
+The prediction is a fluid model of the pool: each admitted request keeps its
+remaining cost, and the pool drains the front of the order at ``workers /
+slowdown`` pool-seconds per second. The cost of a request is a running average of
+the measured compute per unit of work (samples x blocks, times the grid's cells for
+a next-best-action query), per method, rule set and tower size (:func:`cost_key`).
+``slowdown`` is a running average of answered requests' real latency over their
+prediction: it covers what compute time does not see (pipes, pickling, the event
+loop, CPU taken by other processes), so predictions stay honest on a busy host.
+Both averages rise fast and fall slowly: a wrong "too slow" costs a few refusals, a
+wrong "too fast" requests that miss their deadline. While the pool is idle the
+slowdown relaxes towards 1, so a burst's contention is not held against a quiet
+pool for ever (nothing else would correct it: refused requests measure nothing).
 
 ``max_inflight`` stays as a hard cap on the number of requests, and
 ``max_reference_inflight`` on the requests that ask for ``"mode": "reference"``
@@ -30,9 +39,11 @@ are counted ``REFERENCE_WORK`` times, so it does not teach the model fast-path c
 from __future__ import annotations
 
 import asyncio
+import bisect
+import itertools
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
@@ -44,13 +55,15 @@ REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 # has measured it (the robot-scene families: 2-10x on the general rule; the full horizon
 # is what a reference-mode query costs); each key then learns its own average
 WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
+IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle pool
+SLOWDOWN_RANGE = (0.5, 20.0)
 
 
 def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
-    """What a query's cost is learnt under: its method and the rule set its samples take
-    (``envelope.Envelope.world_of``), so a tower of bricks is not priced as the paper's
-    cubes. A reference-mode query keeps the method's key: its work units already count
-    ``REFERENCE_WORK`` times."""
+    """What a query's cost is learnt under: ``method:world:blocks``, its method, the rule
+    set its samples take (``envelope.Envelope.world_of``, so a tower of bricks is not
+    priced as the paper's cubes) and its tower's size. A reference-mode query keeps the
+    method's key: its work units already count ``REFERENCE_WORK`` times."""
     from cobra_ppm.core.envelope import DEFAULT_ENVELOPE
     from cobra_ppm.core.types import PhysicsConfig
 
@@ -59,7 +72,8 @@ def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
     blocks = list(query.tower.blocks)
     if isinstance(query, ActionQuery):
         blocks.append(query.block)
-    return f"{method}:{DEFAULT_ENVELOPE.world_of(PhysicsConfig(), query.noise, blocks)}"
+    world = DEFAULT_ENVELOPE.world_of(PhysicsConfig(), query.noise, blocks)
+    return f"{method}:{world}:{len(query.tower.blocks)}"
 
 
 # a counterfactual's worlds besides the grid: the factual one and the two causes
@@ -85,13 +99,27 @@ def work_units(method: str, query: StabilityQuery | ActionQuery | Counterfactual
     return scale * query.samples * max(blocks, 1)
 
 
+def priority(job_s: float) -> int:
+    """The cost class of a job of ``job_s`` seconds: shorter classes run first.
+
+    Classes a factor of two wide, so jobs of about the same cost keep their deadline
+    order (earliest first) and only a clearly cheaper job goes ahead of a dearer one.
+    """
+    return max(0, math.ceil(math.log2(max(job_s, 1e-3) / 1e-3)))
+
+
 def _follow(old: float, measured: float, up: float, down: float) -> float:
     """A running average that rises by ``up`` and falls by ``down`` of the difference."""
     return old + (up if measured > old else down) * (measured - old)
 
 
 class CostModel:
-    """Pool-seconds per work unit, per method: a prior, then a running average."""
+    """Pool-seconds per work unit, per cost key: a prior, then a running average.
+
+    A key ``method:world:blocks`` starts from ``method:world``'s average, which starts
+    from the method's prior times the world's (``WORLD_PRIOR``); a measurement teaches
+    the key and its ``method:world`` parent, so a new tower size starts from what the
+    other sizes of that rule set have taught."""
 
     def __init__(
         self, prior_s_per_unit: dict[str, float], smoothing: float = 0.25, rise: float = 0.5
@@ -101,11 +129,14 @@ class CostModel:
         self.rise = max(rise, smoothing)  # and how fast it rises
 
     def _per_unit(self, key: str) -> float:
-        """A method's own average, or for ``method:world`` that key's, learnt from the
-        method's prior times the world's (``WORLD_PRIOR``) until measured."""
         if key not in self.s_per_unit:
-            method, _, world = key.partition(":")
-            self.s_per_unit[key] = self.s_per_unit[method] * WORLD_PRIOR.get(world, 1.0)
+            parent, _, last = key.rpartition(":")
+            if not parent:
+                raise KeyError(f"no prior cost for method {key!r}")
+            inherited = self._per_unit(parent)
+            if ":" not in parent:  # method:world from the method's prior
+                inherited *= WORLD_PRIOR.get(last, 1.0)
+            self.s_per_unit[key] = inherited
         return self.s_per_unit[key]
 
     def estimate(self, key: str, units: float) -> float:
@@ -114,24 +145,100 @@ class CostModel:
     def observe(self, key: str, units: float, compute_s: float) -> None:
         if units <= 0 or compute_s <= 0:
             return
-        old = self._per_unit(key)
-        self.s_per_unit[key] = _follow(old, compute_s / units, self.rise, self.smoothing)
+        measured = compute_s / units
+        keys = [key]
+        if key.count(":") == 2:
+            keys.append(key.rpartition(":")[0])
+        for k in keys:
+            self.s_per_unit[k] = _follow(self._per_unit(k), measured, self.rise, self.smoothing)
 
 
-@dataclass
+@dataclass(eq=False)
 class Ticket:
-    """An admitted request's place in the backlog, handed back on leaving."""
+    """An admitted request's place in the order the pool runs work, handed back on leaving."""
 
-    method: str  # the cost key: method, or method:world (cost_key)
+    method: str  # the cost key: method, or method:world:blocks (cost_key)
     units: float
-    cost_s: float
-    predicted_s: float  # before the slowdown factor
+    cost_s: float  # pool-seconds
+    predicted_s: float  # admission to answer, before the slowdown factor
     admitted_at: float  # time.monotonic()
     reference: bool = False
+    client: str | None = None
+    parallelism: int = 1  # workers its jobs run on at once
+    deadline: float = math.inf  # time.monotonic() instant
+    allowed_at: float = math.inf  # admitted_at + headroom x timeout
+    priority: int = 0  # its jobs' cost class in the pool's queue (see ``priority``)
+    seq: int = 0
+    slowdown: float = 1.0  # the factor its prediction was made with
+    remaining_s: float = field(default=math.nan)  # pool-seconds left, in the fluid model
+
+    def __post_init__(self) -> None:
+        if math.isnan(self.remaining_s):
+            self.remaining_s = self.cost_s
+
+    @property
+    def order(self) -> tuple[int, float, int]:
+        return (self.priority, self.deadline, self.seq)
+
+    @property
+    def expected_s(self) -> float:
+        """The prediction as admission used it: compute ahead and own, times the slowdown."""
+        return self.predicted_s * self.slowdown
+
+
+class Shares:
+    """Per-client shares of the pool: one client's burst does not starve another.
+
+    A client is whatever the transport names (the API key's index when keys are on,
+    else the connection). A client that already holds admitted work is refused a
+    further request that would take it past ``capacity / n``, where ``n`` counts the
+    clients holding work or refused within ``window_s``; alone, a client may use the
+    whole pool. A client's first request is never refused for its share.
+    """
+
+    def __init__(self, window_s: float = 5.0) -> None:
+        self.window_s = window_s
+        self.held_s: dict[str, float] = {}
+        self.refused_at: dict[str, float] = {}
+
+    def wanting(self, now: float, client: str) -> int:
+        for name, at in list(self.refused_at.items()):
+            if now - at > self.window_s:
+                del self.refused_at[name]
+        return len({client, *self.held_s, *self.refused_at})
+
+    def check(self, client: str | None, cost_s: float, capacity_s: float, now: float) -> str:
+        """An empty string, or why the client is past its share."""
+        if client is None or self.held_s.get(client, 0.0) <= 0:
+            return ""
+        clients = self.wanting(now, client)
+        share = capacity_s / clients
+        held = self.held_s[client]
+        if clients > 1 and held + cost_s > share:
+            return (
+                f"this client holds {held:.2f} pool-s of admitted work; its share is "
+                f"{share:.2f} pool-s while {clients} clients want work"
+            )
+        return ""
+
+    def refused(self, client: str | None, now: float) -> None:
+        if client is not None:
+            self.refused_at[client] = now
+
+    def add(self, client: str | None, cost_s: float) -> None:
+        if client is not None:
+            self.held_s[client] = self.held_s.get(client, 0.0) + cost_s
+
+    def remove(self, client: str | None, cost_s: float) -> None:
+        if client is None or client not in self.held_s:
+            return
+        self.held_s[client] -= cost_s
+        if self.held_s[client] <= 1e-9:
+            del self.held_s[client]
 
 
 class Admission:
-    """The gate every request passes: readiness, the request cap and the cost bound."""
+    """The gate every request passes: readiness, the request caps and the completion bound."""
 
     def __init__(
         self,
@@ -141,6 +248,7 @@ class Admission:
         retry_after_s: float,
         headroom: float,
         costs: CostModel,
+        share_window_s: float = 5.0,
     ) -> None:
         self.max_inflight = max_inflight
         self.max_reference_inflight = max_reference_inflight
@@ -148,17 +256,25 @@ class Admission:
         self.retry_after_s = retry_after_s
         self.headroom = headroom
         self.costs = costs
+        self.shares = Shares(share_window_s)
         self.draining = False
-        self.inflight = 0
-        self.backlog_s = 0.0  # estimated pool-seconds admitted and not answered
         self.slowdown = 1.0  # real latency / predicted, a running average
+        self.workers = 1  # as last told by admit()
+        self._queue: list[Ticket] = []  # admitted, unanswered, in the pool's order
+        self._seq = itertools.count()
+        self._advanced_at = time.monotonic()
+        self._idle_since: float | None = self._advanced_at
         self._idle = asyncio.Event()
         self._idle.set()
 
-    def predicted_s(self, cost_s: float, workers: int, parallelism: int) -> float:
-        """Seconds of compute ahead of and in a request of ``cost_s`` admitted now."""
-        workers = max(1, workers)
-        return self.backlog_s / workers + cost_s / max(1, min(parallelism, workers))
+    @property
+    def inflight(self) -> int:
+        return len(self._queue)
+
+    @property
+    def backlog_s(self) -> float:
+        """Estimated pool-seconds admitted and not yet computed."""
+        return sum(t.remaining_s for t in self._queue)
 
     def check_ready(self, *, serving: bool) -> None:
         """NotReady while draining or while no worker is up."""
@@ -166,6 +282,25 @@ class Admission:
             raise NotReady(
                 "the service is draining" if self.draining else "the service is not ready"
             )
+
+    def _advance(self, now: float) -> None:
+        """Drain the fluid model up to ``now``: the front of the order first."""
+        drained = max(0.0, now - self._advanced_at) * self.workers / self.slowdown
+        self._advanced_at = now
+        for ticket in self._queue:
+            if drained <= 0:
+                break
+            taken = min(ticket.remaining_s, drained)
+            ticket.remaining_s -= taken
+            drained -= taken
+        if self._idle_since is not None:  # relax the slowdown towards 1 while idle
+            relax = 0.5 ** ((now - self._idle_since) / IDLE_HALF_LIFE_S)
+            self.slowdown = 1.0 + (self.slowdown - 1.0) * relax
+            self._idle_since = now
+
+    def _refuse(self, client: str | None, now: float, why: str, retry_after: float) -> Overloaded:
+        self.shares.refused(client, now)
+        return Overloaded(why, retry_after=max(retry_after, 0.001))
 
     def admit(
         self,
@@ -177,57 +312,125 @@ class Admission:
         workers: int,
         parallelism: int,
         reference: bool = False,
+        client: str | None = None,
     ) -> Ticket:
         """A ticket for the request, or NotReady / Overloaded at once."""
         self.check_ready(serving=serving)
+        now = time.monotonic()
+        self._advance(now)
+        self.workers = workers = max(1, workers)
         if self.inflight >= self.max_inflight:
-            raise Overloaded(
+            raise self._refuse(
+                client,
+                now,
                 f"{self.inflight} requests in flight (limit {self.max_inflight})",
-                retry_after=self.retry_after_s,
+                self.retry_after_s,
             )
         if reference and self.reference_inflight >= self.max_reference_inflight:
-            raise Overloaded(
+            raise self._refuse(
+                client,
+                now,
                 f"{self.reference_inflight} reference-mode requests in flight (limit "
                 f"{self.max_reference_inflight}); the fast mode answers without limit",
-                retry_after=self.retry_after_s,
+                self.retry_after_s,
             )
         units = work_units(method, query)
         priced = getattr(query, "base", query)  # a counterfactual's perception and block
         key = cost_key(method, priced) if hasattr(priced, "tower") else method
         cost_s = self.costs.estimate(key, units)
+        width = max(1, min(parallelism, workers))
         allowed_s = self.headroom * timeout_s
-        compute_s = self.predicted_s(cost_s, workers, parallelism)
-        expected_s = compute_s * self.slowdown
-        if self.backlog_s > 0 and expected_s > allowed_s:
-            # by then the backlog ahead of a retry has shrunk enough for it to fit
-            retry_after = max(expected_s - allowed_s, cost_s / max(1, workers), 0.001)
-            raise Overloaded(
-                f"about {expected_s:.2f} s until an answer, past the deadline of "
-                f"{timeout_s:.2f} s (x{self.headroom} headroom)",
-                retry_after=retry_after,
+        own_s = cost_s / width * self.slowdown
+        if own_s > allowed_s:
+            raise self._refuse(
+                client,
+                now,
+                f"its own computation, about {own_s:.2f} s on {width} worker(s), is longer "
+                f"than {self.headroom:g} x its deadline of {timeout_s:.2f} s; ask with a "
+                "longer deadline or fewer samples",
+                self.retry_after_s,
             )
-        self.inflight += 1
+        unfair = self.shares.check(client, cost_s, workers * allowed_s, now)
+        if unfair:
+            raise self._refuse(client, now, unfair, self.retry_after_s)
+        ticket = Ticket(
+            key,
+            units,
+            cost_s,
+            0.0,
+            now,
+            reference,
+            client,
+            width,
+            deadline=now + timeout_s,
+            allowed_at=now + allowed_s,
+            priority=priority(cost_s / width),
+            seq=next(self._seq),
+            slowdown=self.slowdown,
+        )
+        place = bisect.bisect(self._queue, ticket.order, key=lambda t: t.order)
+        ahead_s = sum(t.remaining_s for t in self._queue[:place])
+        # a job already running in a dearer class holds its worker until it ends
+        blocking_s = max(
+            (t.cost_s / t.parallelism for t in self._queue[place:] if t.remaining_s < t.cost_s),
+            default=0.0,
+        )
+        ticket.predicted_s = ahead_s / workers + blocking_s + cost_s / width
+        if ticket.expected_s > allowed_s:
+            raise self._refuse(
+                client,
+                now,
+                f"about {ticket.expected_s:.2f} s until an answer, past {self.headroom:g} x "
+                f"its deadline of {timeout_s:.2f} s",
+                ticket.expected_s - allowed_s,
+            )
+        delay_s = cost_s / workers  # what it adds to every request behind it
+        after = ahead_s + cost_s
+        for behind in self._queue[place:]:
+            own = behind.remaining_s / behind.parallelism
+            finish = now + self.slowdown * (after / workers + own)
+            on_time_without = finish - self.slowdown * delay_s <= behind.allowed_at
+            if finish > behind.allowed_at and on_time_without:
+                raise self._refuse(
+                    client,
+                    now,
+                    f"it would delay an admitted request past its deadline (about "
+                    f"{after / workers * self.slowdown:.2f} s of work ahead of that one)",
+                    finish - behind.allowed_at,
+                )
+            after += behind.remaining_s
+        for behind in self._queue[place:]:
+            behind.predicted_s += delay_s * self.slowdown / behind.slowdown
+        self._queue.insert(place, ticket)
         self.reference_inflight += reference
-        self.backlog_s += cost_s
+        self.shares.add(client, cost_s)
+        self._idle_since = None
         self._idle.clear()
-        return Ticket(key, units, cost_s, compute_s, time.monotonic(), reference)
+        return ticket
 
-    def leave(self, ticket: Ticket, compute_s: float | None) -> None:
-        """The request is answered (``compute_s`` is what it measured) or failed (None)."""
-        self.inflight -= 1
-        self.reference_inflight -= ticket.reference
-        self.backlog_s = max(0.0, self.backlog_s - ticket.cost_s)
-        if self.inflight == 0:
-            self.backlog_s = 0.0  # no rounding drift survives an empty queue
+    def leave(self, ticket: Ticket, compute_s: float | None) -> float | None:
+        """The request is answered (``compute_s`` is what it measured) or failed (None).
+
+        Returns how far the prediction missed for an answered request: real latency
+        over the expected one (:attr:`Ticket.expected_s`)."""
+        now = time.monotonic()
+        self._advance(now)
+        if ticket in self._queue:
+            self._queue.remove(ticket)
+            self.reference_inflight -= ticket.reference
+            self.shares.remove(ticket.client, ticket.cost_s)
+        if not self._queue:
+            self._idle_since = now
             self._idle.set()
         if compute_s is None:
-            return
+            return None
         self.costs.observe(ticket.method, ticket.units, compute_s)
+        latency = now - ticket.admitted_at
         # below ~50 ms fixed costs (HTTP, pipes) dominate and the ratio says little
         if ticket.predicted_s >= MIN_PREDICTION_S:
-            ratio = (time.monotonic() - ticket.admitted_at) / ticket.predicted_s
-            ratio = min(max(ratio, 0.5), 20.0)
+            ratio = min(max(latency / ticket.predicted_s, SLOWDOWN_RANGE[0]), SLOWDOWN_RANGE[1])
             self.slowdown = _follow(self.slowdown, ratio, self.costs.rise, self.costs.smoothing)
+        return latency / ticket.expected_s if ticket.expected_s > 0 else None
 
     async def drain(self, timeout: float) -> bool:
         """Refuse new requests and wait for the admitted ones; True if all finished."""

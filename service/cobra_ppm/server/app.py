@@ -144,7 +144,12 @@ async def create_servers(settings: Settings) -> Running:
             health_servicer.changed()  # a worker came or went: readiness may differ
 
     pool = WorkerPool(
-        settings, PoolHooks(on_restart=metrics.restarts.inc, on_busy_change=on_busy_change)
+        settings,
+        PoolHooks(
+            on_restart=metrics.restarts.inc,
+            on_busy_change=on_busy_change,
+            on_drop=metrics.jobs_dropped.inc,
+        ),
     )
     service = InferenceService(settings, pool, metrics)
 

@@ -20,8 +20,20 @@ def bearer_token(header: str | bytes | None) -> bytes:
     return raw[7:].strip()
 
 
-def key_matches(header: str | bytes | None, keys: Sequence[bytes]) -> bool:
-    """True when the header carries one of ``keys`` (constant time per key)."""
+def matching_key(header: str | bytes | None, keys: Sequence[bytes]) -> int | None:
+    """The index of the key the header carries, or None (constant time per key)."""
     token = bearer_token(header)
     # a list, not a generator: compare against every key even after a match
-    return any([hmac.compare_digest(token, key) for key in keys]) and bool(token)
+    matches = [hmac.compare_digest(token, key) for key in keys]
+    return matches.index(True) if token and any(matches) else None
+
+
+def key_matches(header: str | bytes | None, keys: Sequence[bytes]) -> bool:
+    """True when the header carries one of ``keys`` (constant time per key)."""
+    return matching_key(header, keys) is not None
+
+
+def client_name(key_index: int | None, peer: str | None) -> str | None:
+    """Who a request comes from, for the admission's shares: the API key's index when
+    keys are on (never the key itself), else the connection's peer address."""
+    return f"key:{key_index}" if key_index is not None else peer

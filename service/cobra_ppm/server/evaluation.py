@@ -60,18 +60,24 @@ class Spent:
 
 @dataclass(frozen=True)
 class PoolCall:
-    """Where a request's jobs go and until when, with the request id for the worker's log."""
+    """Where a request's jobs go and until when, with the request id for the worker's log
+    and the jobs' place in the pool's queue (``admission.priority``)."""
 
     pool: WorkerPool
     deadline: float
     request_id: str | None = None
+    priority: float = 0.0
 
 
 async def run_job(call: PoolCall, kind: str, payload: Any, spent: Spent) -> JobOutcome:
     """One pool job; a worker that crashes under it gets the job retried once."""
     try:
         outcome = await call.pool.run(
-            kind, payload, deadline=call.deadline, request_id=call.request_id
+            kind,
+            payload,
+            deadline=call.deadline,
+            request_id=call.request_id,
+            priority=call.priority,
         )
     except WorkerCrashed as exc:
         spent.retries += 1
@@ -80,7 +86,11 @@ async def run_job(call: PoolCall, kind: str, payload: Any, spent: Spent) -> JobO
             extra={"reason": exc.message, "request_id": call.request_id},
         )
         outcome = await call.pool.run(
-            kind, payload, deadline=call.deadline, request_id=call.request_id
+            kind,
+            payload,
+            deadline=call.deadline,
+            request_id=call.request_id,
+            priority=call.priority,
         )
     spent.add(outcome)
     return outcome

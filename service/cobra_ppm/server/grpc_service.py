@@ -25,7 +25,7 @@ from google.protobuf.message import DecodeError, Message
 
 from cobra_ppm.errors import CobraError, InvalidInput, Overloaded, Unauthenticated
 from cobra_ppm.server.admission import retry_after_header
-from cobra_ppm.server.auth import key_matches
+from cobra_ppm.server.auth import client_name, key_matches, matching_key
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.service import CallContext, InferenceService
 from cobra_ppm.server.status import grpc_status
@@ -121,6 +121,7 @@ def _check_unknown(message: Message, path: str = "") -> None:
 class CobraServicer:
     def __init__(self, service: InferenceService) -> None:
         self.service = service
+        self._keys = [k.encode() for k in service.settings.api_keys]
 
     async def _call(
         self,
@@ -141,7 +142,11 @@ class CobraServicer:
             if run is None:
                 answer = body
             else:
-                answer = await run(body, CallContext("grpc", request_id, context.time_remaining()))
+                auth = metadata.get("authorization")
+                key = matching_key(auth, self._keys) if self._keys else None
+                client = client_name(key, context.peer())
+                ctx = CallContext("grpc", request_id, context.time_remaining(), client)
+                answer = await run(body, ctx)
         except CobraError as exc:
             count_rejection(self.service.metrics, "grpc", exc)
             context.set_trailing_metadata((*trailing_metadata(exc), ("x-request-id", request_id)))

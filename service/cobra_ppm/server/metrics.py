@@ -25,6 +25,9 @@ from prometheus_client.exposition import CONTENT_TYPE_LATEST
 
 from cobra_ppm import __version__
 
+# real latency over the admission's prediction: below 1 the prediction was cautious,
+# above 1 it was optimistic (past 1 / headroom an admitted request nears its deadline)
+PREDICTION_BUCKETS = (0.1, 0.25, 0.5, 0.75, 0.9, 1.0, 1.1, 1.25, 1.5, 2.0, 3.0, 5.0)
 LATENCY_BUCKETS = (0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0)
 
 CONTENT_TYPE = CONTENT_TYPE_LATEST
@@ -90,6 +93,29 @@ class Metrics:
         self.queued_work = Gauge(
             "cobra_queued_work_seconds",
             "Estimated pool-seconds of compute admitted and not yet answered.",
+            registry=r,
+        )
+        self.prediction_ratio = Histogram(
+            "cobra_admission_prediction_ratio",
+            "Answered requests' real latency over the latency admission predicted for them.",
+            ["method"],
+            buckets=PREDICTION_BUCKETS,
+            registry=r,
+        )
+        self.admitted_late = Counter(
+            "cobra_admitted_late",
+            "Requests admitted that then ran past their deadline (504 / DEADLINE_EXCEEDED).",
+            ["method"],
+            registry=r,
+        )
+        self.jobs_dropped = Counter(
+            "cobra_jobs_dropped",
+            "Pool jobs dropped, not run, because their deadline passed while they waited.",
+            registry=r,
+        )
+        self.slowdown = Gauge(
+            "cobra_admission_slowdown",
+            "Real latency over predicted compute, the running average admission scales by.",
             registry=r,
         )
         self.cache_hits = Counter(

@@ -9,12 +9,18 @@ job to an idle worker over a pipe and awaits the reply on the event loop
 * a job past the request's deadline is cancelled through the worker's event; a
   worker that does not answer within ``cancel_grace_s``, or a job running past
   ``job_timeout_s`` (a hang inside PyBullet), gets its worker killed and replaced.
+
+Jobs waiting for a worker are served in order of ``(priority, deadline)``: the
+admission's cost class first (``admission.priority``: cheap jobs before dear ones),
+then the earliest deadline. A job whose deadline passes while it waits is dropped,
+never run, and counted (``on_drop``).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import heapq
 import itertools
 import logging
 import multiprocessing as mp
@@ -77,6 +83,7 @@ class PoolHooks:
 
     on_restart: Callable[[], None] = lambda: None
     on_busy_change: Callable[[int, int], None] = lambda busy, total: None
+    on_drop: Callable[[], None] = lambda: None  # a job's deadline passed before it started
 
 
 # a worker process's entry point: (conn, cancel event, settings JSON, shared counters)
@@ -96,11 +103,14 @@ class WorkerPool:
         self.counters = Counters(self._ctx)
         self._settings_json = self.settings.model_dump_json()
         self._workers: dict[int, _Worker] = {}
-        self._idle: asyncio.Queue[_Worker] | None = None
+        self._free: list[_Worker] = []  # idle workers; never while a job waits
+        # jobs waiting for a worker: (priority, deadline, seq, future of the worker)
+        self._waiting: list[tuple[float, float, int, asyncio.Future[_Worker]]] = []
         self._ids = itertools.count(1)
         self._stopping = False
         self._background: set[asyncio.Task[None]] = set()
         self.restarts = 0
+        self.dropped = 0  # jobs whose deadline passed while they waited
         self.started_at: float | None = None
 
     # -- state -------------------------------------------------------------------
@@ -132,8 +142,11 @@ class WorkerPool:
 
     # -- lifecycle ---------------------------------------------------------------
 
+    @property
+    def waiting(self) -> int:
+        return sum(1 for entry in self._waiting if not entry[3].done())
+
     async def start(self) -> None:
-        self._idle = asyncio.Queue()
         await asyncio.gather(*(self._spawn(i) for i in range(self.size)))
         self.started_at = time.monotonic()
 
@@ -163,8 +176,7 @@ class WorkerPool:
         worker.pid = message.pid
         self._workers[index] = worker
         loop.add_reader(parent.fileno(), self._on_readable, worker)
-        assert self._idle is not None
-        self._idle.put_nowait(worker)
+        self._offer(worker)
         self._report_busy()
         log.info("worker started", extra={"worker": index, "pid": worker.pid})
 
@@ -173,6 +185,10 @@ class WorkerPool:
         self._stopping = True
         for task in list(self._background):
             task.cancel()
+        for *_, waiter in self._waiting:
+            if not waiter.done():
+                waiter.set_exception(NotReady("the worker pool is stopping"))
+        self._waiting.clear()
         loop = asyncio.get_running_loop()
         for worker in self._workers.values():
             if worker.alive:
@@ -218,14 +234,39 @@ class WorkerPool:
         worker.job_id = None
         worker.future = None
         worker.cancel.clear()
-        if worker.alive and not self._stopping and self._idle is not None:
-            self._idle.put_nowait(worker)
+        if worker.alive and not self._stopping:
+            self._offer(worker)
         self._report_busy()
+
+    def _offer(self, worker: _Worker) -> None:
+        """Hand an idle worker to the first waiting job in order, else keep it free."""
+        now = time.monotonic()
+        while self._waiting:
+            _, deadline, _, waiter = heapq.heappop(self._waiting)
+            if waiter.done():  # dropped at its deadline, or its caller went away
+                continue
+            if deadline <= now:
+                self._drop(waiter)
+                continue
+            waiter.set_result(worker)
+            return
+        self._free.append(worker)
+
+    def _drop(self, waiter: asyncio.Future[_Worker]) -> None:
+        if waiter.done():
+            return
+        self.dropped += 1
+        self.hooks.on_drop()
+        waiter.set_exception(
+            DeadlineExceeded("deadline exceeded while waiting for a worker; the job was not run")
+        )
 
     def _on_death(self, worker: _Worker, why: str) -> None:
         if not worker.alive:
             return
         worker.alive = False
+        if worker in self._free:
+            self._free.remove(worker)
         loop = asyncio.get_running_loop()
         with contextlib.suppress(OSError, ValueError):
             loop.remove_reader(worker.conn.fileno())
@@ -269,30 +310,53 @@ class WorkerPool:
 
     # -- running jobs --------------------------------------------------------------
 
-    async def _acquire(self, deadline: float) -> _Worker:
-        assert self._idle is not None
+    async def _acquire(self, deadline: float, priority: float) -> _Worker:
         while True:
             if self._stopping:
                 raise NotReady("the worker pool is stopping")
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            if time.monotonic() >= deadline:
+                self.dropped += 1
+                self.hooks.on_drop()
                 raise DeadlineExceeded("deadline exceeded while waiting for a worker")
-            try:
-                worker = await asyncio.wait_for(self._idle.get(), remaining)
-            except TimeoutError:
-                raise DeadlineExceeded("deadline exceeded while waiting for a worker") from None
+            if self._free and not self.waiting:
+                worker = self._free.pop()
+            else:
+                worker = await self._wait_for_worker(deadline, priority)
             if worker.alive and worker.job_id is None:
                 return worker
 
+    async def _wait_for_worker(self, deadline: float, priority: float) -> _Worker:
+        loop = asyncio.get_running_loop()
+        waiter: asyncio.Future[_Worker] = loop.create_future()
+        heapq.heappush(self._waiting, (priority, deadline, next(self._ids), waiter))
+        timer = loop.call_later(max(0.0, deadline - time.monotonic()), self._drop, waiter)
+        try:
+            return await waiter
+        except asyncio.CancelledError:
+            # the caller went away: a worker handed over meanwhile goes to the next job
+            if waiter.done() and not waiter.cancelled() and waiter.exception() is None:
+                self._offer(waiter.result())
+            raise
+        finally:
+            timer.cancel()
+
     async def run(
-        self, kind: str, payload: Any, *, deadline: float, request_id: str | None = None
+        self,
+        kind: str,
+        payload: Any,
+        *,
+        deadline: float,
+        request_id: str | None = None,
+        priority: float = 0.0,
     ) -> JobOutcome:
         """Run one job on an idle worker; ``deadline`` is a ``time.monotonic()`` instant.
 
-        ``request_id`` goes with the job so the worker's log lines carry it.
+        ``request_id`` goes with the job so the worker's log lines carry it; among
+        waiting jobs the lowest ``priority`` (the admission's cost class), then the
+        earliest deadline, gets the next idle worker.
         """
         queued = time.monotonic()
-        worker = await self._acquire(deadline)
+        worker = await self._acquire(deadline, priority)
         waited = time.monotonic() - queued
         loop = asyncio.get_running_loop()
         job_id = next(self._ids)

@@ -31,7 +31,8 @@ def call_context(request: Request) -> CallContext:
             raise InvalidInput("x-timeout-ms", "must be a number of milliseconds") from None
         if not math.isfinite(timeout) or timeout <= 0:
             raise InvalidInput("x-timeout-ms", "must be a positive number of milliseconds")
-    return CallContext("rest", request.state.request_id, timeout)
+    client = getattr(request.state, "client", None)
+    return CallContext("rest", request.state.request_id, timeout, client)
 
 
 ServiceDep = Annotated[InferenceService, Depends(get_service)]

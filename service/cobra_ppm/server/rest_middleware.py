@@ -13,7 +13,7 @@ from fastapi.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from cobra_ppm.errors import PayloadTooLarge, Unauthenticated
-from cobra_ppm.server.auth import key_matches
+from cobra_ppm.server.auth import client_name, matching_key
 from cobra_ppm.server.metrics import Metrics
 from cobra_ppm.server.rest_errors import error_response
 from cobra_ppm.server.telemetry import count_rejection
@@ -32,11 +32,10 @@ def install_request_context(app: FastAPI, api_keys: list[str], metrics: Metrics)
     ) -> Response:
         request_id = request.headers.get("x-request-id") or uuid.uuid4().hex
         request.state.request_id = request_id
-        if (
-            keys
-            and request.url.path not in OPEN_PATHS
-            and not key_matches(request.headers.get("authorization"), keys)
-        ):
+        key = matching_key(request.headers.get("authorization"), keys) if keys else None
+        peer = f"{request.client.host}:{request.client.port}" if request.client else None
+        request.state.client = client_name(key, peer)
+        if keys and request.url.path not in OPEN_PATHS and key is None:
             error = Unauthenticated("missing or wrong API key (Authorization: Bearer KEY)")
             count_rejection(metrics, "rest", error)
             response: Response = error_response(error)

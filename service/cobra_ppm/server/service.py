@@ -40,6 +40,9 @@ class CallContext:
     transport: str  # "rest" | "grpc"
     request_id: str
     timeout_s: float | None = None  # the client's deadline, if it sent one
+    # who is asking, for the admission's per-client shares: "key:<index>" when API
+    # keys are on, else the connection's peer address
+    client: str | None = None
 
 
 def _check_finite(answer: Mapping[str, Any]) -> None:
@@ -72,6 +75,7 @@ class InferenceService:
             max_reference_inflight=settings.max_reference_inflight,
             retry_after_s=settings.retry_after_s,
             headroom=settings.admission_headroom,
+            share_window_s=settings.admission_share_window_s,
             costs=CostModel(
                 {
                     "stability": settings.stability_prior_s_per_unit,
@@ -201,21 +205,30 @@ class InferenceService:
             workers=self.pool.alive,
             parallelism=self.pool.size if method in SPLIT_METHODS else 1,
             reference=query.mode == "reference",  # asked for by the request itself
+            client=ctx.client,
         )
-        self.metrics.inflight.set(self.admission.inflight)
-        self.metrics.queued_work.set(self.admission.backlog_s)
+        self._admission_gauges()
         record.spent = spent = Spent()
         measured: float | None = None
         try:
-            call = PoolCall(self.pool, time.monotonic() + timeout_s, ctx.request_id)
+            call = PoolCall(self.pool, ticket.deadline, ctx.request_id, ticket.priority)
             answer = await compute(call, query, spent)
             _check_finite(answer)
             measured = spent.compute_s
             return answer
+        except DeadlineExceeded:
+            self.metrics.admitted_late.labels(method).inc()
+            raise
         finally:
-            self.admission.leave(ticket, measured)
-            self.metrics.inflight.set(self.admission.inflight)
-            self.metrics.queued_work.set(self.admission.backlog_s)
+            missed_by = self.admission.leave(ticket, measured)
+            if missed_by is not None:
+                self.metrics.prediction_ratio.labels(method).observe(missed_by)
+            self._admission_gauges()
+
+    def _admission_gauges(self) -> None:
+        self.metrics.inflight.set(self.admission.inflight)
+        self.metrics.queued_work.set(self.admission.backlog_s)
+        self.metrics.slowdown.set(self.admission.slowdown)
 
     def _timeout(self, ctx: CallContext) -> float:
         timeout = ctx.timeout_s if ctx.timeout_s is not None else self.settings.default_timeout_s

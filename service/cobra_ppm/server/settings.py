@@ -84,6 +84,9 @@ class Settings(BaseSettings):
     # compute per work unit before any request has been measured (this machine's
     # figures; the running average replaces them within a few requests)
     admission_headroom: float = Field(0.8, gt=0, le=1)
+    admission_share_window_s: float = Field(
+        5.0, gt=0, description="a client refused this recently still counts for the shares"
+    )
     stability_prior_s_per_unit: float = Field(2e-4, gt=0)
     action_prior_s_per_unit: float = Field(3e-4, gt=0)
     counterfactual_prior_s_per_unit: float = Field(3e-4, gt=0)
