@@ -24,11 +24,12 @@ def test_bench_runs_at_tiny_size_and_writes_json(tmp_path):
     assert "speed-up fast/reference" in done.stdout
     # the mixed load past saturation, in miniature: every request accounted for (at this
     # size the HTTP layer, not the pool, is the bottleneck, so no deadline figure here)
-    overload = report["overload"]
+    overload = report["overload"]["3x"]
     assert overload["sent"] == overload["accepted"] + overload["refused"] + sum(
         overload["other"].values()
     )
     assert overload["accepted"] > 0
+    assert overload["prediction"]["all"]["n"] == overload["accepted"]
     assert "mixed load at 3x saturation" in done.stdout
     adaptive = report["adaptive"]
     rest = adaptive["rest"]

@@ -111,7 +111,11 @@ def register(subparsers: Any) -> None:
         help="scenes part: towers per family timed over REST (0: no speed run)",
     )
     parser.add_argument(
-        "--overload-factor", type=float, default=3.0, help="offered load / saturation"
+        "--overload-factor",
+        type=float,
+        nargs="+",
+        default=[1.0, 2.0, 3.0],
+        help="offered load / saturation, one run each",
     )
     parser.add_argument("--overload-seconds", type=float, default=20.0)
     parser.add_argument("--overload-deadline", type=float, default=3.0, help="x-timeout-ms, s")
@@ -130,7 +134,7 @@ def _quick(args: argparse.Namespace) -> None:
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
     args.workers = 1
-    args.overload_seconds = 3.0
+    args.overload_seconds, args.overload_factor = 3.0, [3.0]
     args.adaptive_towers, args.agreement_towers = 2, 2
     args.task2_towers, args.task2_trials = 1, 2
     args.scene_towers, args.scene_samples, args.scene_speed_towers = 1, 8, 1
@@ -287,15 +291,17 @@ def run(args: argparse.Namespace) -> int:
                 overload.measure(
                     server,
                     args.workers,
-                    factor=args.overload_factor,
+                    factors=tuple(args.overload_factor),
                     deadline_s=args.overload_deadline,
                     share_nba=args.overload_share_nba,
                     seconds=args.overload_seconds,
                     samples=n,
                 )
             )
-        report["overload"] = measured.as_dict()
-        print(overload.render(measured), flush=True)
+        report["overload"] = {f"{run.factor:g}x": run.as_dict() for run in measured}
+        for run in measured:
+            print(overload.render(run), flush=True)
+        print(overload.render_summary(measured), flush=True)
     if "adaptive" not in args.skip:
         report["adaptive"] = _adaptive(args, n)
     if "task2" not in args.skip:
