@@ -216,15 +216,15 @@ def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -
     assert admitted.cost_s == pytest.approx(1.0)
 
 
-def test_an_urgent_request_goes_ahead_of_patient_ones_in_the_same_class() -> None:
-    admission = _admission(headroom=0.5)
+def test_an_urgent_request_goes_ahead_of_patient_ones_of_the_same_cost() -> None:
+    admission = _admission(headroom=0.8)
     query = stability_query({"tower": TOWER, "samples": 50})  # 1 pool-second
-    for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry
+    for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry: due in 4 s
         admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
-    # first come it would answer in 3 s > 0.5 x 4 s; earliest deadline first, in 2 s:
-    # its own second and at most one running job's
+    # first come it would answer in 3 s > 0.8 x 3 s; due at its deadline, before them, in
+    # 2 s: its own second and at most one running job's
     urgent = admission.admit(
-        "stability", query, timeout_s=4, serving=True, workers=2, parallelism=1
+        "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1
     )
     assert admission._queue[0] is urgent
     assert urgent.predicted_s == pytest.approx(2.0, abs=1e-3)
@@ -356,4 +356,5 @@ def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency(
     ticket.admitted_at -= 2.0  # as if answered 2 s after admission: predicted 1 s
     ratio = admission.leave(ticket, compute_s=1.0)
     assert ratio == pytest.approx(2.0, rel=0.01)
-    assert admission.slowdown == pytest.approx(1.5, rel=0.01)  # rises half-way
+    assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way
+    assert admission.slowdown("next_best_action") == 1.0  # each method its own

@@ -3,8 +3,11 @@
 Counting requests does not bound the wait: a next-best-action query keeps every
 worker busy, a small stability query one worker for a moment. So admitted work is
 priced in estimated pool-seconds (worker compute) and kept in the order the pool
-will run it (:func:`priority`: shortest job first, earliest deadline first within a
-class of similar cost; ``pool.py`` dispatches waiting jobs in that same order). A
+will run it: earliest *due* first (:func:`due_at`), where a request is due at its
+deadline or ``STRETCH`` times its own job's cost after it arrived, whichever comes
+first, so a cheap query goes ahead of dear ones queued a moment before it, and jobs
+of the same cost keep their arrival order (``pool.py`` dispatches waiting jobs in
+that same order). A
 request is refused with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a
 ``retry_after``) at once when
 
@@ -18,17 +21,19 @@ request is refused with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a
   a deadline, while other clients want work too (:class:`Shares`).
 
 The prediction is a fluid model of the pool: each admitted request keeps its
-remaining cost, and the pool drains the front of the order at ``workers /
-slowdown`` pool-seconds per second. The cost of a request is a running average of
-the measured compute per unit of work (samples x blocks, times the grid's cells for
-a next-best-action query), per method, rule set and tower size (:func:`cost_key`).
-``slowdown`` is a running average of answered requests' real latency over their
-prediction: it covers what compute time does not see (pipes, pickling, the event
-loop, CPU taken by other processes), so predictions stay honest on a busy host.
-Both averages rise fast and fall slowly: a wrong "too slow" costs a few refusals, a
-wrong "too fast" requests that miss their deadline. While the pool is idle the
-slowdown relaxes towards 1, so a burst's contention is not held against a quiet
-pool for ever (nothing else would correct it: refused requests measure nothing).
+remaining cost, and the pool drains the front of the order at ``workers``
+pool-seconds per second, each request's own slowdown (below) slowing its part. The
+cost of a request is a running average of the measured compute per unit of work
+(samples x blocks, times the grid's cells for a next-best-action query), per method,
+rule set and tower size (:func:`cost_key`). A method's ``slowdown`` is a running
+average of its answered requests' real latency over their prediction: it covers what
+compute time does not see (pipes, pickling, the event loop, CPU taken by other
+processes, a split's rounds waiting for every worker), so predictions stay honest on
+a busy host; per method, because a next-best action and a stability query miss by
+different factors. Both averages rise fast and fall slowly: a wrong "too slow" costs
+a few refusals, a wrong "too fast" requests that miss their deadline. While the pool
+is idle the slowdowns relax towards 1, so a burst's contention is not held against a
+quiet pool for ever (nothing else would correct it: refused requests measure nothing).
 
 ``max_inflight`` stays as a hard cap on the number of requests, and
 ``max_reference_inflight`` on the requests that ask for ``"mode": "reference"``
@@ -55,6 +60,7 @@ REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 # has measured it (the robot-scene families: 2-10x on the general rule; the full horizon
 # is what a reference-mode query costs); each key then learns its own average
 WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
+STRETCH = 4.0  # a job is due within this many times its own cost of arriving
 IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle pool
 SLOWDOWN_RANGE = (0.5, 20.0)
 
@@ -99,13 +105,12 @@ def work_units(method: str, query: StabilityQuery | ActionQuery | Counterfactual
     return scale * query.samples * max(blocks, 1)
 
 
-def priority(job_s: float) -> int:
-    """The cost class of a job of ``job_s`` seconds: shorter classes run first.
-
-    Classes a factor of two wide, so jobs of about the same cost keep their deadline
-    order (earliest first) and only a clearly cheaper job goes ahead of a dearer one.
-    """
-    return max(0, math.ceil(math.log2(max(job_s, 1e-3) / 1e-3)))
+def due_at(arrived: float, deadline: float, job_s: float) -> float:
+    """When a job of ``job_s`` seconds should be done: its deadline, or ``STRETCH`` x its
+    cost after it arrived if that is sooner. Earliest due runs first: shortest job first
+    among jobs that arrive together, first come first served among jobs of one cost, and
+    no job overtaken for ever (every later arrival is due after it once it is due)."""
+    return min(deadline, arrived + STRETCH * job_s)
 
 
 def _follow(old: float, measured: float, up: float, down: float) -> float:
@@ -167,7 +172,7 @@ class Ticket:
     parallelism: int = 1  # workers its jobs run on at once
     deadline: float = math.inf  # time.monotonic() instant
     allowed_at: float = math.inf  # admitted_at + headroom x timeout
-    priority: int = 0  # its jobs' cost class in the pool's queue (see ``priority``)
+    priority: float = 0.0  # when its jobs are due, their place in the pool's queue (due_at)
     seq: int = 0
     slowdown: float = 1.0  # the factor its prediction was made with
     remaining_s: float = field(default=math.nan)  # pool-seconds left, in the fluid model
@@ -177,7 +182,7 @@ class Ticket:
             self.remaining_s = self.cost_s
 
     @property
-    def order(self) -> tuple[int, float, int]:
+    def order(self) -> tuple[float, float, int]:
         return (self.priority, self.deadline, self.seq)
 
     @property
@@ -258,7 +263,7 @@ class Admission:
         self.costs = costs
         self.shares = Shares(share_window_s)
         self.draining = False
-        self.slowdown = 1.0  # real latency / predicted, a running average
+        self.slowdowns: dict[str, float] = {}  # per method: real latency / predicted
         self.workers = 1  # as last told by admit()
         self._queue: list[Ticket] = []  # admitted, unanswered, in the pool's order
         self._seq = itertools.count()
@@ -283,19 +288,25 @@ class Admission:
                 "the service is draining" if self.draining else "the service is not ready"
             )
 
+    def slowdown(self, method: str) -> float:
+        """The factor a method's predictions are scaled by (``method`` or a cost key)."""
+        return self.slowdowns.get(method.partition(":")[0], 1.0)
+
     def _advance(self, now: float) -> None:
-        """Drain the fluid model up to ``now``: the front of the order first."""
-        drained = max(0.0, now - self._advanced_at) * self.workers / self.slowdown
+        """Drain the fluid model up to ``now``: the front of the order first, each
+        request's work at its own slowdown."""
+        budget = max(0.0, now - self._advanced_at) * self.workers  # real worker-seconds
         self._advanced_at = now
         for ticket in self._queue:
-            if drained <= 0:
+            if budget <= 0:
                 break
-            taken = min(ticket.remaining_s, drained)
-            ticket.remaining_s -= taken
-            drained -= taken
-        if self._idle_since is not None:  # relax the slowdown towards 1 while idle
+            taken = min(ticket.remaining_s * ticket.slowdown, budget)
+            ticket.remaining_s = max(0.0, ticket.remaining_s - taken / ticket.slowdown)
+            budget -= taken
+        if self._idle_since is not None:  # relax the slowdowns towards 1 while idle
             relax = 0.5 ** ((now - self._idle_since) / IDLE_HALF_LIFE_S)
-            self.slowdown = 1.0 + (self.slowdown - 1.0) * relax
+            for method, factor in self.slowdowns.items():
+                self.slowdowns[method] = 1.0 + (factor - 1.0) * relax
             self._idle_since = now
 
     def _refuse(self, client: str | None, now: float, why: str, retry_after: float) -> Overloaded:
@@ -340,7 +351,8 @@ class Admission:
         cost_s = self.costs.estimate(key, units)
         width = max(1, min(parallelism, workers))
         allowed_s = self.headroom * timeout_s
-        own_s = cost_s / width * self.slowdown
+        slowdown = self.slowdown(method)
+        own_s = cost_s / width * slowdown
         if own_s > allowed_s:
             raise self._refuse(
                 client,
@@ -364,9 +376,9 @@ class Admission:
             width,
             deadline=now + timeout_s,
             allowed_at=now + allowed_s,
-            priority=priority(cost_s / width),
+            priority=due_at(now, now + timeout_s, cost_s / width),
             seq=next(self._seq),
-            slowdown=self.slowdown,
+            slowdown=slowdown,
         )
         place = bisect.bisect(self._queue, ticket.order, key=lambda t: t.order)
         ahead_s = sum(t.remaining_s for t in self._queue[:place])
@@ -388,19 +400,19 @@ class Admission:
         after = ahead_s + cost_s
         for behind in self._queue[place:]:
             own = behind.remaining_s / behind.parallelism
-            finish = now + self.slowdown * (after / workers + own)
-            on_time_without = finish - self.slowdown * delay_s <= behind.allowed_at
+            finish = now + behind.slowdown * (after / workers + own)
+            on_time_without = finish - behind.slowdown * delay_s <= behind.allowed_at
             if finish > behind.allowed_at and on_time_without:
                 raise self._refuse(
                     client,
                     now,
                     f"it would delay an admitted request past its deadline (about "
-                    f"{after / workers * self.slowdown:.2f} s of work ahead of that one)",
+                    f"{after / workers * behind.slowdown:.2f} s of work ahead of that one)",
                     finish - behind.allowed_at,
                 )
             after += behind.remaining_s
         for behind in self._queue[place:]:
-            behind.predicted_s += delay_s * self.slowdown / behind.slowdown
+            behind.predicted_s += delay_s
         self._queue.insert(place, ticket)
         self.reference_inflight += reference
         self.shares.add(client, cost_s)
@@ -429,7 +441,10 @@ class Admission:
         # below ~50 ms fixed costs (HTTP, pipes) dominate and the ratio says little
         if ticket.predicted_s >= MIN_PREDICTION_S:
             ratio = min(max(latency / ticket.predicted_s, SLOWDOWN_RANGE[0]), SLOWDOWN_RANGE[1])
-            self.slowdown = _follow(self.slowdown, ratio, self.costs.rise, self.costs.smoothing)
+            method = ticket.method.partition(":")[0]
+            self.slowdowns[method] = _follow(
+                self.slowdown(method), ratio, self.costs.rise, self.costs.smoothing
+            )
         return latency / ticket.expected_s if ticket.expected_s > 0 else None
 
     async def drain(self, timeout: float) -> bool:

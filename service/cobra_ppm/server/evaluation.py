@@ -61,7 +61,7 @@ class Spent:
 @dataclass(frozen=True)
 class PoolCall:
     """Where a request's jobs go and until when, with the request id for the worker's log
-    and the jobs' place in the pool's queue (``admission.priority``)."""
+    and the jobs' place in the pool's queue (``admission.due_at``)."""
 
     pool: WorkerPool
     deadline: float

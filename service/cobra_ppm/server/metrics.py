@@ -116,6 +116,7 @@ class Metrics:
         self.slowdown = Gauge(
             "cobra_admission_slowdown",
             "Real latency over predicted compute, the running average admission scales by.",
+            ["method"],
             registry=r,
         )
         self.cache_hits = Counter(

@@ -11,9 +11,10 @@ job to an idle worker over a pipe and awaits the reply on the event loop
   ``job_timeout_s`` (a hang inside PyBullet), gets its worker killed and replaced.
 
 Jobs waiting for a worker are served in order of ``(priority, deadline)``: the
-admission's cost class first (``admission.priority``: cheap jobs before dear ones),
-then the earliest deadline. A job whose deadline passes while it waits is dropped,
-never run, and counted (``on_drop``).
+server passes when the admission says a job is due (``admission.due_at``: a cheap
+job is due soon after it arrives, a dear one later), then the earliest deadline. A
+job whose deadline passes while it waits is dropped, never run, and counted
+(``on_drop``).
 """
 
 from __future__ import annotations
@@ -352,8 +353,8 @@ class WorkerPool:
         """Run one job on an idle worker; ``deadline`` is a ``time.monotonic()`` instant.
 
         ``request_id`` goes with the job so the worker's log lines carry it; among
-        waiting jobs the lowest ``priority`` (the admission's cost class), then the
-        earliest deadline, gets the next idle worker.
+        waiting jobs the lowest ``priority`` (the server passes ``admission.due_at``),
+        then the earliest deadline, gets the next idle worker.
         """
         queued = time.monotonic()
         worker = await self._acquire(deadline, priority)

@@ -228,7 +228,8 @@ class InferenceService:
     def _admission_gauges(self) -> None:
         self.metrics.inflight.set(self.admission.inflight)
         self.metrics.queued_work.set(self.admission.backlog_s)
-        self.metrics.slowdown.set(self.admission.slowdown)
+        for method, factor in self.admission.slowdowns.items():
+            self.metrics.slowdown.labels(method).set(factor)
 
     def _timeout(self, ctx: CallContext) -> float:
         timeout = ctx.timeout_s if ctx.timeout_s is not None else self.settings.default_timeout_s
