@@ -358,3 +358,55 @@ def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency(
     assert ratio == pytest.approx(2.0, rel=0.01)
     assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way
     assert admission.slowdown("next_best_action") == 1.0  # each method its own
+    quick = admission.admit(
+        "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
+    )
+    admission.leave(quick, compute_s=1.0)  # answered at once: far under its prediction
+    assert admission.slowdowns["stability"] >= 1.0  # never scaled below what compute says
+
+
+# -- who is asking: the client a share is kept for, from both transports --------------
+
+
+def test_the_client_is_the_api_keys_index_over_rest_and_grpc_and_the_peer_without_keys() -> None:
+    keys = ["alpha-key", "beta-key"]
+    settings = Settings(
+        http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning", api_keys=keys
+    )
+    action = {**ACTION, "samples": 200}
+    with in_process(settings) as live:
+        shares = live.service.admission.shares
+        # 200 samples on one worker, priced by the prior (several seconds), against 0.8 x 1 s:
+        # refused at once, and the refusal is the client's
+        response = httpx.post(
+            f"{live.http_url}/v1/next-best-action",
+            json=action,
+            headers={"authorization": "Bearer beta-key", "x-timeout-ms": "1000"},
+        )
+        assert response.status_code == 429
+        assert "its own computation" in response.json()["error"]["message"]
+        assert list(shares.refused_at) == ["key:1"]  # the index, never the key
+        with grpc.insecure_channel(live.grpc_target) as channel:
+            call = channel.unary_unary(
+                f"/{SERVICE_NAME}/SelectNextBestAction",
+                request_serializer=lambda m: m.SerializeToString(),
+                response_deserializer=pb.NextBestActionResponse.FromString,
+            )
+            request = pb.NextBestActionRequest(
+                tower=pb.Tower(blocks=[pb.Block(position=b["position"]) for b in TOWER["blocks"]]),
+                samples=200,
+                grid=[5, 5],
+            )
+            with pytest.raises(grpc.RpcError) as refused:
+                call(request, timeout=1.0, metadata=(("authorization", "Bearer alpha-key"),))
+        assert refused.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+        assert set(shares.refused_at) == {"key:0", "key:1"}
+    settings = Settings(http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning")
+    with in_process(settings) as live:
+        with httpx.Client(base_url=live.http_url) as client:
+            response = client.post(
+                "/v1/next-best-action", json=action, headers={"x-timeout-ms": "1000"}
+            )
+        assert response.status_code == 429
+        (peer,) = live.service.admission.shares.refused_at
+        assert peer.startswith("127.0.0.1:")

@@ -65,7 +65,7 @@ class OverloadReport:
     goodput_per_s: float = 0.0  # answered within the deadline, per second
     # real over predicted latency of the answered requests (the server's histogram)
     prediction: dict[str, dict[str, float]] = field(default_factory=dict)
-    server_admitted_late: float = 0.0
+    server_admitted_late: dict[str, float] = field(default_factory=dict)  # by method
     jobs_dropped: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -107,8 +107,12 @@ async def _scrape(client: httpx.AsyncClient) -> Scrape:
     }
 
 
-def _delta(before: Scrape, after: Scrape, name: str) -> float:
-    return sum(v - before.get(k, 0.0) for k, v in after.items() if k[0] == name)
+def _delta(before: Scrape, after: Scrape, name: str, method: str | None = None) -> float:
+    return sum(
+        v - before.get(k, 0.0)
+        for k, v in after.items()
+        if k[0] == name and (method is None or ("method", method) in k[1])
+    )
 
 
 def prediction_quantiles(before: Scrape, after: Scrape, method: str | None) -> dict[str, float]:
@@ -205,7 +209,9 @@ async def _run(
         name: prediction_quantiles(before, after, None if name == "all" else name)
         for name in ("all", *PATHS)
     }
-    report.server_admitted_late = _delta(before, after, "cobra_admitted_late_total")
+    report.server_admitted_late = {
+        method: _delta(before, after, "cobra_admitted_late_total", method) for method in PATHS
+    }
     report.jobs_dropped = _delta(before, after, "cobra_jobs_dropped_total")
 
 
@@ -254,7 +260,8 @@ def render(report: OverloadReport) -> str:
         f"  admitted then late: {report.admitted_then_late} "
         f"({100 * report.admitted_then_late / max(report.sent, 1):.1f} % of sent; "
         f"504 {report.late_504}, 200 past the deadline {report.late_200}); the server counted "
-        f"{report.server_admitted_late:g} late, dropped {report.jobs_dropped:g} jobs unrun",
+        + ", ".join(f"{m} {n:g}" for m, n in report.server_admitted_late.items())
+        + f" late, dropped {report.jobs_dropped:g} jobs unrun",
     ]
     for name in ("all", "stability", "next_best_action"):
         lines.append(
@@ -263,9 +270,10 @@ def render(report: OverloadReport) -> str:
         )
     for name in ("all", "stability", "next_best_action"):
         q = p[name]
+        bound = {k: "> 5" if q[k] == math.inf else f"<= {q[k]:g}" for k in ("p50", "p90", "p99")}
         lines.append(
-            f"  real/predicted {name:<17} n={q['n']:<5g} p50 <= {q['p50']:<5g} "
-            f"p90 <= {q['p90']:<5g} p99 <= {q['p99']:<5g} "
+            f"  real/predicted {name:<17} n={q['n']:<5g} p50 {bound['p50']:<7} "
+            f"p90 {bound['p90']:<7} p99 {bound['p99']:<7} "
             f"slower than predicted {100 * q['slower_than_predicted']:.0f} %"
         )
     lines.append(

@@ -33,7 +33,8 @@ a busy host; per method, because a next-best action and a stability query miss b
 different factors. Both averages rise fast and fall slowly: a wrong "too slow" costs
 a few refusals, a wrong "too fast" requests that miss their deadline. While the pool
 is idle the slowdowns relax towards 1, so a burst's contention is not held against a
-quiet pool for ever (nothing else would correct it: refused requests measure nothing).
+quiet pool for ever (nothing else would correct it: refused requests measure nothing);
+they never fall below 1 (``SLOWDOWN_RANGE``).
 
 ``max_inflight`` stays as a hard cap on the number of requests, and
 ``max_reference_inflight`` on the requests that ask for ``"mode": "reference"``
@@ -62,7 +63,10 @@ REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
 STRETCH = 4.0  # a job is due within this many times its own cost of arriving
 IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle pool
-SLOWDOWN_RANGE = (0.5, 20.0)
+# never below 1: on a light load the fluid model is cautious (answers beat it), and a
+# factor learnt there below 1 would be optimistic the moment the load rises, for the
+# seconds until the first answers under the new load correct it
+SLOWDOWN_RANGE = (1.0, 20.0)
 
 
 def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
