@@ -29,7 +29,7 @@ def test_bench_runs_at_tiny_size_and_writes_json(tmp_path):
         overload["other"].values()
     )
     assert overload["accepted"] > 0
-    assert overload["prediction"]["all"]["n"] == overload["accepted"]
+    assert overload["prediction"]["all"]["n"] == overload["accepted"] + overload["late_504"]
     assert "mixed load at 3x saturation" in done.stdout
     adaptive = report["adaptive"]
     rest = adaptive["rest"]

@@ -356,13 +356,14 @@ def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency(
     ticket.admitted_at -= 2.0  # as if answered 2 s after admission: predicted 1 s
     ratio = admission.leave(ticket, compute_s=1.0)
     assert ratio == pytest.approx(2.0, rel=0.01)
-    assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way
+    assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way up
     assert admission.slowdown("next_best_action") == 1.0  # each method its own
     quick = admission.admit(
         "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
     )
     admission.leave(quick, compute_s=1.0)  # answered at once: far under its prediction
-    assert admission.slowdowns["stability"] >= 1.0  # never scaled below what compute says
+    # a twentieth of the way down to 1, never below what compute says
+    assert admission.slowdowns["stability"] == pytest.approx(1.475, rel=0.01)
 
 
 # -- who is asking: the client a share is kept for, from both transports --------------

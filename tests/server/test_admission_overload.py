@@ -47,5 +47,5 @@ def test_at_three_times_saturation_admitted_requests_are_answered_and_the_rest_r
     assert report.late_504 <= 0.05 * admitted + 2
     # the server's own count agrees with what the client saw
     assert sum(report.server_admitted_late.values()) == report.late_504
-    # every answered request left a prediction error in /metrics
-    assert report.prediction["all"]["n"] == report.accepted
+    # every answered or late request left a prediction error in /metrics
+    assert report.prediction["all"]["n"] == report.accepted + report.late_504

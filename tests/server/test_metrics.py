@@ -133,3 +133,24 @@ def test_grpc_refusals_are_counted_too(server: InProcessServer) -> None:
         _rejected(after, "grpc", "invalid_argument") - _rejected(before, "grpc", "invalid_argument")
         == 1
     )
+
+
+def test_an_answered_request_records_how_far_its_prediction_missed(
+    server: InProcessServer,
+) -> None:
+    def count(text: str) -> float:
+        for family in text_string_to_metric_families(text):
+            for sample in family.samples:
+                if sample.name == "cobra_admission_prediction_ratio_count" and sample.labels == {
+                    "method": "stability"
+                }:
+                    return sample.value
+        return 0.0
+
+    before = count(_metrics(server))
+    body = {**SMALL, "seed": 77}
+    httpx.post(f"{server.http_url}/v1/stability", json=body, headers=AUTH, timeout=60)
+    text = _metrics(server)
+    assert count(text) == before + 1
+    names = {f.name for f in text_string_to_metric_families(text)}
+    assert {"cobra_admitted_late", "cobra_jobs_dropped", "cobra_admission_slowdown"} <= names

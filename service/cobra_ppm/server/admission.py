@@ -30,8 +30,9 @@ average of its answered requests' real latency over their prediction: it covers 
 compute time does not see (pipes, pickling, the event loop, CPU taken by other
 processes, a split's rounds waiting for every worker), so predictions stay honest on
 a busy host; per method, because a next-best action and a stability query miss by
-different factors. Both averages rise fast and fall slowly: a wrong "too slow" costs
-a few refusals, a wrong "too fast" requests that miss their deadline. While the pool
+different factors. Both averages rise fast and fall slowly (the slowdown very
+slowly, so it follows the slow end of the misses): a wrong "too slow" costs a few
+refusals, a wrong "too fast" requests that miss their deadline. While the pool
 is idle the slowdowns relax towards 1, so a burst's contention is not held against a
 quiet pool for ever (nothing else would correct it: refused requests measure nothing);
 they never fall below 1 (``SLOWDOWN_RANGE``).
@@ -67,6 +68,12 @@ IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle po
 # factor learnt there below 1 would be optimistic the moment the load rises, for the
 # seconds until the first answers under the new load correct it
 SLOWDOWN_RANGE = (1.0, 20.0)
+# a slowdown rises by half of a higher ratio and falls by a twentieth of a lower one, so
+# it sits high in the ratios' spread (about their 85th percentile for a normal spread),
+# not at their mean: with the 0.8 headroom on top, a request is late only when it
+# misses by 1.25 x that; at saturation every admitted request sits near its limit, so
+# a factor at the mean would make the slower half of them late
+SLOWDOWN_RISE, SLOWDOWN_FALL = 0.5, 0.05
 
 
 def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
@@ -388,7 +395,11 @@ class Admission:
         ahead_s = sum(t.remaining_s for t in self._queue[:place])
         # a job already running in a dearer class holds its worker until it ends
         blocking_s = max(
-            (t.cost_s / t.parallelism for t in self._queue[place:] if t.remaining_s < t.cost_s),
+            (
+                t.remaining_s / t.parallelism
+                for t in self._queue[place:]
+                if t.remaining_s < t.cost_s
+            ),
             default=0.0,
         )
         ticket.predicted_s = ahead_s / workers + blocking_s + cost_s / width
@@ -424,11 +435,13 @@ class Admission:
         self._idle.clear()
         return ticket
 
-    def leave(self, ticket: Ticket, compute_s: float | None) -> float | None:
-        """The request is answered (``compute_s`` is what it measured) or failed (None).
+    def leave(self, ticket: Ticket, compute_s: float | None, *, late: bool = False) -> float | None:
+        """The request is answered (``compute_s`` is what it measured) or failed (None;
+        ``late`` when it ran into its deadline).
 
-        Returns how far the prediction missed for an answered request: real latency
-        over the expected one (:attr:`Ticket.expected_s`)."""
+        Returns how far the prediction missed for an answered or late request: real
+        latency over the expected one (:attr:`Ticket.expected_s`; for a late one a lower
+        bound, its latency when it gave up)."""
         now = time.monotonic()
         self._advance(now)
         if ticket in self._queue:
@@ -438,18 +451,19 @@ class Admission:
         if not self._queue:
             self._idle_since = now
             self._idle.set()
-        if compute_s is None:
-            return None
-        self.costs.observe(ticket.method, ticket.units, compute_s)
         latency = now - ticket.admitted_at
+        missed_by = latency / ticket.expected_s if ticket.expected_s > 0 else None
+        if compute_s is None:
+            return missed_by if late else None
+        self.costs.observe(ticket.method, ticket.units, compute_s)
         # below ~50 ms fixed costs (HTTP, pipes) dominate and the ratio says little
         if ticket.predicted_s >= MIN_PREDICTION_S:
             ratio = min(max(latency / ticket.predicted_s, SLOWDOWN_RANGE[0]), SLOWDOWN_RANGE[1])
             method = ticket.method.partition(":")[0]
             self.slowdowns[method] = _follow(
-                self.slowdown(method), ratio, self.costs.rise, self.costs.smoothing
+                self.slowdown(method), ratio, SLOWDOWN_RISE, SLOWDOWN_FALL
             )
-        return latency / ticket.expected_s if ticket.expected_s > 0 else None
+        return missed_by
 
     async def drain(self, timeout: float) -> bool:
         """Refuse new requests and wait for the admitted ones; True if all finished."""

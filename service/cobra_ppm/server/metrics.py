@@ -97,7 +97,8 @@ class Metrics:
         )
         self.prediction_ratio = Histogram(
             "cobra_admission_prediction_ratio",
-            "Answered requests' real latency over the latency admission predicted for them.",
+            "Real latency over the latency admission predicted, of the answered requests and "
+            "of the admitted ones that ran into their deadline (at the moment they gave up).",
             ["method"],
             buckets=PREDICTION_BUCKETS,
             registry=r,

@@ -210,6 +210,7 @@ class InferenceService:
         self._admission_gauges()
         record.spent = spent = Spent()
         measured: float | None = None
+        late = False
         try:
             call = PoolCall(self.pool, ticket.deadline, ctx.request_id, ticket.priority)
             answer = await compute(call, query, spent)
@@ -217,10 +218,11 @@ class InferenceService:
             measured = spent.compute_s
             return answer
         except DeadlineExceeded:
+            late = True
             self.metrics.admitted_late.labels(method).inc()
             raise
         finally:
-            missed_by = self.admission.leave(ticket, measured)
+            missed_by = self.admission.leave(ticket, measured, late=late)
             if missed_by is not None:
                 self.metrics.prediction_ratio.labels(method).observe(missed_by)
             self._admission_gauges()
