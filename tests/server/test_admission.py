@@ -170,7 +170,18 @@ def test_a_refusal_is_counted_and_the_backlog_returns_to_zero(server: InProcessS
 # -- the admission rule on its own, with made-up costs ---------------------------------
 
 
-def _admission(headroom: float = 1.0) -> Admission:
+class Clock:
+    """A clock that moves only when told: the fluid model drains with time, and these
+    tests must not depend on how long the machine takes to run them."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _admission(headroom: float = 1.0, clock: Clock | None = None) -> Admission:
     # TOWER's two blocks take the general rule: priced here like the calibrated world
     costs = CostModel(
         {
@@ -180,7 +191,13 @@ def _admission(headroom: float = 1.0) -> Admission:
             "next_best_action:general": 0.01,
         }
     )
-    return Admission(max_inflight=100, retry_after_s=1.0, headroom=headroom, costs=costs)
+    return Admission(
+        max_inflight=100,
+        retry_after_s=1.0,
+        headroom=headroom,
+        costs=costs,
+        clock=clock or Clock(),
+    )
 
 
 def test_a_request_whose_own_cost_alone_passes_its_deadline_is_refused_on_an_idle_pool() -> None:
@@ -217,17 +234,19 @@ def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -
 
 
 def test_an_urgent_request_goes_ahead_of_patient_ones_of_the_same_cost() -> None:
-    admission = _admission(headroom=0.8)
+    clock = Clock()
+    admission = _admission(headroom=0.8, clock=clock)
     query = stability_query({"tower": TOWER, "samples": 50})  # 1 pool-second
     for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry: due in 4 s
         admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
-    # first come it would answer in 3 s > 0.8 x 3 s; due at its deadline, before them, in
-    # 2 s: its own second and at most one running job's
+    clock.now += 0.1  # the first has 0.8 s left
+    # first come it would answer in 1.9 s + 1 s > 0.8 x 3 s; due at its deadline, before
+    # them, in 1.8 s: its own second and what is left of the running job
     urgent = admission.admit(
         "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1
     )
     assert admission._queue[0] is urgent
-    assert urgent.predicted_s == pytest.approx(2.0, abs=1e-3)
+    assert urgent.predicted_s == pytest.approx(1.8)
 
 
 def test_the_cost_model_follows_measured_compute() -> None:
@@ -255,7 +274,9 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
     assert cost_key("stability", general) == "stability:general:3"
     assert cost_key("stability", reference) == "stability"  # its units count 100x already
     costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
-    admission = Admission(max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs)
+    admission = Admission(
+        max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs, clock=Clock()
+    )
     first = admission.admit(
         "stability", calibrated, timeout_s=60, serving=True, workers=2, parallelism=1
     )
@@ -289,24 +310,26 @@ def _action(samples: int) -> Any:
 
 
 def test_a_cheap_query_goes_ahead_of_dear_ones_and_is_priced_by_what_is_ahead_of_it() -> None:
-    admission = _admission(headroom=0.8)
+    clock = Clock()
+    admission = _admission(headroom=0.8, clock=clock)
     for _ in range(2):  # 2 x 3.75 pool-s of next-best action: 3.75 s on two workers
         admission.admit(
             "next_best_action", _action(5), timeout_s=4.9, serving=True, workers=2, parallelism=2
         )
-    # a next-best action behind them would answer in 3.75 + 1.9 s > 0.8 x 5 s: refused
+    clock.now += 0.5  # the first has 2.75 pool-s left, 1.375 s on each worker
+    # a next-best action behind them would answer in 3.25 + 1.875 s > 0.8 x 5 s: refused
     with pytest.raises(Overloaded, match="until an answer"):
         admission.admit(
             "next_best_action", _action(5), timeout_s=5, serving=True, workers=2, parallelism=2
         )
     # a stability query of 0.1 pool-s with the same 5 s deadline runs first: admitted,
-    # predicted at its own cost plus the running dear job it may have to wait for
+    # predicted at its own cost plus what is left of the running dear job
     cheap = admission.admit(
         "stability", _stability(5), timeout_s=5, serving=True, workers=2, parallelism=1
     )
     assert cheap.priority < admission._queue[-1].priority
     assert admission._queue[0] is cheap
-    assert cheap.predicted_s == pytest.approx(1.875 + 0.1, abs=1e-3)
+    assert cheap.predicted_s == pytest.approx(1.375 + 0.1)
     # the dear ones behind it are told they are 0.05 s later, still within 0.8 x 4.9 s
     assert [t.predicted_s for t in admission._queue[1:]] == pytest.approx([1.925, 3.8], abs=1e-3)
 
@@ -349,11 +372,12 @@ def test_one_clients_burst_leaves_a_share_for_another() -> None:
 
 
 def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency() -> None:
-    admission = _admission(headroom=1.0)
+    clock = Clock()
+    admission = _admission(headroom=1.0, clock=clock)
     ticket = admission.admit(
         "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
     )
-    ticket.admitted_at -= 2.0  # as if answered 2 s after admission: predicted 1 s
+    clock.now += 2.0  # answered 2 s after admission: predicted 1 s
     ratio = admission.leave(ticket, compute_s=1.0)
     assert ratio == pytest.approx(2.0, rel=0.01)
     assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way up

@@ -50,6 +50,7 @@ import bisect
 import itertools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -265,6 +266,7 @@ class Admission:
         headroom: float,
         costs: CostModel,
         share_window_s: float = 5.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.max_inflight = max_inflight
         self.max_reference_inflight = max_reference_inflight
@@ -278,7 +280,8 @@ class Admission:
         self.workers = 1  # as last told by admit()
         self._queue: list[Ticket] = []  # admitted, unanswered, in the pool's order
         self._seq = itertools.count()
-        self._advanced_at = time.monotonic()
+        self._clock = clock  # the pool's deadlines are time.monotonic() instants too
+        self._advanced_at = clock()
         self._idle_since: float | None = self._advanced_at
         self._idle = asyncio.Event()
         self._idle.set()
@@ -338,7 +341,7 @@ class Admission:
     ) -> Ticket:
         """A ticket for the request, or NotReady / Overloaded at once."""
         self.check_ready(serving=serving)
-        now = time.monotonic()
+        now = self._clock()
         self._advance(now)
         self.workers = workers = max(1, workers)
         if self.inflight >= self.max_inflight:
@@ -442,7 +445,7 @@ class Admission:
         Returns how far the prediction missed for an answered or late request: real
         latency over the expected one (:attr:`Ticket.expected_s`; for a late one a lower
         bound, its latency when it gave up)."""
-        now = time.monotonic()
+        now = self._clock()
         self._advance(now)
         if ticket in self._queue:
             self._queue.remove(ticket)
