@@ -234,19 +234,22 @@ def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -
 
 
 def test_an_urgent_request_goes_ahead_of_patient_ones_of_the_same_cost() -> None:
-    clock = Clock()
-    admission = _admission(headroom=0.8, clock=clock)
+    admission = _admission(headroom=0.8)
     query = stability_query({"tower": TOWER, "samples": 50})  # 1 pool-second
     for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry: due in 4 s
         admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
-    clock.now += 0.1  # the first has 0.8 s left
-    # first come it would answer in 1.9 s + 1 s > 0.8 x 3 s; due at its deadline, before
-    # them, in 1.8 s: its own second and what is left of the running job
+    # first come it would answer in 2 s + 1 s > 0.8 x 3 s; due at its deadline, before
+    # them, in 2 s: its own second and one job that may hold the worker it needs
     urgent = admission.admit(
         "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1
     )
     assert admission._queue[0] is urgent
-    assert urgent.predicted_s == pytest.approx(1.8)
+    assert urgent.predicted_s == pytest.approx(2.0)
+    # with a worker idle nothing holds it up
+    idle = admission.admit(
+        "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1, idle_workers=1
+    )
+    assert idle.predicted_s == pytest.approx(0.5 + 1.0)  # the urgent one ahead, then its own
 
 
 def test_the_cost_model_follows_measured_compute() -> None:
@@ -309,27 +312,41 @@ def _action(samples: int) -> Any:
     return action_query({"tower": TOWER, "samples": samples, "grid": [5, 5]})  # 75 x samples
 
 
+@dataclass
+class Done:
+    """A request's progress as evaluation.Spent reports it: compute of finished jobs."""
+
+    compute_s: float = 0.0
+
+
 def test_a_cheap_query_goes_ahead_of_dear_ones_and_is_priced_by_what_is_ahead_of_it() -> None:
-    clock = Clock()
-    admission = _admission(headroom=0.8, clock=clock)
-    for _ in range(2):  # 2 x 3.75 pool-s of next-best action: 3.75 s on two workers
+    admission = _admission(headroom=0.8)
+    first = Done()
+    for progress in (first, Done()):  # 2 x 3.75 pool-s of next-best action
         admission.admit(
-            "next_best_action", _action(5), timeout_s=4.9, serving=True, workers=2, parallelism=2
+            "next_best_action",
+            _action(5),
+            timeout_s=4.9,
+            serving=True,
+            workers=2,
+            parallelism=2,
+            progress=progress,
         )
-    clock.now += 0.5  # the first has 2.75 pool-s left, 1.375 s on each worker
+    first.compute_s = 1.0  # a first round of the first one is done: 2.75 pool-s left
+    assert admission.backlog_s == pytest.approx(2.75 + 3.75)
     # a next-best action behind them would answer in 3.25 + 1.875 s > 0.8 x 5 s: refused
     with pytest.raises(Overloaded, match="until an answer"):
         admission.admit(
             "next_best_action", _action(5), timeout_s=5, serving=True, workers=2, parallelism=2
         )
     # a stability query of 0.1 pool-s with the same 5 s deadline runs first: admitted,
-    # predicted at its own cost plus what is left of the running dear job
+    # predicted at its own cost plus one dear job that may hold the worker it needs
     cheap = admission.admit(
         "stability", _stability(5), timeout_s=5, serving=True, workers=2, parallelism=1
     )
     assert cheap.priority < admission._queue[-1].priority
     assert admission._queue[0] is cheap
-    assert cheap.predicted_s == pytest.approx(1.375 + 0.1)
+    assert cheap.predicted_s == pytest.approx(1.875 + 0.1)
     # the dear ones behind it are told they are 0.05 s later, still within 0.8 x 4.9 s
     assert [t.predicted_s for t in admission._queue[1:]] == pytest.approx([1.925, 3.8], abs=1e-3)
 
@@ -435,3 +452,17 @@ def test_the_client_is_the_api_keys_index_over_rest_and_grpc_and_the_peer_withou
         assert response.status_code == 429
         (peer,) = live.service.admission.shares.refused_at
         assert peer.startswith("127.0.0.1:")
+
+
+def test_a_method_with_nothing_in_flight_has_its_slowdown_relax_while_others_run() -> None:
+    clock = Clock()
+    admission = _admission(headroom=1.0, clock=clock)
+    admission.slowdowns.update({"stability": 5.0, "next_best_action": 3.0})
+    admission.admit(
+        "next_best_action", _action(1), timeout_s=60, serving=True, workers=2, parallelism=2
+    )
+    clock.now += 10.0  # one half-life: every stability refused meanwhile measured nothing
+    admission.admit(
+        "next_best_action", _action(1), timeout_s=60, serving=True, workers=2, parallelism=2
+    )
+    assert admission.slowdowns == pytest.approx({"stability": 3.0, "next_best_action": 3.0})

@@ -20,22 +20,22 @@ request is refused with :class:`Overloaded` (429 / RESOURCE_EXHAUSTED, with a
 * its client already holds more than its share of what the pool can finish within
   a deadline, while other clients want work too (:class:`Shares`).
 
-The prediction is a fluid model of the pool: each admitted request keeps its
-remaining cost, and the pool drains the front of the order at ``workers``
-pool-seconds per second, each request's own slowdown (below) slowing its part. The
-cost of a request is a running average of the measured compute per unit of work
-(samples x blocks, times the grid's cells for a next-best-action query), per method,
-rule set and tower size (:func:`cost_key`). A method's ``slowdown`` is a running
-average of its answered requests' real latency over their prediction: it covers what
-compute time does not see (pipes, pickling, the event loop, CPU taken by other
-processes, a split's rounds waiting for every worker), so predictions stay honest on
-a busy host; per method, because a next-best action and a stability query miss by
-different factors. Both averages rise fast and fall slowly (the slowdown very
-slowly, so it follows the slow end of the misses): a wrong "too slow" costs a few
-refusals, a wrong "too fast" requests that miss their deadline. While the pool
-is idle the slowdowns relax towards 1, so a burst's contention is not held against a
-quiet pool for ever (nothing else would correct it: refused requests measure nothing);
-they never fall below 1 (``SLOWDOWN_RANGE``).
+The work ahead of a request is what the requests due before it have left: each
+admitted request's estimated cost less the compute its finished jobs have reported
+(``Ticket.progress``), spread over the workers; with every worker busy, add the
+longest job due after it, which it may have to wait for. The cost of a request is a
+running average of the measured compute per unit of work (samples x blocks, times
+the grid's cells for a next-best-action query), per method, rule set and tower size
+(:func:`cost_key`). A method's ``slowdown`` is a running average of its answered
+requests' real latency over their prediction: it covers what compute time does not
+see (pipes, pickling, the event loop, CPU taken by other processes, a split's rounds
+waiting for every worker), so predictions stay honest on a busy host; per method,
+because a next-best action and a stability query miss by different factors. Both
+averages rise fast and fall slowly (the slowdown very slowly, so it follows the slow
+end of the misses): a wrong "too slow" costs a few refusals, a wrong "too fast"
+requests that miss their deadline. A method with nothing in flight has its slowdown
+relax towards 1 (half-life ``IDLE_HALF_LIFE_S``): refused requests measure nothing,
+so nothing else would bring a high factor down. It never falls below 1.
 
 ``max_inflight`` stays as a hard cap on the number of requests, and
 ``max_reference_inflight`` on the requests that ask for ``"mode": "reference"``
@@ -52,7 +52,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
 from cobra_ppm.errors import NotReady, Overloaded
@@ -65,7 +65,7 @@ REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
 STRETCH = 4.0  # a job is due within this many times its own cost of arriving
 IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle pool
-# never below 1: on a light load the fluid model is cautious (answers beat it), and a
+# never below 1: on a light load the prediction is cautious (answers beat it), and a
 # factor learnt there below 1 would be optimistic the moment the load rises, for the
 # seconds until the first answers under the new load correct it
 SLOWDOWN_RANGE = (1.0, 20.0)
@@ -170,6 +170,12 @@ class CostModel:
             self.s_per_unit[k] = _follow(self._per_unit(k), measured, self.rise, self.smoothing)
 
 
+class Progress(Protocol):
+    """What a request's finished jobs have computed, in pool-seconds."""
+
+    compute_s: float
+
+
 @dataclass(eq=False)
 class Ticket:
     """An admitted request's place in the order the pool runs work, handed back on leaving."""
@@ -187,11 +193,14 @@ class Ticket:
     priority: float = 0.0  # when its jobs are due, their place in the pool's queue (due_at)
     seq: int = 0
     slowdown: float = 1.0  # the factor its prediction was made with
-    remaining_s: float = field(default=math.nan)  # pool-seconds left, in the fluid model
+    # what its jobs have computed so far (the request's ``evaluation.Spent``)
+    progress: Progress | None = field(default=None, repr=False)
 
-    def __post_init__(self) -> None:
-        if math.isnan(self.remaining_s):
-            self.remaining_s = self.cost_s
+    @property
+    def remaining_s(self) -> float:
+        """Pool-seconds left: its cost less what its finished jobs computed."""
+        done = self.progress.compute_s if self.progress is not None else 0.0
+        return max(0.0, self.cost_s - done)
 
     @property
     def order(self) -> tuple[float, float, int]:
@@ -281,8 +290,7 @@ class Admission:
         self._queue: list[Ticket] = []  # admitted, unanswered, in the pool's order
         self._seq = itertools.count()
         self._clock = clock  # the pool's deadlines are time.monotonic() instants too
-        self._advanced_at = clock()
-        self._idle_since: float | None = self._advanced_at
+        self._relaxed_at = clock()
         self._idle = asyncio.Event()
         self._idle.set()
 
@@ -306,22 +314,15 @@ class Admission:
         """The factor a method's predictions are scaled by (``method`` or a cost key)."""
         return self.slowdowns.get(method.partition(":")[0], 1.0)
 
-    def _advance(self, now: float) -> None:
-        """Drain the fluid model up to ``now``: the front of the order first, each
-        request's work at its own slowdown."""
-        budget = max(0.0, now - self._advanced_at) * self.workers  # real worker-seconds
-        self._advanced_at = now
-        for ticket in self._queue:
-            if budget <= 0:
-                break
-            taken = min(ticket.remaining_s * ticket.slowdown, budget)
-            ticket.remaining_s = max(0.0, ticket.remaining_s - taken / ticket.slowdown)
-            budget -= taken
-        if self._idle_since is not None:  # relax the slowdowns towards 1 while idle
-            relax = 0.5 ** ((now - self._idle_since) / IDLE_HALF_LIFE_S)
-            for method, factor in self.slowdowns.items():
+    def _relax(self, now: float) -> None:
+        """Relax towards 1 the slowdown of every method with nothing in flight: refused
+        requests measure nothing, so nothing else would bring a high factor down."""
+        relax = 0.5 ** (max(0.0, now - self._relaxed_at) / IDLE_HALF_LIFE_S)
+        self._relaxed_at = now
+        busy = {t.method.partition(":")[0] for t in self._queue}
+        for method, factor in self.slowdowns.items():
+            if method not in busy:
                 self.slowdowns[method] = 1.0 + (factor - 1.0) * relax
-            self._idle_since = now
 
     def _refuse(self, client: str | None, now: float, why: str, retry_after: float) -> Overloaded:
         self.shares.refused(client, now)
@@ -338,11 +339,17 @@ class Admission:
         parallelism: int,
         reference: bool = False,
         client: str | None = None,
+        idle_workers: int = 0,
+        progress: Progress | None = None,
     ) -> Ticket:
-        """A ticket for the request, or NotReady / Overloaded at once."""
+        """A ticket for the request, or NotReady / Overloaded at once.
+
+        ``progress`` is the object its jobs' compute is added to as they finish (what
+        is left of it counts as work ahead of later requests); ``idle_workers`` says
+        whether a job of it could start at once."""
         self.check_ready(serving=serving)
         now = self._clock()
-        self._advance(now)
+        self._relax(now)
         self.workers = workers = max(1, workers)
         if self.inflight >= self.max_inflight:
             raise self._refuse(
@@ -393,18 +400,18 @@ class Admission:
             priority=due_at(now, now + timeout_s, cost_s / width),
             seq=next(self._seq),
             slowdown=slowdown,
+            progress=progress,
         )
         place = bisect.bisect(self._queue, ticket.order, key=lambda t: t.order)
         ahead_s = sum(t.remaining_s for t in self._queue[:place])
-        # a job already running in a dearer class holds its worker until it ends
-        blocking_s = max(
-            (
-                t.remaining_s / t.parallelism
-                for t in self._queue[place:]
-                if t.remaining_s < t.cost_s
-            ),
-            default=0.0,
-        )
+        # with every worker busy, its first job waits for one to free: at most the
+        # longest job of those due after it (a worker is not taken away mid-job)
+        blocking_s = 0.0
+        if idle_workers <= 0:
+            blocking_s = max(
+                (t.remaining_s / t.parallelism for t in self._queue[place:]),
+                default=0.0,
+            )
         ticket.predicted_s = ahead_s / workers + blocking_s + cost_s / width
         if ticket.expected_s > allowed_s:
             raise self._refuse(
@@ -434,7 +441,6 @@ class Admission:
         self._queue.insert(place, ticket)
         self.reference_inflight += reference
         self.shares.add(client, cost_s)
-        self._idle_since = None
         self._idle.clear()
         return ticket
 
@@ -446,13 +452,12 @@ class Admission:
         latency over the expected one (:attr:`Ticket.expected_s`; for a late one a lower
         bound, its latency when it gave up)."""
         now = self._clock()
-        self._advance(now)
+        self._relax(now)
         if ticket in self._queue:
             self._queue.remove(ticket)
             self.reference_inflight -= ticket.reference
             self.shares.remove(ticket.client, ticket.cost_s)
         if not self._queue:
-            self._idle_since = now
             self._idle.set()
         latency = now - ticket.admitted_at
         missed_by = latency / ticket.expected_s if ticket.expected_s > 0 else None

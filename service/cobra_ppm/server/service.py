@@ -197,6 +197,7 @@ class InferenceService:
         record: Record,
         compute: Compute,
     ) -> dict[str, Any]:
+        spent = Spent()
         ticket = self.admission.admit(
             method,
             query,
@@ -206,9 +207,11 @@ class InferenceService:
             parallelism=self.pool.size if method in SPLIT_METHODS else 1,
             reference=query.mode == "reference",  # asked for by the request itself
             client=ctx.client,
+            idle_workers=self.pool.alive - self.pool.busy,
+            progress=spent,  # what its jobs compute is taken off the work ahead of others
         )
         self._admission_gauges()
-        record.spent = spent = Spent()
+        record.spent = spent
         measured: float | None = None
         late = False
         try:
