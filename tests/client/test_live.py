@@ -15,11 +15,11 @@ import pytest
 from cobra_ppm_client import (
     AsyncGrpcClient,
     AsyncHttpClient,
-    DeadlineExceeded,
     GrpcClient,
     HttpClient,
     InvalidArgument,
     NextBestActionResult,
+    Overloaded,
     StabilityResult,
 )
 
@@ -148,16 +148,19 @@ def test_async_validation_errors_name_the_field(server: Any) -> None:
 
 
 @pytest.mark.parametrize("transport", ["http", "grpc"])
-def test_a_deadline_too_short_for_the_work_is_exceeded(server: Any, transport: str) -> None:
+def test_a_deadline_too_short_for_the_work_is_refused_at_once(server: Any, transport: str) -> None:
+    """Admission prices the query past 0.8 x its 50 ms deadline: Overloaded at once,
+    saying why, instead of a 504 after the client waited the deadline out."""
     client = HttpClient(server.http_url) if transport == "http" else GrpcClient(server.grpc_target)
     with client:
         try:
             client.next_best_action(OFFSET, grid=(5, 5), samples=50, seed=1, timeout=0.05)
-        except DeadlineExceeded as error:
-            assert "deadline" in error.message.lower()
+        except Overloaded as error:
+            assert "its own computation" in error.message
+            assert error.retry_after is not None and error.retry_after > 0
         except Exception as error:  # keep the server's side of the story in the report
             log = server.log()[-6000:] if hasattr(server, "log") else ""
-            raise AssertionError(f"{error!r} instead of DeadlineExceeded\n{log}") from error
+            raise AssertionError(f"{error!r} instead of Overloaded\n{log}") from error
         else:
             raise AssertionError("a 50 ms deadline was met by a 5 x 5 x 50 query")
 

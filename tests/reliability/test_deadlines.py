@@ -3,6 +3,13 @@
 "Really cancelled" is shown by the worker: it is the same process afterwards (not
 killed and replaced), and it answers the next query at once instead of finishing
 the abandoned one first.
+
+Admission refuses at once (429) a query whose own cost alone passes 0.8 x its
+deadline (``tests/server/test_admission.py``). To reach the deadline path these
+servers are told a next-best action costs next to nothing (``OPTIMISTIC``): a prior
+that only an answered next-best action would correct, and none is answered here
+but the split test's small ones. So what is shown is what happens when a prediction
+is wrong: the deadline still holds, and the work is cancelled.
 """
 
 from __future__ import annotations
@@ -29,13 +36,19 @@ SLOW_ACTION: dict[str, Any] = {
     "grid": [9, 9],
 }
 SMALL: dict[str, Any] = {"tower": ONE_BLOCK, "samples": 2, "seed": 1}
+OPTIMISTIC = {"COBRA_ACTION_PRIOR_S_PER_UNIT": "1e-9"}
 
 
 @pytest.fixture(scope="module")
 def server() -> Iterator[LiveServer]:
     live = start_server(
         workers=1,
-        env={"COBRA_CACHE_SIZE": "0", "COBRA_MAX_TIMEOUT_S": "3", "COBRA_LOG_LEVEL": "info"},
+        env={
+            "COBRA_CACHE_SIZE": "0",
+            "COBRA_MAX_TIMEOUT_S": "3",
+            "COBRA_LOG_LEVEL": "info",
+            **OPTIMISTIC,
+        },
     )
     yield live
     live.stop()
@@ -121,7 +134,8 @@ def test_a_bad_x_timeout_ms_is_422(server: LiveServer, value: str) -> None:
 
 def test_a_deadline_on_a_query_split_over_two_workers_is_always_504_never_500() -> None:
     """Regression: the part cancelled after its sibling's 504 used to surface as a 500."""
-    live = start_server(workers=2, env={"COBRA_CACHE_SIZE": "0", "COBRA_LOG_LEVEL": "warning"})
+    env = {"COBRA_CACHE_SIZE": "0", "COBRA_LOG_LEVEL": "warning", **OPTIMISTIC}
+    live = start_server(workers=2, env=env)
     try:
         body = {**SLOW_ACTION, "samples": 6, "grid": [3, 3]}
         statuses = []
@@ -133,7 +147,9 @@ def test_a_deadline_on_a_query_split_over_two_workers_is_always_504_never_500() 
                 timeout=30,
             )
             statuses.append(response.status_code)
-        assert set(statuses) <= {200, 504} and 504 in statuses
+        # once some are answered admission learns their cost and refuses (429) the ones
+        # whose deadline is shorter than that: never a 500 either way
+        assert set(statuses) <= {200, 429, 504} and 504 in statuses
         assert info(live)["pool"]["restarts"] == 0
     finally:
         live.stop()

@@ -36,7 +36,10 @@ CAMERA_TOWER = {
     "frame_id": "camera",
     "blocks": [{"position": [0.5, 0.25, 0.0375]}, {"position": [0.484375, 0.2421875, 0.1125]}],
 }
-SLOW_GOAL = {"tower": TOWER, "grid_length": 9, "grid_width": 9, "samples": 1000, "seed": 9}
+# seconds of the worker's time, so it is still running when cancelled after 0.5 s, yet
+# priced (~7 s) within 0.8 x the bridge's 20 s deadline: admission refuses at once a
+# query whose own cost alone would pass that, and there would be nothing to cancel
+SLOW_GOAL = {"tower": TOWER, "grid_length": 9, "grid_width": 9, "samples": 100, "seed": 9}
 SMALL_STABILITY = {"tower": {"blocks": [{"position": [0.0, 0.0, 0.0375]}]}, "samples": 2, "seed": 1}
 REST_ONLY = ("elapsed_ms",)
 
