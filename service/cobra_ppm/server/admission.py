@@ -286,7 +286,6 @@ class Admission:
         self.shares = Shares(share_window_s)
         self.draining = False
         self.slowdowns: dict[str, float] = {}  # per method: real latency / predicted
-        self.workers = 1  # as last told by admit()
         self._queue: list[Ticket] = []  # admitted, unanswered, in the pool's order
         self._seq = itertools.count()
         self._clock = clock  # the pool's deadlines are time.monotonic() instants too
@@ -350,7 +349,7 @@ class Admission:
         self.check_ready(serving=serving)
         now = self._clock()
         self._relax(now)
-        self.workers = workers = max(1, workers)
+        workers = max(1, workers)
         if self.inflight >= self.max_inflight:
             raise self._refuse(
                 client,
@@ -421,28 +420,38 @@ class Admission:
                 f"its deadline of {timeout_s:.2f} s",
                 ticket.expected_s - allowed_s,
             )
-        delay_s = cost_s / workers  # what it adds to every request behind it
-        after = ahead_s + cost_s
+        late = self._made_late(place, ahead_s + cost_s, cost_s, workers, now)
+        if late is not None:
+            work_ahead_s, past_s = late
+            raise self._refuse(
+                client,
+                now,
+                f"it would delay an admitted request past its deadline (about "
+                f"{work_ahead_s:.2f} s of work ahead of that one)",
+                past_s,
+            )
         for behind in self._queue[place:]:
-            own = behind.remaining_s / behind.parallelism
-            finish = now + behind.slowdown * (after / workers + own)
-            on_time_without = finish - behind.slowdown * delay_s <= behind.allowed_at
-            if finish > behind.allowed_at and on_time_without:
-                raise self._refuse(
-                    client,
-                    now,
-                    f"it would delay an admitted request past its deadline (about "
-                    f"{after / workers * behind.slowdown:.2f} s of work ahead of that one)",
-                    finish - behind.allowed_at,
-                )
-            after += behind.remaining_s
-        for behind in self._queue[place:]:
-            behind.predicted_s += delay_s
+            behind.predicted_s += cost_s / workers
         self._queue.insert(place, ticket)
         self.reference_inflight += reference
         self.shares.add(client, cost_s)
         self._idle.clear()
         return ticket
+
+    def _made_late(
+        self, place: int, after: float, cost_s: float, workers: int, now: float
+    ) -> tuple[float, float] | None:
+        """Whether ``cost_s`` more pool-seconds at ``place`` (``after`` pool-seconds then
+        ahead of the next request) push an admitted request that is predicted on time
+        past its deadline: the seconds of work then ahead of it, and by how much."""
+        for behind in self._queue[place:]:
+            own = behind.remaining_s / behind.parallelism
+            finish = now + behind.slowdown * (after / workers + own)
+            on_time_without = finish - behind.slowdown * cost_s / workers <= behind.allowed_at
+            if finish > behind.allowed_at and on_time_without:
+                return after / workers * behind.slowdown, finish - behind.allowed_at
+            after += behind.remaining_s
+        return None
 
     def leave(self, ticket: Ticket, compute_s: float | None, *, late: bool = False) -> float | None:
         """The request is answered (``compute_s`` is what it measured) or failed (None;
