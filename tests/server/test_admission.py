@@ -466,3 +466,48 @@ def test_a_method_with_nothing_in_flight_has_its_slowdown_relax_while_others_run
         "next_best_action", _action(1), timeout_s=60, serving=True, workers=2, parallelism=2
     )
     assert admission.slowdowns == pytest.approx({"stability": 3.0, "next_best_action": 3.0})
+
+
+def test_a_bursting_key_is_held_to_its_share_once_another_key_wants_work() -> None:
+    keys = ["alpha-key", "beta-key"]
+    settings = Settings(
+        http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning", api_keys=keys
+    )
+    # priced by the prior at 2 s each (2000 units of the general rule; computed in a
+    # fraction of that): with 30 s deadlines 11 fit, 22 pool-s, on one worker that can
+    # finish 24 within the deadline; two clients' shares are 12 pool-s each
+    body = {"tower": TOWER, "samples": 1000}
+    timeout = {"x-timeout-ms": "30000"}
+    alpha = {"authorization": "Bearer alpha-key", **timeout}
+    beta = {"authorization": "Bearer beta-key", **timeout}
+    with in_process(settings) as live:
+        admission = live.service.admission
+        url = f"{live.http_url}/v1/stability"
+        burst = [{**body, "seed": 300 + i} for i in range(12)]
+        statuses: list[int] = []
+
+        def one(seed_body: dict[str, Any]) -> None:
+            statuses.append(httpx.post(url, json=seed_body, headers=alpha, timeout=60).status_code)
+
+        threads = [threading.Thread(target=one, args=(b,)) for b in burst]
+        for thread in threads:
+            thread.start()
+        waited = time.monotonic() + 20
+        while admission.inflight < 6 and time.monotonic() < waited:
+            time.sleep(0.005)
+        held = admission.shares.held_s.get("key:0", 0.0)
+        assert held > 12 + 2  # alpha holds more than a share of two, and one more
+        # beta's first request: never refused for a share, only for time (alpha's
+        # admitted work is due before it); from now on beta counts as wanting work
+        second = httpx.post(url, json={**body, "seed": 1}, headers=beta, timeout=60)
+        # alpha's next one: past its share now that two clients want work
+        third = httpx.post(url, json={**body, "seed": 2}, headers=alpha, timeout=60)
+        for thread in threads:
+            thread.join(60)
+    assert second.status_code in (200, 429)
+    if second.status_code == 429:
+        assert "its share" not in second.json()["error"]["message"]
+    assert third.status_code == 429
+    assert "its share is 12.00 pool-s while 2 clients want work" in third.json()["error"]["message"]
+    assert third.headers["retry-after"] == "1"
+    assert 200 in statuses and len(statuses) == len(burst)
