@@ -492,8 +492,8 @@ def test_a_bursting_key_is_held_to_its_share_once_another_key_wants_work() -> No
         threads = [threading.Thread(target=one, args=(b,)) for b in burst]
         for thread in threads:
             thread.start()
-        waited = time.monotonic() + 20
-        while admission.inflight < 6 and time.monotonic() < waited:
+        waited = time.monotonic() + 20  # a bound, not a timing: the burst arrives at once
+        while admission.inflight < 8 and time.monotonic() < waited:
             time.sleep(0.005)
         held = admission.shares.held_s.get("key:0", 0.0)
         assert held > 12 + 2  # alpha holds more than a share of two, and one more
