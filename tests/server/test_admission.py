@@ -170,7 +170,18 @@ def test_a_refusal_is_counted_and_the_backlog_returns_to_zero(server: InProcessS
 # -- the admission rule on its own, with made-up costs ---------------------------------
 
 
-def _admission(headroom: float = 1.0) -> Admission:
+class Clock:
+    """A clock that moves only when told: the fluid model drains with time, and these
+    tests must not depend on how long the machine takes to run them."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _admission(headroom: float = 1.0, clock: Clock | None = None) -> Admission:
     # TOWER's two blocks take the general rule: priced here like the calibrated world
     costs = CostModel(
         {
@@ -180,32 +191,65 @@ def _admission(headroom: float = 1.0) -> Admission:
             "next_best_action:general": 0.01,
         }
     )
-    return Admission(max_inflight=100, retry_after_s=1.0, headroom=headroom, costs=costs)
-
-
-def test_the_first_request_on_an_empty_backlog_is_admitted_however_large() -> None:
-    admission = _admission()
-    query = action_query({"tower": TOWER, "samples": 1000, "grid": [5, 5]})
-    ticket = admission.admit(
-        "next_best_action", query, timeout_s=0.1, serving=True, workers=2, parallelism=2
+    return Admission(
+        max_inflight=100,
+        retry_after_s=1.0,
+        headroom=headroom,
+        costs=costs,
+        clock=clock or Clock(),
     )
+
+
+def test_a_request_whose_own_cost_alone_passes_its_deadline_is_refused_on_an_idle_pool() -> None:
+    admission = _admission(headroom=0.8)
+    query = action_query({"tower": TOWER, "samples": 100, "grid": [5, 5]})  # 75 pool-s
+    with pytest.raises(Overloaded) as refused:
+        admission.admit(
+            "next_best_action", query, timeout_s=30, serving=True, workers=2, parallelism=2
+        )
+    # 37.5 s on two workers > 0.8 x 30 s: said so, and nothing was admitted
+    assert "its own computation, about 37.50 s on 2 worker(s)" in refused.value.message
+    assert "0.8 x its deadline of 30.00 s" in refused.value.message
+    assert refused.value.retry_after >= 1.0
+    assert admission.inflight == 0 and admission.backlog_s == 0
+    ticket = admission.admit(
+        "next_best_action", query, timeout_s=60, serving=True, workers=2, parallelism=2
+    )  # 37.5 s <= 0.8 x 60 s
     assert ticket.cost_s == pytest.approx(0.01 * work_units("next_best_action", query))
-    assert ticket.cost_s > 0.1
 
 
 def test_a_request_past_its_deadline_is_refused_with_the_wait_as_retry_after() -> None:
     admission = _admission(headroom=0.5)
     query = stability_query({"tower": TOWER, "samples": 50})  # 100 units: 1 pool-second
-    for _ in range(4):  # 4 pool-seconds on 2 workers: 2 s of backlog
-        admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
+    for _ in range(3):  # 3 pool-seconds on 2 workers, each answered within 0.5 x 4.2 s
+        admission.admit("stability", query, timeout_s=4.2, serving=True, workers=2, parallelism=1)
     with pytest.raises(Overloaded) as refused:
-        # predicted 2 s + 1 s > 0.5 x 4 s
-        admission.admit("stability", query, timeout_s=4, serving=True, workers=2, parallelism=1)
-    assert refused.value.retry_after == pytest.approx(1.0)
+        # behind them (a later deadline): predicted 1.5 s + 1 s > 0.5 x 4.4 s
+        admission.admit("stability", query, timeout_s=4.4, serving=True, workers=2, parallelism=1)
+    assert refused.value.retry_after == pytest.approx(0.3, abs=1e-3)
     admitted = admission.admit(
         "stability", query, timeout_s=6, serving=True, workers=2, parallelism=1
-    )  # 3 s <= 0.5 x 6 s
+    )  # 2.5 s <= 0.5 x 6 s
     assert admitted.cost_s == pytest.approx(1.0)
+
+
+def test_an_urgent_request_goes_ahead_of_patient_ones_of_the_same_cost() -> None:
+    admission = _admission(headroom=0.8)
+    query = stability_query({"tower": TOWER, "samples": 50})  # 1 pool-second
+    for _ in range(4):  # 2 s of backlog on 2 workers, none of it in a hurry: due in 4 s
+        admission.admit("stability", query, timeout_s=60, serving=True, workers=2, parallelism=1)
+    # first come it would answer in 2 s + 1 s > 0.8 x 3 s; due at its deadline, before
+    # them, in 2 s: its own second and one job that may hold the worker it needs
+    urgent = admission.admit(
+        "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1
+    )
+    assert admission._queue[0] is urgent
+    assert urgent.predicted_s == pytest.approx(2.0)
+    # with a worker idle nothing holds it up
+    idle = admission.admit(
+        "stability", query, timeout_s=3, serving=True, workers=2, parallelism=1, idle_workers=1
+    )
+    assert idle.predicted_s == pytest.approx(0.5 + 1.0)  # the urgent one ahead, then its own
 
 
 def test_the_cost_model_follows_measured_compute() -> None:
@@ -229,11 +273,13 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
     calibrated = stability_query({"tower": three, "samples": 50})
     general = stability_query({"tower": bricks, "samples": 50})
     reference = stability_query({"tower": three, "samples": 50, "mode": "reference"})
-    assert cost_key("stability", calibrated) == "stability:calibrated"
-    assert cost_key("stability", general) == "stability:general"
+    assert cost_key("stability", calibrated) == "stability:calibrated:3"
+    assert cost_key("stability", general) == "stability:general:3"
     assert cost_key("stability", reference) == "stability"  # its units count 100x already
     costs = CostModel({"stability": 0.01, "next_best_action": 0.01})
-    admission = Admission(max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs)
+    admission = Admission(
+        max_inflight=100, retry_after_s=1.0, headroom=1.0, costs=costs, clock=Clock()
+    )
     first = admission.admit(
         "stability", calibrated, timeout_s=60, serving=True, workers=2, parallelism=1
     )
@@ -241,7 +287,227 @@ def test_a_query_is_priced_by_the_rule_set_its_samples_take() -> None:
         "stability", general, timeout_s=60, serving=True, workers=2, parallelism=1
     )
     assert second.cost_s == pytest.approx(first.cost_s * WORLD_PRIOR["general"])
-    # each rule set learns its own cost from what the pool measures
+    # each rule set and tower size learns its own cost from what the pool measures
     admission.leave(second, compute_s=second.cost_s * 2)
-    assert costs.s_per_unit["stability:general"] > 0.01 * WORLD_PRIOR["general"]
-    assert costs.s_per_unit["stability:calibrated"] == pytest.approx(0.01)
+    assert costs.s_per_unit["stability:general:3"] > 0.01 * WORLD_PRIOR["general"]
+    assert costs.s_per_unit["stability:calibrated:3"] == pytest.approx(0.01)
+
+
+def test_a_new_tower_size_starts_from_what_its_rule_set_has_learnt() -> None:
+    costs = CostModel({"stability": 0.01}, smoothing=0.5, rise=0.5)
+    costs.observe("stability:calibrated:3", 10, 1.0)  # 0.1 s per unit measured, prior 0.01
+    assert costs.s_per_unit["stability:calibrated:3"] == pytest.approx(0.055)
+    assert costs.estimate("stability:calibrated:5", 1) == pytest.approx(0.055)
+    assert costs.s_per_unit["stability"] == pytest.approx(0.01)  # the prior stays
+
+
+# -- the order the pool runs work in, and who goes ahead ----------------------------
+
+
+def _stability(samples: int) -> Any:
+    return stability_query({"tower": TOWER, "samples": samples})  # 2 x samples units
+
+
+def _action(samples: int) -> Any:
+    return action_query({"tower": TOWER, "samples": samples, "grid": [5, 5]})  # 75 x samples
+
+
+@dataclass
+class Done:
+    """A request's progress as evaluation.Spent reports it: compute of finished jobs."""
+
+    compute_s: float = 0.0
+
+
+def test_a_cheap_query_goes_ahead_of_dear_ones_and_is_priced_by_what_is_ahead_of_it() -> None:
+    admission = _admission(headroom=0.8)
+    first = Done()
+    for progress in (first, Done()):  # 2 x 3.75 pool-s of next-best action
+        admission.admit(
+            "next_best_action",
+            _action(5),
+            timeout_s=4.9,
+            serving=True,
+            workers=2,
+            parallelism=2,
+            progress=progress,
+        )
+    first.compute_s = 1.0  # a first round of the first one is done: 2.75 pool-s left
+    assert admission.backlog_s == pytest.approx(2.75 + 3.75)
+    # a next-best action behind them would answer in 3.25 + 1.875 s > 0.8 x 5 s: refused
+    with pytest.raises(Overloaded, match="until an answer"):
+        admission.admit(
+            "next_best_action", _action(5), timeout_s=5, serving=True, workers=2, parallelism=2
+        )
+    # a stability query of 0.1 pool-s with the same 5 s deadline runs first: admitted,
+    # predicted at its own cost plus one dear job that may hold the worker it needs
+    cheap = admission.admit(
+        "stability", _stability(5), timeout_s=5, serving=True, workers=2, parallelism=1
+    )
+    assert cheap.priority < admission._queue[-1].priority
+    assert admission._queue[0] is cheap
+    assert cheap.predicted_s == pytest.approx(1.875 + 0.1)
+    # the dear ones behind it are told they are 0.05 s later, still within 0.8 x 4.9 s
+    assert [t.predicted_s for t in admission._queue[1:]] == pytest.approx([1.925, 3.8], abs=1e-3)
+
+
+def test_a_cheap_query_that_would_make_an_admitted_one_late_is_refused() -> None:
+    admission = _admission(headroom=1.0)
+    # 3.75 s on two workers against a 3.8 s deadline: 0.05 s of slack
+    admission.admit(
+        "next_best_action", _action(10), timeout_s=3.8, serving=True, workers=2, parallelism=2
+    )
+    with pytest.raises(Overloaded, match="would delay an admitted request past its deadline"):
+        admission.admit(  # 0.5 pool-s ahead of it on two workers: 0.25 s later
+            "stability", _stability(25), timeout_s=60, serving=True, workers=2, parallelism=1
+        )
+    admitted = admission.admit(  # 0.04 pool-s: 0.02 s later, within the slack
+        "stability", _stability(2), timeout_s=60, serving=True, workers=2, parallelism=1
+    )
+    assert admission._queue[0] is admitted
+
+
+def test_one_clients_burst_leaves_a_share_for_another() -> None:
+    admission = _admission(headroom=1.0)
+    one = _stability(50)  # 1 pool-s each; 10 s deadlines on 2 workers: 20 pool-s fit
+
+    def ask(client: str) -> None:
+        admission.admit(
+            "stability", one, timeout_s=10, serving=True, workers=2, parallelism=1, client=client
+        )
+
+    for _ in range(10):
+        ask("key:0")  # alone, a client may take the whole pool
+    ask("key:1")  # another client's first request: 6 s ahead of it, admitted
+    with pytest.raises(Overloaded, match=r"its share is 10\.00 pool-s while 2 clients want work"):
+        ask("key:0")  # holding 10 pool-s, half the 20 that fit: no more for now
+    ask("key:1")
+    assert admission.shares.held_s == pytest.approx({"key:0": 10.0, "key:1": 2.0})
+    for ticket in list(admission._queue):
+        admission.leave(ticket, None)
+    assert admission.shares.held_s == {} and admission.inflight == 0
+
+
+def test_a_prediction_error_comes_back_from_leave_as_real_over_expected_latency() -> None:
+    clock = Clock()
+    admission = _admission(headroom=1.0, clock=clock)
+    ticket = admission.admit(
+        "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
+    )
+    clock.now += 2.0  # answered 2 s after admission: predicted 1 s
+    ratio = admission.leave(ticket, compute_s=1.0)
+    assert ratio == pytest.approx(2.0, rel=0.01)
+    assert admission.slowdowns == pytest.approx({"stability": 1.5}, rel=0.01)  # half-way up
+    assert admission.slowdown("next_best_action") == 1.0  # each method its own
+    quick = admission.admit(
+        "stability", _stability(50), timeout_s=10, serving=True, workers=2, parallelism=1
+    )
+    admission.leave(quick, compute_s=1.0)  # answered at once: far under its prediction
+    # a twentieth of the way down to 1, never below what compute says
+    assert admission.slowdowns["stability"] == pytest.approx(1.475, rel=0.01)
+
+
+# -- who is asking: the client a share is kept for, from both transports --------------
+
+
+def test_the_client_is_the_api_keys_index_over_rest_and_grpc_and_the_peer_without_keys() -> None:
+    keys = ["alpha-key", "beta-key"]
+    settings = Settings(
+        http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning", api_keys=keys
+    )
+    action = {**ACTION, "samples": 200}
+    with in_process(settings) as live:
+        shares = live.service.admission.shares
+        # 200 samples on one worker, priced by the prior (several seconds), against 0.8 x 1 s:
+        # refused at once, and the refusal is the client's
+        response = httpx.post(
+            f"{live.http_url}/v1/next-best-action",
+            json=action,
+            headers={"authorization": "Bearer beta-key", "x-timeout-ms": "1000"},
+        )
+        assert response.status_code == 429
+        assert "its own computation" in response.json()["error"]["message"]
+        assert list(shares.refused_at) == ["key:1"]  # the index, never the key
+        with grpc.insecure_channel(live.grpc_target) as channel:
+            call = channel.unary_unary(
+                f"/{SERVICE_NAME}/SelectNextBestAction",
+                request_serializer=lambda m: m.SerializeToString(),
+                response_deserializer=pb.NextBestActionResponse.FromString,
+            )
+            request = pb.NextBestActionRequest(
+                tower=pb.Tower(blocks=[pb.Block(position=b["position"]) for b in TOWER["blocks"]]),
+                samples=200,
+                grid=[5, 5],
+            )
+            with pytest.raises(grpc.RpcError) as refused:
+                call(request, timeout=1.0, metadata=(("authorization", "Bearer alpha-key"),))
+        assert refused.value.code() == grpc.StatusCode.RESOURCE_EXHAUSTED
+        assert set(shares.refused_at) == {"key:0", "key:1"}
+    settings = Settings(http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning")
+    with in_process(settings) as live:
+        with httpx.Client(base_url=live.http_url) as client:
+            response = client.post(
+                "/v1/next-best-action", json=action, headers={"x-timeout-ms": "1000"}
+            )
+        assert response.status_code == 429
+        (peer,) = live.service.admission.shares.refused_at
+        assert peer.startswith("127.0.0.1:")
+
+
+def test_a_method_with_nothing_in_flight_has_its_slowdown_relax_while_others_run() -> None:
+    clock = Clock()
+    admission = _admission(headroom=1.0, clock=clock)
+    admission.slowdowns.update({"stability": 5.0, "next_best_action": 3.0})
+    admission.admit(
+        "next_best_action", _action(1), timeout_s=60, serving=True, workers=2, parallelism=2
+    )
+    clock.now += 10.0  # one half-life: every stability refused meanwhile measured nothing
+    admission.admit(
+        "next_best_action", _action(1), timeout_s=60, serving=True, workers=2, parallelism=2
+    )
+    assert admission.slowdowns == pytest.approx({"stability": 3.0, "next_best_action": 3.0})
+
+
+def test_a_bursting_key_is_held_to_its_share_once_another_key_wants_work() -> None:
+    keys = ["alpha-key", "beta-key"]
+    settings = Settings(
+        http_port=0, grpc_port=0, workers=1, cache_size=0, log_level="warning", api_keys=keys
+    )
+    # priced by the prior at 2 s each (2000 units of the general rule; computed in a
+    # fraction of that): with 30 s deadlines 11 fit, 22 pool-s, on one worker that can
+    # finish 24 within the deadline; two clients' shares are 12 pool-s each
+    body = {"tower": TOWER, "samples": 1000}
+    timeout = {"x-timeout-ms": "30000"}
+    alpha = {"authorization": "Bearer alpha-key", **timeout}
+    beta = {"authorization": "Bearer beta-key", **timeout}
+    with in_process(settings) as live:
+        admission = live.service.admission
+        url = f"{live.http_url}/v1/stability"
+        burst = [{**body, "seed": 300 + i} for i in range(12)]
+        statuses: list[int] = []
+
+        def one(seed_body: dict[str, Any]) -> None:
+            statuses.append(httpx.post(url, json=seed_body, headers=alpha, timeout=60).status_code)
+
+        threads = [threading.Thread(target=one, args=(b,)) for b in burst]
+        for thread in threads:
+            thread.start()
+        waited = time.monotonic() + 20  # a bound, not a timing: the burst arrives at once
+        while admission.inflight < 8 and time.monotonic() < waited:
+            time.sleep(0.005)
+        held = admission.shares.held_s.get("key:0", 0.0)
+        assert held > 12 + 2  # alpha holds more than a share of two, and one more
+        # beta's first request: never refused for a share, only for time (alpha's
+        # admitted work is due before it); from now on beta counts as wanting work
+        second = httpx.post(url, json={**body, "seed": 1}, headers=beta, timeout=60)
+        # alpha's next one: past its share now that two clients want work
+        third = httpx.post(url, json={**body, "seed": 2}, headers=alpha, timeout=60)
+        for thread in threads:
+            thread.join(60)
+    assert second.status_code in (200, 429)
+    if second.status_code == 429:
+        assert "its share" not in second.json()["error"]["message"]
+    assert third.status_code == 429
+    assert "its share is 12.00 pool-s while 2 clients want work" in third.json()["error"]["message"]
+    assert third.headers["retry-after"] == "1"
+    assert 200 in statuses and len(statuses) == len(burst)
