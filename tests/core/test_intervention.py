@@ -18,7 +18,10 @@ TOWER = Tower((Block((0.0, 0.0, 0.0375)), Block((0.01, -0.02, 0.1125))))
 
 def model_and_simulator() -> tuple[TowerModel, PlacementWindowSimulator]:
     simulator = PlacementWindowSimulator(0.03)
-    return TowerModel(TOWER, Noise(), simulator, FlatPrior(), PlacedBlock()), simulator
+    model = TowerModel(
+        TOWER, Noise(), simulator.rollout, FlatPrior(), PlacedBlock(), physics=simulator.config
+    )
+    return model, simulator
 
 
 def test_without_do_the_action_comes_from_the_policy():

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
@@ -53,8 +53,8 @@ from pyro.distributions import constraints
 from pyro.distributions.torch_distribution import TorchDistribution
 
 from cobra_ppm.core.geometry import placement_batch, stability_batch
-from cobra_ppm.core.physics import REFERENCE, RolloutBatch, RolloutOptions, Simulator
-from cobra_ppm.core.types import Noise, PlacedBlock, PositionPrior, Tower
+from cobra_ppm.core.physics import RolloutBatch, RolloutResult
+from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 
@@ -154,18 +154,20 @@ class TowerModel:
 
     ``model(n_samples)`` answers the stability query (no placement);
     ``model(n_samples, n_candidates)`` adds the action, the actuation noise and the
-    placement of ``placed``. ``transition`` hands start states to ``simulator``
-    with ``options`` (where shortcuts apply, the share of the work, the cancel check);
-    the verdicts and their routes come back as the trace's deterministic sites.
+    placement of ``placed``. ``transition`` hands start states to ``simulate``, the
+    engine with everything the query's rollouts need bound to it (where shortcuts
+    apply, the share of the work, the cancel check: the Reasoner's business, not the
+    model's); the verdicts and their routes come back as the trace's deterministic
+    sites. ``physics`` places the block (its sizes and the table).
     """
 
     observed: Tower
     noise: Noise
-    simulator: Simulator
+    simulate: Callable[[RolloutBatch], RolloutResult]
     prior: Prior
     placed: PlacedBlock | None = None
     policy: Policy = centre_policy
-    options: RolloutOptions = REFERENCE
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     # every look z_1..z_K of the tower; empty: the one look ``observed``
     looks: tuple[Tower, ...] = ()
 
@@ -249,7 +251,7 @@ class TowerModel:
         """IsStable of every start state, and the route that decided it (same shape)."""
         positions = state.detach().cpu().numpy()
         if action is None:
-            result = self.simulator.rollout(stability_batch(positions, self.observed), self.options)
+            result = self.simulate(stability_batch(positions, self.observed))
             return (
                 torch.as_tensor(result.stable, dtype=torch.float64),
                 torch.as_tensor(result.routes, dtype=torch.float64),
@@ -257,7 +259,7 @@ class TowerModel:
         assert actuation is not None
         batch = self.placement_states(positions, action, actuation)
         n_cand, n_samp = batch.count // positions.shape[0], positions.shape[0]
-        result = self.simulator.rollout(batch, self.options)
+        result = self.simulate(batch)
         shape = (n_cand, n_samp)
         return (
             torch.as_tensor(result.stable.reshape(shape), dtype=torch.float64),
@@ -292,5 +294,5 @@ class TowerModel:
             self.observed,
             self.placed,
             applied.reshape(n_cand * n_samp, 3),
-            self.simulator.config,
+            self.physics,
         )

@@ -21,6 +21,7 @@ query may ask for either mode; every answer counts the samples each route decide
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -155,10 +156,10 @@ class Reasoner:
         return TowerModel(
             query.tower,
             query.noise,
-            self.simulator,
+            functools.partial(self.simulator.rollout, options=options),
             prior,
             placed,
-            options=options,
+            physics=self.simulator.config,
             looks=query.looks,
         )
 
