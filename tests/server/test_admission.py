@@ -9,6 +9,8 @@ answered within its deadline and the others get a 429 with Retry-After at once.
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 import time
 from collections.abc import Iterator
@@ -480,34 +482,57 @@ def test_a_bursting_key_is_held_to_its_share_once_another_key_wants_work() -> No
     timeout = {"x-timeout-ms": "30000"}
     alpha = {"authorization": "Bearer alpha-key", **timeout}
     beta = {"authorization": "Bearer beta-key", **timeout}
+    responses: dict[str, httpx.Response] = {}
+    statuses: list[int] = []
+
+    def post(name: str, seed: int, headers: dict[str, str]) -> None:
+        response = httpx.post(url, json={**body, "seed": seed}, headers=headers, timeout=60)
+        if name == "burst":
+            statuses.append(response.status_code)
+        else:
+            responses[name] = response
+
+    def decided(count: int) -> None:
+        # admission answers at once: a request is refused (its response is back) or
+        # admitted (in flight); a bound, not a timing
+        bound = time.monotonic() + 20
+        while len(statuses) + len(responses) + admission.inflight < count:
+            assert time.monotonic() < bound, "admission did not decide"
+            time.sleep(0.005)
+
     with in_process(settings) as live:
         admission = live.service.admission
         url = f"{live.http_url}/v1/stability"
-        burst = [{**body, "seed": 300 + i} for i in range(12)]
-        statuses: list[int] = []
-
-        def one(seed_body: dict[str, Any]) -> None:
-            statuses.append(httpx.post(url, json=seed_body, headers=alpha, timeout=60).status_code)
-
-        threads = [threading.Thread(target=one, args=(b,)) for b in burst]
-        for thread in threads:
-            thread.start()
-        waited = time.monotonic() + 20  # a bound, not a timing: the burst arrives at once
-        while admission.inflight < 8 and time.monotonic() < waited:
-            time.sleep(0.005)
-        held = admission.shares.held_s.get("key:0", 0.0)
-        assert held > 12 + 2  # alpha holds more than a share of two, and one more
-        # beta's first request: never refused for a share, only for time (alpha's
-        # admitted work is due before it); from now on beta counts as wanting work
-        second = httpx.post(url, json={**body, "seed": 1}, headers=beta, timeout=60)
-        # alpha's next one: past its share now that two clients want work
-        third = httpx.post(url, json={**body, "seed": 2}, headers=alpha, timeout=60)
+        (worker,) = live.service.pool.pids()
+        # the worker is frozen while the decisions are taken, so none of alpha's admitted
+        # work can finish (and stop counting) whatever the machine's speed
+        os.kill(worker, signal.SIGSTOP)
+        threads: list[threading.Thread] = []
+        try:
+            for i in range(12):
+                threads.append(threading.Thread(target=post, args=("burst", 300 + i, alpha)))
+                threads[-1].start()
+            decided(12)
+            held = admission.shares.held_s.get("key:0", 0.0)
+            assert held > 12 + 2  # alpha holds more than a share of two, and one more
+            # beta's first request: never refused for a share, only for time (alpha's
+            # admitted work is due before it); from now on beta counts as wanting work
+            threads.append(threading.Thread(target=post, args=("second", 1, beta)))
+            threads[-1].start()
+            decided(13)
+            # alpha's next one: past its share now that two clients want work
+            threads.append(threading.Thread(target=post, args=("third", 2, alpha)))
+            threads[-1].start()
+            decided(14)
+        finally:
+            os.kill(worker, signal.SIGCONT)
         for thread in threads:
             thread.join(60)
+    second, third = responses["second"], responses["third"]
     assert second.status_code in (200, 429)
     if second.status_code == 429:
         assert "its share" not in second.json()["error"]["message"]
     assert third.status_code == 429
     assert "its share is 12.00 pool-s while 2 clients want work" in third.json()["error"]["message"]
     assert third.headers["retry-after"] == "1"
-    assert 200 in statuses and len(statuses) == len(burst)
+    assert 200 in statuses and len(statuses) == 12
