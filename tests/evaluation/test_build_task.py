@@ -20,6 +20,7 @@ from cobra_ppm.evaluation.build_task import (
     TOWER_FELL,
     BuildSettings,
     build_trial,
+    build_trials,
     release,
     run_build,
 )
@@ -76,6 +77,23 @@ def test_every_policy_sees_the_same_perception_and_placement_draws() -> None:
     # nba and nba-cf decide their first placement from the same body: the same answer
     assert first["nba"]["action"] == first["nba-cf"]["action"]
     assert first["centre"]["latency_s"] == 0.0 and first["nba"]["latency_s"] > 0.0
+
+
+def test_a_trials_policies_sharing_answers_build_what_each_builds_alone() -> None:
+    settings = BuildSettings(trials=1, retries=1, seed=3, **SMALL)
+    shared = build_trials((0, settings, None))
+    alone = [build_trial((0, p, settings, None)) for p in POLICIES]
+
+    def built(record: dict) -> list:
+        return [(s["action"], s["applied"], s["outcome"], s["seed"]) for s in record["steps"]]
+
+    assert [r["policy"] for r in shared] == list(POLICIES)
+    assert [built(r) for r in shared] == [built(r) for r in alone]
+    # nba-cf's first decision is nba's body: answered once, its latency carried over
+    nba, cf = shared[POLICIES.index("nba")], shared[POLICIES.index("nba-cf")]
+    assert nba["steps"][0]["reused"] is False and cf["steps"][0]["reused"] is True
+    assert cf["steps"][0]["latency_s"] == nba["steps"][0]["latency_s"] > 0.0
+    assert not any(s.get("reused") for s in alone[POLICIES.index("nba-cf")]["steps"])
 
 
 def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> None:

@@ -21,12 +21,19 @@ noise: the ceiling of perception). Every policy sees the same perception draws a
 placement draws at the same (trial, level, attempt): common random numbers, so the
 policies are compared on paired trials.
 
+A run deals out trials, not (trial, policy) pairs: one worker runs every policy of a
+trial with one memo of the model's answers (:class:`Answers`). A query's answer is a
+pure function of its body, so a body two policies send alike (``nba`` and ``nba-cf``
+agree until the first retry) is answered once; the step records the latency of the
+computation that answered it and ``reused: true``.
+
 The robot perceives positions only: the perceived cubes are axis-aligned (a settled
 cube keeps a fraction of a degree of tilt in MuJoCo; the world keeps it).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -55,7 +62,7 @@ from cobra_ppm.evaluation.noise import (
     placement_sigma,
 )
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
-from cobra_ppm.evaluation.runner import ground_truth, run_records
+from cobra_ppm.evaluation.runner import ground_truth, run_cases
 from cobra_ppm.evaluation.scores import paired_difference, wilson
 from cobra_ppm.evaluation.towers import EDGE
 
@@ -169,6 +176,29 @@ def answer(method: Method, body: dict[str, Any], service: ServiceTarget | None) 
     return _models[service].answer(method, body)
 
 
+class Answers:
+    """A trial's memo of the model's answers, keyed by (method, body).
+
+    ``ask`` returns the answer, the seconds the computation took and whether it was
+    reused; a reused answer is the same dict a fresh query would return.
+    """
+
+    def __init__(self, service: ServiceTarget | None) -> None:
+        self.service = service
+        self._known: dict[str, tuple[dict[str, Any], float]] = {}
+
+    def ask(self, method: Method, body: dict[str, Any]) -> tuple[dict[str, Any], float, bool]:
+        key = method + json.dumps(body, sort_keys=True)
+        if key in self._known:
+            reply, latency = self._known[key]
+            return reply, latency, True
+        started = time.perf_counter()
+        reply = answer(method, body, self.service)
+        latency = time.perf_counter() - started
+        self._known[key] = (reply, latency)
+        return reply, latency, False
+
+
 def _draws(settings: BuildSettings, index: int, level: int, attempt: int, stream: int) -> Any:
     return np.random.default_rng([settings.seed, index, level, attempt, stream])
 
@@ -184,7 +214,7 @@ def decide(
     prior: list[dict[str, Any]] | None,
     settings: BuildSettings,
     seed: int,
-    service: ServiceTarget | None,
+    answers: Answers,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The policy's next-best-action body and its decision: (x, y), latency, Φ."""
     if policy == "centre":
@@ -209,21 +239,33 @@ def decide(
         body["adaptive"] = True
     if prior:
         body["prior"] = prior
-    started = time.perf_counter()
-    reply = answer("next_best_action", body, service)
-    latency = time.perf_counter() - started
+    reply, latency, reused = answers.ask("next_best_action", body)
     return body, {
         "action": [reply["action"]["x"], reply["action"]["y"]],
         "latency_s": latency,
+        "reused": reused,
         "elapsed_ms": reply["elapsed_ms"],
         "p_stable": reply["action"]["p_stable"],
         "feasible": reply["feasible"],
     }
 
 
+def build_trials(job: tuple[int, BuildSettings, ServiceTarget | None]) -> list[dict[str, Any]]:
+    """Every policy's loop on trial ``index``, sharing one memo of the model's answers."""
+    index, settings, service = job
+    answers = Answers(service)
+    return [_build_trial(index, policy, settings, answers) for policy in settings.policies]
+
+
 def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> dict[str, Any]:
     """One trial of one policy: build until ``blocks`` cubes stand or the tower falls."""
     index, policy, settings, service = job
+    return _build_trial(index, policy, settings, Answers(service))
+
+
+def _build_trial(
+    index: int, policy: str, settings: BuildSettings, answers: Answers
+) -> dict[str, Any]:
     truth = start_tower(settings)
     steps: list[dict[str, Any]] = []
     level, attempt, decision = len(truth), 0, 0
@@ -232,7 +274,7 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
     while len(truth) < settings.blocks:
         looks = perceive(truth, settings, _draws(settings, index, level, attempt, _LOOKS_STREAM))
         seed = _query_seed(settings, index, decision)
-        body, step = decide(policy, looks, truth, prior, settings, seed, service)
+        body, step = decide(policy, looks, truth, prior, settings, seed, answers)
         step["seed"] = seed
         decision += 1
         w_a = _draws(settings, index, level, attempt, _PLACE_STREAM).normal(size=3)
@@ -253,7 +295,7 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
             break
         if policy == "nba-cf":
             seed = _query_seed(settings, index, _COUNTERFACTUAL_SEEDS + decision)
-            prior = _counterfactual_prior(body, step, result, settings, service, seed)
+            prior = _counterfactual_prior(body, step, result, settings, answers, seed)
         attempt += 1
     height = len(truth) if not fell else level
     return {
@@ -273,7 +315,7 @@ def _counterfactual_prior(
     step: dict[str, Any],
     result: Release,
     settings: BuildSettings,
-    service: ServiceTarget | None,
+    answers: Answers,
     seed: int,
 ) -> list[dict[str, Any]] | None:
     """The failure's counterfactual on the decision's own perception: its ``posterior``."""
@@ -286,10 +328,9 @@ def _counterfactual_prior(
         samples=settings.samples,
         seed=seed,
     )
-    started = time.perf_counter()
-    reply = answer("counterfactual", query, service)
+    reply, latency, _ = answers.ask("counterfactual", query)
     step["counterfactual"] = {
-        "latency_s": time.perf_counter() - started,
+        "latency_s": latency,
         "supported": reply["supported"],
         "ess": reply["ess"],
         "p_evidence": reply["p_evidence"],
@@ -318,6 +359,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             "placed_mean": float(placed.mean()),
             "placed_counts": {str(k): int(np.sum(placed == k)) for k in np.unique(placed)},
             "retries": int(sum(s["attempt"] > 0 for r in rows for s in r["steps"])),
+            "reused_decisions": int(sum(s.get("reused", False) for r in rows for s in r["steps"])),
             "decision_latency_s": _latency(latencies) if policy != "centre" else None,
             "decision_latency_by_level_s": {
                 str(level): _latency(
@@ -415,10 +457,11 @@ def run_build(
 ) -> dict[str, Any]:
     """Run every (trial, policy) loop; write ``build.json``, ``build.md`` and ``build.png``."""
     started = time.perf_counter()
-    jobs = [(i, p, settings, service) for i in range(settings.trials) for p in settings.policies]
-    records = run_records(
-        build_trial, jobs, workers=workers, description="build", progress=progress
+    jobs = [(i, settings, service) for i in range(settings.trials)]
+    trials = run_cases(
+        build_trials, jobs, workers=workers, total=len(jobs), description="build", progress=progress
     )
+    records = sorted((r for trial in trials for r in trial), key=lambda r: r["index"])
     report: dict[str, Any] = {
         "task": "build",
         "settings": asdict(settings),
