@@ -247,6 +247,10 @@ def decide(
         "elapsed_ms": reply["elapsed_ms"],
         "p_stable": reply["action"]["p_stable"],
         "feasible": reply["feasible"],
+        # what the decision rule saw: Φ of the perceived centre, the set it averaged
+        "p_baseline": reply["baseline"]["p_stable"],
+        "stable_set": list(reply["stable_set"]),
+        "chosen_by": reply["chosen_by"],
     }
 
 
@@ -283,6 +287,9 @@ def _build_trial(
         )
         result = release(truth, applied)
         step.update(level=level, attempt=attempt, applied=applied.tolist(), outcome=result.outcome)
+        # where the top block was seen and where it was: the offsets of a decision
+        step["perceived_top"] = list(fuse_looks(looks).top.position[:2])
+        step["true_top"] = list(truth.top.position[:2])
         step["prior"] = prior is not None
         prior = None
         steps.append(step)
