@@ -136,6 +136,14 @@ def test_run_build_writes_the_table_the_plot_and_the_paired_intervals(tmp_path: 
         "nba-cf - centre",
         "nba-cf - nba",
     }
+    levels = report["summary"]["decisions_by_level"]
+    assert levels["centre"]["1"]["model_p_stable"] is None
+    assert levels["centre"]["1"]["offset_from_perceived_m"] == 0.0  # it aims at what it sees
+    nba_first = levels["nba"]["1"]
+    assert nba_first["releases"] >= 2 and 0.0 <= nba_first["stood"] <= 1.0
+    assert 0.0 <= nba_first["model_p_stable"] <= 1.0 and 0.0 <= nba_first["feasible"] <= 1.0
+    assert nba_first["offset_from_true_m"] > 0.0  # perception noise: the true top is elsewhere
+    assert "| nba | 1 |" in (tmp_path / "build.md").read_text()
     saved = json.loads((tmp_path / "build.json").read_text())
     assert len(saved["trials"]) == 6
     assert (tmp_path / "build.png").stat().st_size > 0

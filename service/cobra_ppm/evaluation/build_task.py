@@ -390,6 +390,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             ),
         }
     paired: dict[str, Any] = {}
+    by_level = {p: decisions_by_level(rows) for p, rows in by_policy.items()}
     top = settings.blocks
     for first, second in (
         ("nba", "centre"),
@@ -402,7 +403,49 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             a = np.array([r["height"] >= top for r in by_policy[first]])
             b = np.array([r["height"] >= top for r in by_policy[second]])
             paired[f"{first} - {second}"] = paired_difference(a, b)
-    return {"policies": table, "paired_at_top": paired}
+    return {"policies": table, "paired_at_top": paired, "decisions_by_level": by_level}
+
+
+def decisions_by_level(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per level: how often the placed cube stood in the world against the model's Φ.
+
+    Also how feasible the answers were, how far the commanded action was from the
+    perceived and from the true top centre (median, metres) and the stable set's size.
+    Steps recorded before these fields existed count only where they have them.
+    """
+    levels = sorted({s["level"] for r in rows for s in r["steps"]})
+    out: dict[str, Any] = {}
+    for level in levels:
+        steps = [s for r in rows for s in r["steps"] if s["level"] == level]
+        asked = [s for s in steps if s.get("p_stable") is not None]
+        seen = [s for s in steps if "perceived_top" in s]
+        out[str(level)] = {
+            "releases": len(steps),
+            "stood": float(np.mean([s["outcome"] == STOOD for s in steps])),
+            "model_p_stable": _mean([s["p_stable"] for s in asked]),
+            "model_p_baseline": _mean([s["p_baseline"] for s in asked if "p_baseline" in s]),
+            "feasible": _mean([float(s["feasible"]) for s in asked]),
+            "stood_feasible": _mean([s["outcome"] == STOOD for s in asked if s["feasible"]]),
+            "stood_infeasible": _mean([s["outcome"] == STOOD for s in asked if not s["feasible"]]),
+            "stable_set_median": _median(
+                [len(s["stable_set"]) for s in asked if "stable_set" in s]
+            ),
+            "offset_from_perceived_m": _median(
+                [float(np.hypot(*np.subtract(s["action"], s["perceived_top"]))) for s in seen]
+            ),
+            "offset_from_true_m": _median(
+                [float(np.hypot(*np.subtract(s["action"], s["true_top"]))) for s in seen]
+            ),
+        }
+    return out
+
+
+def _mean(values: list[Any]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _median(values: list[Any]) -> float | None:
+    return float(np.median(values)) if values else None
 
 
 def _proportion(successes: int, n: int) -> dict[str, Any]:
@@ -451,7 +494,38 @@ def markdown_table(report: dict[str, Any]) -> str:
     for name, d in report["summary"]["paired_at_top"].items():
         lo, hi = d["interval"]
         lines.append(f"- {name}: {d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}] (n = {d['n']})")
+    lines += ["", *decision_table(report["summary"].get("decisions_by_level", {}))]
     return "\n".join(lines)
+
+
+def decision_table(by_level: dict[str, Any]) -> list[str]:
+    """Per policy and level: the world's stood rate against the model's Φ, feasibility,
+    stood when feasible / infeasible, the action's offset from the perceived and true top."""
+    if not by_level:
+        return []
+
+    def cell(value: float | None, scale: float = 1.0, form: str = ".2f") -> str:
+        return "–" if value is None else format(value * scale, form)
+
+    lines = [
+        "Per level (a release: one placed cube; offsets are medians, mm):",
+        "",
+        "| policy | level | releases | stood | model Φ(action) | model Φ(centre) | feasible "
+        "| stood if feasible / infeasible | stable set | from perceived top | from true top |",
+        "|---" * 11 + "|",
+    ]
+    for policy, levels in by_level.items():
+        for level, row in levels.items():
+            lines.append(
+                f"| {policy} | {level} | {row['releases']} | {cell(row['stood'])} "
+                f"| {cell(row['model_p_stable'])} | {cell(row['model_p_baseline'])} "
+                f"| {cell(row['feasible'])} "
+                f"| {cell(row['stood_feasible'])} / {cell(row['stood_infeasible'])} "
+                f"| {cell(row['stable_set_median'], form='.0f')} "
+                f"| {cell(row['offset_from_perceived_m'], 1e3, '.1f')} "
+                f"| {cell(row['offset_from_true_m'], 1e3, '.1f')} |"
+            )
+    return lines
 
 
 def run_build(
