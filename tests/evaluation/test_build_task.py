@@ -20,6 +20,7 @@ from cobra_ppm.evaluation.build_task import (
     TOWER_FELL,
     BuildSettings,
     build_trial,
+    build_trials,
     release,
     run_build,
 )
@@ -78,6 +79,23 @@ def test_every_policy_sees_the_same_perception_and_placement_draws() -> None:
     assert first["centre"]["latency_s"] == 0.0 and first["nba"]["latency_s"] > 0.0
 
 
+def test_a_trials_policies_sharing_answers_build_what_each_builds_alone() -> None:
+    settings = BuildSettings(trials=1, retries=1, seed=3, **SMALL)
+    shared = build_trials((0, settings, None))
+    alone = [build_trial((0, p, settings, None)) for p in POLICIES]
+
+    def built(record: dict) -> list:
+        return [(s["action"], s["applied"], s["outcome"], s["seed"]) for s in record["steps"]]
+
+    assert [r["policy"] for r in shared] == list(POLICIES)
+    assert [built(r) for r in shared] == [built(r) for r in alone]
+    # nba-cf's first decision is nba's body: answered once, its latency carried over
+    nba, cf = shared[POLICIES.index("nba")], shared[POLICIES.index("nba-cf")]
+    assert nba["steps"][0]["reused"] is False and cf["steps"][0]["reused"] is True
+    assert cf["steps"][0]["latency_s"] == nba["steps"][0]["latency_s"] > 0.0
+    assert not any(s.get("reused") for s in alone[POLICIES.index("nba-cf")]["steps"])
+
+
 def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> None:
     # the default placement noise often drops the first cube off; find a trial that does
     settings = BuildSettings(trials=1, retries=1, seed=0, **SMALL)
@@ -118,6 +136,14 @@ def test_run_build_writes_the_table_the_plot_and_the_paired_intervals(tmp_path: 
         "nba-cf - centre",
         "nba-cf - nba",
     }
+    levels = report["summary"]["decisions_by_level"]
+    assert levels["centre"]["1"]["model_p_stable"] is None
+    assert levels["centre"]["1"]["offset_from_perceived_m"] == 0.0  # it aims at what it sees
+    nba_first = levels["nba"]["1"]
+    assert nba_first["releases"] >= 2 and 0.0 <= nba_first["stood"] <= 1.0
+    assert 0.0 <= nba_first["model_p_stable"] <= 1.0 and 0.0 <= nba_first["feasible"] <= 1.0
+    assert nba_first["offset_from_true_m"] > 0.0  # perception noise: the true top is elsewhere
+    assert "| nba | 1 |" in (tmp_path / "build.md").read_text()
     saved = json.loads((tmp_path / "build.json").read_text())
     assert len(saved["trials"]) == 6
     assert (tmp_path / "build.png").stat().st_size > 0

@@ -21,12 +21,19 @@ noise: the ceiling of perception). Every policy sees the same perception draws a
 placement draws at the same (trial, level, attempt): common random numbers, so the
 policies are compared on paired trials.
 
+A run deals out trials, not (trial, policy) pairs: one worker runs every policy of a
+trial with one memo of the model's answers (:class:`Answers`). A query's answer is a
+pure function of its body, so a body two policies send alike (``nba`` and ``nba-cf``
+agree until the first retry) is answered once; the step records the latency of the
+computation that answered it and ``reused: true``.
+
 The robot perceives positions only: the perceived cubes are axis-aligned (a settled
 cube keeps a fraction of a degree of tilt in MuJoCo; the world keeps it).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -55,7 +62,7 @@ from cobra_ppm.evaluation.noise import (
     placement_sigma,
 )
 from cobra_ppm.evaluation.results import case_seed, provenance, write_json
-from cobra_ppm.evaluation.runner import ground_truth, run_records
+from cobra_ppm.evaluation.runner import ground_truth, run_cases
 from cobra_ppm.evaluation.scores import paired_difference, wilson
 from cobra_ppm.evaluation.towers import EDGE
 
@@ -169,6 +176,29 @@ def answer(method: Method, body: dict[str, Any], service: ServiceTarget | None) 
     return _models[service].answer(method, body)
 
 
+class Answers:
+    """A trial's memo of the model's answers, keyed by (method, body).
+
+    ``ask`` returns the answer, the seconds the computation took and whether it was
+    reused; a reused answer is the same dict a fresh query would return.
+    """
+
+    def __init__(self, service: ServiceTarget | None) -> None:
+        self.service = service
+        self._known: dict[str, tuple[dict[str, Any], float]] = {}
+
+    def ask(self, method: Method, body: dict[str, Any]) -> tuple[dict[str, Any], float, bool]:
+        key = method + json.dumps(body, sort_keys=True)
+        if key in self._known:
+            reply, latency = self._known[key]
+            return reply, latency, True
+        started = time.perf_counter()
+        reply = answer(method, body, self.service)
+        latency = time.perf_counter() - started
+        self._known[key] = (reply, latency)
+        return reply, latency, False
+
+
 def _draws(settings: BuildSettings, index: int, level: int, attempt: int, stream: int) -> Any:
     return np.random.default_rng([settings.seed, index, level, attempt, stream])
 
@@ -184,7 +214,7 @@ def decide(
     prior: list[dict[str, Any]] | None,
     settings: BuildSettings,
     seed: int,
-    service: ServiceTarget | None,
+    answers: Answers,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The policy's next-best-action body and its decision: (x, y), latency, Φ."""
     if policy == "centre":
@@ -209,21 +239,37 @@ def decide(
         body["adaptive"] = True
     if prior:
         body["prior"] = prior
-    started = time.perf_counter()
-    reply = answer("next_best_action", body, service)
-    latency = time.perf_counter() - started
+    reply, latency, reused = answers.ask("next_best_action", body)
     return body, {
         "action": [reply["action"]["x"], reply["action"]["y"]],
         "latency_s": latency,
+        "reused": reused,
         "elapsed_ms": reply["elapsed_ms"],
         "p_stable": reply["action"]["p_stable"],
         "feasible": reply["feasible"],
+        # what the decision rule saw: Φ of the perceived centre, the set it averaged
+        "p_baseline": reply["baseline"]["p_stable"],
+        "stable_set": list(reply["stable_set"]),
+        "chosen_by": reply["chosen_by"],
     }
+
+
+def build_trials(job: tuple[int, BuildSettings, ServiceTarget | None]) -> list[dict[str, Any]]:
+    """Every policy's loop on trial ``index``, sharing one memo of the model's answers."""
+    index, settings, service = job
+    answers = Answers(service)
+    return [_build_trial(index, policy, settings, answers) for policy in settings.policies]
 
 
 def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> dict[str, Any]:
     """One trial of one policy: build until ``blocks`` cubes stand or the tower falls."""
     index, policy, settings, service = job
+    return _build_trial(index, policy, settings, Answers(service))
+
+
+def _build_trial(
+    index: int, policy: str, settings: BuildSettings, answers: Answers
+) -> dict[str, Any]:
     truth = start_tower(settings)
     steps: list[dict[str, Any]] = []
     level, attempt, decision = len(truth), 0, 0
@@ -232,7 +278,7 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
     while len(truth) < settings.blocks:
         looks = perceive(truth, settings, _draws(settings, index, level, attempt, _LOOKS_STREAM))
         seed = _query_seed(settings, index, decision)
-        body, step = decide(policy, looks, truth, prior, settings, seed, service)
+        body, step = decide(policy, looks, truth, prior, settings, seed, answers)
         step["seed"] = seed
         decision += 1
         w_a = _draws(settings, index, level, attempt, _PLACE_STREAM).normal(size=3)
@@ -241,6 +287,9 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
         )
         result = release(truth, applied)
         step.update(level=level, attempt=attempt, applied=applied.tolist(), outcome=result.outcome)
+        # where the top block was seen and where it was: the offsets of a decision
+        step["perceived_top"] = list(fuse_looks(looks).top.position[:2])
+        step["true_top"] = list(truth.top.position[:2])
         step["prior"] = prior is not None
         prior = None
         steps.append(step)
@@ -253,7 +302,7 @@ def build_trial(job: tuple[int, str, BuildSettings, ServiceTarget | None]) -> di
             break
         if policy == "nba-cf":
             seed = _query_seed(settings, index, _COUNTERFACTUAL_SEEDS + decision)
-            prior = _counterfactual_prior(body, step, result, settings, service, seed)
+            prior = _counterfactual_prior(body, step, result, settings, answers, seed)
         attempt += 1
     height = len(truth) if not fell else level
     return {
@@ -273,7 +322,7 @@ def _counterfactual_prior(
     step: dict[str, Any],
     result: Release,
     settings: BuildSettings,
-    service: ServiceTarget | None,
+    answers: Answers,
     seed: int,
 ) -> list[dict[str, Any]] | None:
     """The failure's counterfactual on the decision's own perception: its ``posterior``."""
@@ -286,10 +335,9 @@ def _counterfactual_prior(
         samples=settings.samples,
         seed=seed,
     )
-    started = time.perf_counter()
-    reply = answer("counterfactual", query, service)
+    reply, latency, _ = answers.ask("counterfactual", query)
     step["counterfactual"] = {
-        "latency_s": time.perf_counter() - started,
+        "latency_s": latency,
         "supported": reply["supported"],
         "ess": reply["ess"],
         "p_evidence": reply["p_evidence"],
@@ -318,6 +366,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             "placed_mean": float(placed.mean()),
             "placed_counts": {str(k): int(np.sum(placed == k)) for k in np.unique(placed)},
             "retries": int(sum(s["attempt"] > 0 for r in rows for s in r["steps"])),
+            "reused_decisions": int(sum(s.get("reused", False) for r in rows for s in r["steps"])),
             "decision_latency_s": _latency(latencies) if policy != "centre" else None,
             "decision_latency_by_level_s": {
                 str(level): _latency(
@@ -341,6 +390,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             ),
         }
     paired: dict[str, Any] = {}
+    by_level = {p: decisions_by_level(rows) for p, rows in by_policy.items()}
     top = settings.blocks
     for first, second in (
         ("nba", "centre"),
@@ -353,7 +403,49 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             a = np.array([r["height"] >= top for r in by_policy[first]])
             b = np.array([r["height"] >= top for r in by_policy[second]])
             paired[f"{first} - {second}"] = paired_difference(a, b)
-    return {"policies": table, "paired_at_top": paired}
+    return {"policies": table, "paired_at_top": paired, "decisions_by_level": by_level}
+
+
+def decisions_by_level(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per level: how often the placed cube stood in the world against the model's Φ.
+
+    Also how feasible the answers were, how far the commanded action was from the
+    perceived and from the true top centre (median, metres) and the stable set's size.
+    Steps recorded before these fields existed count only where they have them.
+    """
+    levels = sorted({s["level"] for r in rows for s in r["steps"]})
+    out: dict[str, Any] = {}
+    for level in levels:
+        steps = [s for r in rows for s in r["steps"] if s["level"] == level]
+        asked = [s for s in steps if s.get("p_stable") is not None]
+        seen = [s for s in steps if "perceived_top" in s]
+        out[str(level)] = {
+            "releases": len(steps),
+            "stood": float(np.mean([s["outcome"] == STOOD for s in steps])),
+            "model_p_stable": _mean([s["p_stable"] for s in asked]),
+            "model_p_baseline": _mean([s["p_baseline"] for s in asked if "p_baseline" in s]),
+            "feasible": _mean([float(s["feasible"]) for s in asked]),
+            "stood_feasible": _mean([s["outcome"] == STOOD for s in asked if s["feasible"]]),
+            "stood_infeasible": _mean([s["outcome"] == STOOD for s in asked if not s["feasible"]]),
+            "stable_set_median": _median(
+                [len(s["stable_set"]) for s in asked if "stable_set" in s]
+            ),
+            "offset_from_perceived_m": _median(
+                [float(np.hypot(*np.subtract(s["action"], s["perceived_top"]))) for s in seen]
+            ),
+            "offset_from_true_m": _median(
+                [float(np.hypot(*np.subtract(s["action"], s["true_top"]))) for s in seen]
+            ),
+        }
+    return out
+
+
+def _mean(values: list[Any]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _median(values: list[Any]) -> float | None:
+    return float(np.median(values)) if values else None
 
 
 def _proportion(successes: int, n: int) -> dict[str, Any]:
@@ -402,7 +494,38 @@ def markdown_table(report: dict[str, Any]) -> str:
     for name, d in report["summary"]["paired_at_top"].items():
         lo, hi = d["interval"]
         lines.append(f"- {name}: {d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}] (n = {d['n']})")
+    lines += ["", *decision_table(report["summary"].get("decisions_by_level", {}))]
     return "\n".join(lines)
+
+
+def decision_table(by_level: dict[str, Any]) -> list[str]:
+    """Per policy and level: the world's stood rate against the model's Φ, feasibility,
+    stood when feasible / infeasible, the action's offset from the perceived and true top."""
+    if not by_level:
+        return []
+
+    def cell(value: float | None, scale: float = 1.0, form: str = ".2f") -> str:
+        return "–" if value is None else format(value * scale, form)
+
+    lines = [
+        "Per level (a release: one placed cube; offsets are medians, mm):",
+        "",
+        "| policy | level | releases | stood | model Φ(action) | model Φ(centre) | feasible "
+        "| stood if feasible / infeasible | stable set | from perceived top | from true top |",
+        "|---" * 11 + "|",
+    ]
+    for policy, levels in by_level.items():
+        for level, row in levels.items():
+            lines.append(
+                f"| {policy} | {level} | {row['releases']} | {cell(row['stood'])} "
+                f"| {cell(row['model_p_stable'])} | {cell(row['model_p_baseline'])} "
+                f"| {cell(row['feasible'])} "
+                f"| {cell(row['stood_feasible'])} / {cell(row['stood_infeasible'])} "
+                f"| {cell(row['stable_set_median'], form='.0f')} "
+                f"| {cell(row['offset_from_perceived_m'], 1e3, '.1f')} "
+                f"| {cell(row['offset_from_true_m'], 1e3, '.1f')} |"
+            )
+    return lines
 
 
 def run_build(
@@ -415,10 +538,11 @@ def run_build(
 ) -> dict[str, Any]:
     """Run every (trial, policy) loop; write ``build.json``, ``build.md`` and ``build.png``."""
     started = time.perf_counter()
-    jobs = [(i, p, settings, service) for i in range(settings.trials) for p in settings.policies]
-    records = run_records(
-        build_trial, jobs, workers=workers, description="build", progress=progress
+    jobs = [(i, settings, service) for i in range(settings.trials)]
+    trials = run_cases(
+        build_trials, jobs, workers=workers, total=len(jobs), description="build", progress=progress
     )
+    records = sorted((r for trial in trials for r in trial), key=lambda r: r["index"])
     report: dict[str, Any] = {
         "task": "build",
         "settings": asdict(settings),
