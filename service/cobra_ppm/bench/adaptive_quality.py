@@ -33,10 +33,10 @@ from cobra_ppm.core.queries import ActionQuery, action_query
 from cobra_ppm.core.results import NextBestActionResult
 from cobra_ppm.evaluation.action_task import (
     ActionSettings,
-    _tower_and_view,
     execute,
     placement_draws,
     query_body,
+    tower_and_view,
 )
 from cobra_ppm.evaluation.runner import reasoner, run_records
 
@@ -76,7 +76,7 @@ class QualitySettings:
 def tower_query(index: int, settings: QualitySettings) -> tuple[Any, Any, ActionQuery]:
     """The true tower, the perceived one, and the model's query on it."""
     task = settings.action_settings()
-    tower, seen = _tower_and_view(index, task)
+    tower, seen = tower_and_view(index, task)
     query = action_query(query_body(seen, task, index))  # Task 2's own query
     return tower, seen, query
 

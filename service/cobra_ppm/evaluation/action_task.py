@@ -99,7 +99,7 @@ def _executions(
     return runs
 
 
-def _tower_and_view(index: int, settings: ActionSettings) -> tuple[Tower, Tower]:
+def tower_and_view(index: int, settings: ActionSettings) -> tuple[Tower, Tower]:
     rng = np.random.default_rng([settings.seed, index])
     tower = standing_tower(rng, 2, settings.offset_sigma, ground_truth())
     seen = WorldNoise(observation_sigma=settings.world_observation_sigma).perceive(tower, rng)
@@ -122,7 +122,7 @@ def query_body(seen: Tower, settings: ActionSettings, index: int) -> dict[str, A
 def perceive_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
     """One tower drawn and perceived; the model's query body (the service mode's first step)."""
     index, settings = job
-    _, seen = _tower_and_view(index, settings)
+    _, seen = tower_and_view(index, settings)
     return {"index": index, "body": query_body(seen, settings, index)}
 
 
@@ -178,7 +178,7 @@ def _record(
 def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
     """One tower: draw it, perceive it, choose (model and baseline), execute in MuJoCo."""
     index, settings = job
-    tower, seen = _tower_and_view(index, settings)
+    tower, seen = tower_and_view(index, settings)
     answer = local_answer("next_best_action", query_body(seen, settings, index))
     return _record(index, settings, tower, seen, answer)
 
@@ -186,7 +186,7 @@ def action_case(job: tuple[int, ActionSettings]) -> dict[str, Any]:
 def execute_case(job: tuple[int, ActionSettings, dict[str, Any]]) -> dict[str, Any]:
     """One tower re-drawn (the same seed) and the service's answer executed in MuJoCo."""
     index, settings, answer = job
-    tower, seen = _tower_and_view(index, settings)
+    tower, seen = tower_and_view(index, settings)
     return _record(index, settings, tower, seen, answer)
 
 
