@@ -79,8 +79,8 @@ def test_fast_next_best_action_agrees_with_the_reference():
 
 @pytest.mark.parametrize("mode", ["fast", "reference"])
 def test_shares_of_the_work_merge_into_the_unsplit_answer(mode):
-    from cobra_ppm.core.physics import StaticShare
-    from cobra_ppm.core.reasoner import Reasoner, merge_parts
+    from cobra_ppm.core.reasoner import Reasoner
+    from cobra_ppm.core.split import StaticShare, merge_parts
 
     t = Tower((Block((0.0, 0.0, 0.0375)), Block((0.012, -0.006, 0.1125))))
     samples = 12 if mode == "fast" else 4

@@ -31,7 +31,8 @@ import torch
 
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
 from cobra_ppm.core.queries import Defaults, Mode
-from cobra_ppm.core.reasoner import Reasoner, merge_parts
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.split import merge_parts
 from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
 from cobra_ppm.evaluation.noise import (
     ISOTROPIC_ACTION_SIGMA,

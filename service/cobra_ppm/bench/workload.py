@@ -17,7 +17,8 @@ import torch
 
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import Defaults
-from cobra_ppm.core.reasoner import Reasoner, merge_parts
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.split import merge_parts
 from cobra_ppm.core.types import Block, Limits, Tower
 
 CUBE = 0.075

@@ -18,7 +18,7 @@ it would rest, so the release drop itself is not counted as movement.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
 
@@ -28,6 +28,7 @@ from cobra_ppm.core.types import PhysicsConfig
 
 if TYPE_CHECKING:
     from cobra_ppm.core.envelope import Envelope
+    from cobra_ppm.core.split import Share
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ class RolloutResult:
     tilt_deg: np.ndarray  # (M,) largest tilt of a block's up axis, degrees
     steps: np.ndarray  # (M,) physics steps simulated (0 = decided without simulating)
     # (M,) int: SCREEN, EARLY_STOP, FULL, or UNDECIDED where another share of the work
-    # (see :class:`Share`) holds the sample; None = every sample simulated in full
+    # (``split.Share``) holds the sample; None = every sample simulated in full
     route: np.ndarray | None = None
     # (M, B) bool: which blocks moved past the verdict's thresholds at the pose judged
     # (the horizon's, or an early stop's); None = the engine did not report it
@@ -151,60 +152,21 @@ class RolloutResult:
         return self.routes != UNDECIDED
 
 
-class Share(Protocol):
-    """Which of the start states handed to a physics engine it simulates itself.
-
-    Workers that run the same query (same seed, so the same draws and the same
-    start states in the same order) each with one share of a deal together decide
-    every sample exactly once, so the merged answer equals the unsplit one.
-    """
-
-    @property
-    def lead(self) -> bool:
-        """The share that also counts the verdicts a screen decided (once per deal)."""
-        ...
-
-    def indices(self, count: int) -> Iterator[int]:
-        """The positions, among ``count`` start states, this share simulates."""
-        ...
-
-
-@dataclass(frozen=True)
-class StaticShare:
-    """Every ``parts``-th start state from ``part``: a fixed deal."""
-
-    part: int = 0
-    parts: int = 1
-
-    def __post_init__(self) -> None:
-        if not 0 <= self.part < self.parts:
-            raise ValueError(f"share {self.part} of {self.parts}")
-
-    @property
-    def lead(self) -> bool:
-        return self.part == 0
-
-    def indices(self, count: int) -> Iterator[int]:
-        return iter(range(self.part, count, self.parts))
-
-
-WHOLE = StaticShare()
-
-
 @dataclass(frozen=True)
 class RolloutOptions:
     """Everything a rollout needs besides its start states, passed with every call.
 
     ``envelope``: where the fast path's shortcuts apply (:mod:`cobra_ppm.core.envelope`);
     None runs every sample for the full horizon (the reference). ``share``: which of the
-    samples left to the physics engine it simulates itself. ``interrupt``: checked
+    samples left to the physics engine it simulates itself (:mod:`cobra_ppm.core.split`);
+    None: all of them. ``interrupt``: checked
     between rollouts; True stops the computation with DeadlineExceeded. ``triage``:
     given the screen's verdicts (``sure_stable`` (M,), ``ambiguous`` (M,)), which of the
     ambiguous start states to simulate (M,); the others are SKIPPED. None simulates all.
     """
 
     envelope: Envelope | None = None
-    share: Share = WHOLE
+    share: Share | None = None
     interrupt: Callable[[], bool] | None = None
     triage: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
 

@@ -47,6 +47,7 @@ from cobra_ppm.core.physics import (
     tilt_degrees,
     up_axes,
 )
+from cobra_ppm.core.split import WHOLE
 from cobra_ppm.core.types import PhysicsConfig
 from cobra_ppm.errors import DeadlineExceeded
 
@@ -126,7 +127,8 @@ class PyBulletSimulator:
             if envelope is None or not general.any()
             else envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
         )
-        for i in options.share.indices(n):
+        share = WHOLE if options.share is None else options.share
+        for i in share.indices(n):
             if options.interrupt is not None and options.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             rule: EarlyStop | GeneralRule | None = (

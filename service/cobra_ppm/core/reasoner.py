@@ -25,7 +25,7 @@ import functools
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -51,16 +51,7 @@ from cobra_ppm.core.inference import (
     wilson_interval,
 )
 from cobra_ppm.core.model import FlatPrior, GaussianPositionPrior, Prior, TowerModel
-from cobra_ppm.core.physics import (
-    SCREEN,
-    SKIPPED,
-    UNDECIDED,
-    WHOLE,
-    RolloutOptions,
-    Routes,
-    Share,
-    Simulator,
-)
+from cobra_ppm.core.physics import SKIPPED, UNDECIDED, RolloutOptions, Routes, Simulator
 from cobra_ppm.core.procedure import Evaluator, drive
 from cobra_ppm.core.queries import (
     ActionQuery,
@@ -78,6 +69,7 @@ from cobra_ppm.core.results import (
     SampleDetail,
     StabilityResult,
 )
+from cobra_ppm.core.split import WHOLE, CandidatePart, Share, merge_outcomes, merge_parts, part_of
 from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
 
@@ -293,23 +285,13 @@ class Reasoner:
                 actions.shape[0],
                 intervention={"action": actions},
             )
-        # an adaptive batch is a window of the query's draws: only its columns are kept
-        # (and counted), its weights normalised over them
         window = slice(None) if triage is None else triage.window
-        stable = site_value(trace, "is_stable").numpy()[:, window] > 0.5  # (C, n)
-        route = site_value(trace, "route").numpy()[:, window].astype(np.int8)  # (C, n)
-        weights = weighted.weights.numpy()
-        if window != slice(None):
-            weights = weights[window] / weights[window].sum()
-        decided = route != UNDECIDED
-        # a screened verdict is decided by every share: count it once, in the lead share
-        counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
-        return CandidatePart(
-            stable & decided,
-            decided,
-            weights,
-            Routes.count(counted),
-            route == SKIPPED,
+        return part_of(
+            share,
+            site_value(trace, "is_stable").numpy() > 0.5,
+            site_value(trace, "route").numpy(),
+            weighted.weights.numpy(),
+            window,
         )
 
     def batch_outcomes(
@@ -540,49 +522,3 @@ def _screen_triage(triage: Triage | RelevantDraws | DrawWindow, candidates: int)
         return np.asarray(triage.needed(surely, maybe), dtype=bool).reshape(-1)
 
     return simulate
-
-
-@dataclass(frozen=True)
-class CandidatePart:
-    """One share of a candidate evaluation: verdicts it decided, and the shared weights."""
-
-    stable: np.ndarray  # (C, N) bool, False where not decided here
-    decided: np.ndarray  # (C, N) bool
-    weights: np.ndarray  # (N,) normalised importance weights (the same in every share)
-    routes: Routes  # samples decided here, by route (screened ones in the lead share only)
-    # (C, N) bool: left unsimulated by the triage (the same in every share); None: none
-    unknown: np.ndarray | None = None
-
-    @property
-    def rollouts(self) -> int:
-        return self.routes.total
-
-
-def covers(parts: Sequence[CandidatePart]) -> bool:
-    """Whether the shares together decided every sample (a share lost to a crashed
-    worker and retried after the others took the rest of a first-come deal leaves
-    samples undecided)."""
-    return bool(np.logical_or.reduce([p.decided for p in parts]).all())
-
-
-def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
-    """The per-sample verdicts (C, N) of the shares of one evaluation, merged."""
-    if not covers(parts):
-        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
-    stable = np.logical_or.reduce([p.stable for p in parts])
-    routes = sum((part.routes for part in parts), Routes())
-    unknown = np.logical_or.reduce(
-        [np.zeros_like(stable) if p.unknown is None else p.unknown for p in parts]
-    )
-    return Outcomes(stable, np.asarray(parts[0].weights), routes, unknown)
-
-
-def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
-    """Φ (C,), ESS and the routes of the shares of one evaluation, merged."""
-    if not covers(parts):
-        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
-    stable = np.logical_or.reduce([p.stable for p in parts])
-    weights = torch.as_tensor(parts[0].weights)
-    ess = float(1.0 / torch.sum(weights * weights))
-    p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
-    return p, ess, sum((part.routes for part in parts), Routes())

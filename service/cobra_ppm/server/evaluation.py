@@ -21,9 +21,8 @@ from cobra_ppm.core import procedure
 from cobra_ppm.core.adaptive import DrawWindow, Outcomes, RelevantDraws, Triage
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery, StabilityQuery
-from cobra_ppm.core.reasoner import CandidatePart, covers, merge_outcomes, merge_parts
+from cobra_ppm.core.split import CandidatePart, covers, fixed_deal, merge_outcomes, merge_parts
 from cobra_ppm.errors import WorkerCrashed
-from cobra_ppm.server.deal import fixed_deal
 from cobra_ppm.server.pool import JobOutcome, WorkerPool
 
 log = logging.getLogger("cobra_ppm.evaluation")
@@ -151,7 +150,7 @@ async def _parts(
     every share of an evaluation).
 
     Every worker draws the same samples and screens all of them (cheap); the start
-    states left to PyBullet go to whichever worker asks next (``deal.py``, one deal per
+    states left to PyBullet go to whichever worker asks next (``core/split.py``, one deal per
     evaluation), so the workers finish together wherever the costly states fall.
     """
     parts = call.pool.size

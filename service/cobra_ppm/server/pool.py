@@ -33,6 +33,7 @@ from multiprocessing.process import BaseProcess
 from multiprocessing.synchronize import Event
 from typing import Any
 
+from cobra_ppm.core.split import Counters
 from cobra_ppm.errors import (
     CobraError,
     DeadlineExceeded,
@@ -40,7 +41,6 @@ from cobra_ppm.errors import (
     Unavailable,
     WorkerCrashed,
 )
-from cobra_ppm.server.deal import Counters
 from cobra_ppm.server.settings import Settings
 from cobra_ppm.server.worker import Job, Ready, Reply, worker_main
 

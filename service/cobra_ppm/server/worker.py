@@ -8,7 +8,7 @@ limited to one thread. It talks to the server over a pipe in three messages:
                              | "ping" | "stop"
                        ("candidates" payload: one or more evaluations, each
                         (query, points, share spec, adaptive triage or None); the
-                        reply holds one part per evaluation; see deal.py)
+                        reply holds one part per evaluation; see core/split.py)
     worker -> server   Ready(pid)          once, after a warm-up query
                        Reply(job_id, ...)  one per job: a result or an error
 
@@ -145,8 +145,8 @@ def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: A
 
     torch.set_num_threads(1)
     from cobra_ppm.core.reasoner import Reasoner
+    from cobra_ppm.core.split import share_from_spec
     from cobra_ppm.core.types import Block, Tower
-    from cobra_ppm.server.deal import share_from_spec
 
     # PyBullet prints a banner from C when first imported; import it here, silenced,
     # rather than at the first rollout (the warm-up may screen every sample)

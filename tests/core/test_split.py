@@ -6,10 +6,9 @@ import multiprocessing as mp
 
 import numpy as np
 
-from cobra_ppm.core.physics import StaticShare
-from cobra_ppm.core.reasoner import Reasoner, covers, merge_parts
+from cobra_ppm.core.reasoner import Reasoner
+from cobra_ppm.core.split import Counters, StaticShare, covers, merge_parts, share_from_spec
 from cobra_ppm.core.types import Block, Tower
-from cobra_ppm.server.deal import Counters, share_from_spec
 
 
 def test_a_deal_hands_every_state_out_once_whoever_asks():
@@ -65,7 +64,7 @@ def test_first_come_shares_merge_into_the_unsplit_answer():
 
 
 def test_a_lock_left_taken_by_a_dead_worker_stops_the_deal_and_its_slot_is_retired(monkeypatch):
-    import cobra_ppm.server.deal as deal
+    import cobra_ppm.core.split as deal
 
     monkeypatch.setattr(deal, "LOCK_TIMEOUT_S", 0.05)
     counters = Counters(mp.get_context("spawn"), slots=2)

@@ -1,0 +1,238 @@
+"""Splitting one evaluation across workers, and merging the shares back: the one place
+it is written.
+
+A next-best-action evaluation runs on every worker at once with the same draws (the same
+seed), so every worker builds the same start states in the same order and screens them
+the same way. What each worker then simulates itself is its :class:`Share` of the states
+left to PyBullet (``RolloutOptions.share``, read by the engine); what it returns is a
+:class:`CandidatePart`, and :func:`merge_parts` / :func:`merge_outcomes` of every share
+of a deal is the unsplit answer, bit for bit.
+
+Two deals. A fixed deal (:class:`StaticShare`, every ``parts``-th state) measured a 4 %
+spread between two workers run one after the other, but 35-60 % on some queries with
+both running at once: the two vCPUs here are not equally fast from moment to moment. So
+the server deals first come, first served (:class:`Counters`, :class:`CounterShare`):
+the states are handed out one at a time, to whichever worker asks next, from a counter
+in shared memory, and a slowed worker simply takes fewer states.
+
+Each first-come deal owns one slot of (generation, next index) and one lock. The server
+only writes a slot (never waits on its lock, so the event loop never waits on a worker):
+it sets the generation when the deal starts and clears it when it ends, so a worker still
+running a cancelled job stops taking states instead of taking them from a later deal. A
+worker killed while it holds a slot's lock (a window of microseconds) leaves that lock
+taken: the others give up on it after ``LOCK_TIMEOUT_S``, and when the deal ends the
+server finds the lock taken (a try that does not wait) and retires the slot. A deal that
+left states undecided, whatever the cause (:func:`covers`), is scored again in full with
+a fixed deal (``server/evaluation.py``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from cobra_ppm.core.adaptive import Outcomes
+from cobra_ppm.core.inference import posterior_mean
+from cobra_ppm.core.physics import SCREEN, SKIPPED, UNDECIDED, Routes
+
+
+class Share(Protocol):
+    """Which of the start states handed to a physics engine it simulates itself.
+
+    Workers that run the same query (same seed, so the same draws and the same
+    start states in the same order) each with one share of a deal together decide
+    every sample exactly once, so the merged answer equals the unsplit one.
+    """
+
+    @property
+    def lead(self) -> bool:
+        """The share that also counts the verdicts a screen decided (once per deal)."""
+        ...
+
+    def indices(self, count: int) -> Iterator[int]:
+        """The positions, among ``count`` start states, this share simulates."""
+        ...
+
+
+@dataclass(frozen=True)
+class StaticShare:
+    """Every ``parts``-th start state from ``part``: a fixed deal."""
+
+    part: int = 0
+    parts: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.part < self.parts:
+            raise ValueError(f"share {self.part} of {self.parts}")
+
+    @property
+    def lead(self) -> bool:
+        return self.part == 0
+
+    def indices(self, count: int) -> Iterator[int]:
+        return iter(range(self.part, count, self.parts))
+
+
+WHOLE = StaticShare()
+
+
+SLOTS = 64  # concurrent split evaluations with a first-come deal; more fall back to fixed
+LOCK_TIMEOUT_S = 0.5  # a worker waits this long for a slot's lock, then stops taking
+
+# what crosses the pipe to a worker: ("static", part, parts) | ("counter", slot, gen, lead)
+ShareSpec = tuple[Any, ...]
+
+
+def fixed_deal(parts: int) -> list[ShareSpec]:
+    """Every ``parts``-th state from each part: the deal when no slot can be used."""
+    return [("static", k, parts) for k in range(parts)]
+
+
+class Counters:
+    """The slots in shared memory; created by the pool before any worker is spawned."""
+
+    def __init__(self, ctx: Any, slots: int = SLOTS) -> None:
+        self.array = ctx.RawArray("q", 2 * slots)
+        self.locks = [ctx.Lock() for _ in range(slots)]
+        self._free = list(range(slots))
+        self._generation = 0
+        self.retired = 0
+
+    @property
+    def shared(self) -> tuple[Any, list[Any]]:
+        """What every worker gets at spawn."""
+        return self.array, self.locks
+
+    @contextlib.contextmanager
+    def deal(self, parts: int) -> Iterator[list[ShareSpec]]:
+        """The share of each of ``parts`` jobs for one evaluation."""
+        if parts == 1 or not self._free:
+            yield fixed_deal(parts)
+            return
+        slot = self._free.pop()
+        self._generation += 1
+        # Written without the lock. A straggler of an earlier deal inside its critical
+        # section can at worst write its old index + 1 over the reset: states are then
+        # skipped, never dealt twice, and the skip is caught as an undecided sample.
+        self.array[2 * slot + 1] = 0
+        self.array[2 * slot] = self._generation  # after the reset: the deal is open
+        try:
+            yield [("counter", slot, self._generation, k == 0) for k in range(parts)]
+        finally:
+            self.array[2 * slot] = 0  # stragglers of this deal stop taking states
+            lock = self.locks[slot]
+            if lock.acquire(block=False):  # free: the slot is healthy
+                lock.release()
+                self._free.insert(0, slot)
+            else:  # held by a worker that died inside (or, rarely, one inside right now)
+                self.retired += 1
+
+
+@dataclass(frozen=True)
+class CounterShare:
+    """A worker's side of a first-come deal (one rollout call per deal)."""
+
+    array: Any
+    lock: Any
+    slot: int
+    generation: int
+    lead: bool
+
+    def indices(self, count: int) -> Iterator[int]:
+        base = 2 * self.slot
+        while True:
+            if not self.lock.acquire(timeout=LOCK_TIMEOUT_S):
+                return  # a worker died holding it: the server scores this again
+            try:
+                if self.array[base] != self.generation:
+                    return  # the deal is over (its request failed or was cancelled)
+                index = self.array[base + 1]
+                if index >= count:
+                    return
+                self.array[base + 1] = index + 1
+            finally:
+                self.lock.release()
+            yield index
+
+
+def share_from_spec(spec: ShareSpec, shared: tuple[Any, list[Any]]) -> Share:
+    if spec[0] == "static":
+        return StaticShare(int(spec[1]), int(spec[2]))
+    if spec[0] == "counter":
+        array, locks = shared
+        slot = int(spec[1])
+        return CounterShare(array, locks[slot], slot, int(spec[2]), bool(spec[3]))
+    raise ValueError(f"unknown share {spec!r}")
+
+
+@dataclass(frozen=True)
+class CandidatePart:
+    """One share of a candidate evaluation: verdicts it decided, and the shared weights."""
+
+    stable: np.ndarray  # (C, N) bool, False where not decided here
+    decided: np.ndarray  # (C, N) bool
+    weights: np.ndarray  # (N,) normalised importance weights (the same in every share)
+    routes: Routes  # samples decided here, by route (screened ones in the lead share only)
+    # (C, N) bool: left unsimulated by the triage (the same in every share); None: none
+    unknown: np.ndarray | None = None
+
+    @property
+    def rollouts(self) -> int:
+        return self.routes.total
+
+
+def covers(parts: Sequence[CandidatePart]) -> bool:
+    """Whether the shares together decided every sample (a share lost to a crashed
+    worker and retried after the others took the rest of a first-come deal leaves
+    samples undecided)."""
+    return bool(np.logical_or.reduce([p.decided for p in parts]).all())
+
+
+def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
+    """The per-sample verdicts (C, N) of the shares of one evaluation, merged."""
+    if not covers(parts):
+        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
+    stable = np.logical_or.reduce([p.stable for p in parts])
+    routes = sum((part.routes for part in parts), Routes())
+    unknown = np.logical_or.reduce(
+        [np.zeros_like(stable) if p.unknown is None else p.unknown for p in parts]
+    )
+    return Outcomes(stable, np.asarray(parts[0].weights), routes, unknown)
+
+
+def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
+    """Φ (C,), ESS and the routes of the shares of one evaluation, merged."""
+    if not covers(parts):
+        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
+    stable = np.logical_or.reduce([p.stable for p in parts])
+    weights = torch.as_tensor(parts[0].weights)
+    ess = float(1.0 / torch.sum(weights * weights))
+    p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
+    return p, ess, sum((part.routes for part in parts), Routes())
+
+
+def part_of(
+    share: Share,
+    stable: np.ndarray,
+    route: np.ndarray,
+    weights: np.ndarray,
+    window: slice = slice(None),
+) -> CandidatePart:
+    """One share's part from its trace: the verdicts ``stable`` (C, N) and their routes
+    (C, N) and the importance ``weights`` (N,). An adaptive batch is a ``window`` of the
+    query's draws: only its columns are kept (and counted), its weights normalised over
+    them."""
+    stable, route = stable[:, window], route[:, window].astype(np.int8)
+    if window != slice(None):
+        weights = weights[window] / weights[window].sum()
+    decided = route != UNDECIDED
+    # a screened verdict is decided by every share: count it once, in the lead share
+    counted = route if share.lead else np.where(route == SCREEN, UNDECIDED, route)
+    return CandidatePart(
+        stable & decided, decided, weights, Routes.count(counted), route == SKIPPED
+    )
