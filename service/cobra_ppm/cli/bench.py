@@ -142,7 +142,9 @@ def _quick(args: argparse.Namespace) -> None:
     args.fidelity_action_towers = 1
     args.samples = 4
     args.throughput_requests, args.throughput_seconds, args.concurrency = 8, 10.0, 2
-    args.workers = 1
+    # one worker, and the fidelity/agreement/Task 2 runs in this process: a process pool
+    # (spawned, each process importing torch) costs more than the work at these sizes
+    args.workers, args.jobs = 1, 1
     args.overload_seconds, args.overload_factor = 3.0, [3.0]
     args.adaptive_towers, args.agreement_towers = 2, 2
     args.quality_towers, args.quality_trials = 1, 2
