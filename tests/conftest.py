@@ -6,6 +6,7 @@ The launcher is the package's (``cobra_ppm.server.launcher``), shared with the b
 from __future__ import annotations
 
 import filecmp
+import gc
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -58,6 +59,17 @@ def ros_world(uncached_server: LiveServer) -> Iterator[Any]:
         yield world
     finally:
         world.stop()
+
+
+# Collection imports torch, Pyro, PyBullet, FastAPI...: without the cyclic collector, then
+# frozen, as the server and its workers start (cobra_ppm/server/startup.py)
+def pytest_configure(config: pytest.Config) -> None:
+    gc.disable()
+
+
+def pytest_collection_finish(session: pytest.Session) -> None:
+    gc.freeze()
+    gc.enable()
 
 
 # Under CI=true a skipped test is a failure: CI installs every package the suite drives

@@ -26,8 +26,11 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     import asyncio
 
-    from cobra_ppm.server.app import serve
-    from cobra_ppm.server.settings import Settings
+    from cobra_ppm.server.startup import without_gc
+
+    with without_gc():  # the imports are most of the start (server/startup.py)
+        from cobra_ppm.server.app import serve
+        from cobra_ppm.server.settings import Settings
 
     overrides = {
         key: value

@@ -136,32 +136,36 @@ def serve_jobs(conn: Connection, run: JobRunner) -> None:
 
 def worker_main(conn: Connection, cancel: Event, settings_json: str, counters: Any) -> None:
     """Entry point of a worker process."""
-    from cobra_ppm.server.logging import c_output_silenced
-    from cobra_ppm.server.settings import Settings
+    from cobra_ppm.server.startup import without_gc
 
-    settings = Settings.model_validate_json(settings_json)
-    prepare_process(settings.log_level)
-    import torch
+    # imports and warm-up without the cyclic collector, then frozen (server/startup.py)
+    with without_gc():
+        from cobra_ppm.server.logging import c_output_silenced
+        from cobra_ppm.server.settings import Settings
 
-    torch.set_num_threads(1)
-    from cobra_ppm.core.reasoner import Reasoner
-    from cobra_ppm.core.split import share_from_spec
-    from cobra_ppm.core.types import Block, Tower
+        settings = Settings.model_validate_json(settings_json)
+        prepare_process(settings.log_level)
+        import torch
 
-    # PyBullet prints a banner from C when first imported; import it here, silenced,
-    # rather than at the first rollout (the warm-up may screen every sample)
-    with c_output_silenced():
-        import pybullet  # noqa: F401
+        torch.set_num_threads(1)
+        from cobra_ppm.core.reasoner import Reasoner
+        from cobra_ppm.core.split import share_from_spec
+        from cobra_ppm.core.types import Block, Tower
 
-        # every rollout checks the cancel event between start states
-        reasoner = Reasoner(
-            defaults=settings.defaults(),
-            physics=settings.physics(),
-            mode=settings.mode,
-            interrupt=cancel.is_set,
-        )
-        # warm-up: runs the model once, so "ready" means answering
-        reasoner.stability(Tower((Block((0.0, 0.0, 0.0375)),)), samples=2, seed=0)
+        # PyBullet prints a banner from C when first imported; import it here, silenced,
+        # rather than at the first rollout (the warm-up may screen every sample)
+        with c_output_silenced():
+            import pybullet  # noqa: F401
+
+            # every rollout checks the cancel event between start states
+            reasoner = Reasoner(
+                defaults=settings.defaults(),
+                physics=settings.physics(),
+                mode=settings.mode,
+                interrupt=cancel.is_set,
+            )
+            # warm-up: runs the model once, so "ready" means answering
+            reasoner.stability(Tower((Block((0.0, 0.0, 0.0375)),)), samples=2, seed=0)
 
     def run(job: Job) -> tuple[Any, int]:
         if job.kind == "stability":
