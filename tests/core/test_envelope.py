@@ -183,15 +183,22 @@ def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
 INSIDE = ["paper", "drops", "noise", "large", "widened", "horizon", "long"]
 
 
+# the long-horizon regions at 12 samples: their reference (up to 4 s simulated per sample)
+# is most of this file's time; more is the benchmark's size
+SAMPLES = {"horizon": 12, "long": 12}
+
+
 @pytest.mark.parametrize("region", INSIDE)
 def test_where_shortcuts_apply_fast_agrees_with_reference(region):
-    """One random query per region at 20 samples on a 3 x 3 grid (200 verdicts): no cell
-    more than one sample in 20 off the reference, and at most 4 of the 200 verdicts
-    differing (a query alone can differ on 1 %: 4 of 400 on the first paper tower at 40
-    samples; here paper and large differ on 3). The issue's bar (>= 99.5 % over many
-    towers, no query off by more than 0.03) is the benchmark's, at its size:
-    ``cobra-ppm bench --only envelope --envelope-towers 8``, docs/calibration.md."""
-    result = ef.region_fidelity(region, 1, samples=20, grid=(3, 3), seed=5)
-    assert result.compared == 20 + 9 * 20  # the baseline is the grid's middle cell
-    assert result.agreement >= 196 / 200
-    assert result.max_dp <= 1 / 20 + 1e-9
+    """One random query per region at 20 samples (12 for the long horizons) on a 3 x 3
+    grid (200 verdicts): no cell more than one sample off the reference, and at most 2 %
+    of the verdicts differing (a query alone can differ on 1 %: 4 of 400 on the first
+    paper tower at 40 samples; here paper and large differ on 3 of 200). The issue's bar
+    (>= 99.5 % over many towers, no query off by more than 0.03) is the benchmark's, at
+    its size: ``cobra-ppm bench --only envelope --envelope-towers 8``,
+    docs/calibration.md."""
+    samples = SAMPLES.get(region, 20)
+    result = ef.region_fidelity(region, 1, samples=samples, grid=(3, 3), seed=5)
+    assert result.compared == samples + 9 * samples  # the baseline is the grid's middle cell
+    assert result.agreement >= 0.98
+    assert result.max_dp <= 1 / samples + 1e-9
