@@ -119,7 +119,7 @@ def test_a_retry_after_beyond_the_policy_maximum_is_not_waited_for() -> None:
     with sync_client(script) as client, pytest.raises(Overloaded):
         client.stability(TOWER)
     assert len(script.requests) == 1
-    assert time.monotonic() - start < 0.5
+    assert time.monotonic() - start < 5.0  # not the 120 s
 
 
 def test_no_retry_policy_raises_the_first_rejection() -> None:

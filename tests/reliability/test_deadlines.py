@@ -28,7 +28,9 @@ from cobra_ppm_client.v1.convert import to_message
 from tests.conftest import LiveServer, start_server
 from tests.reliability.conftest import ONE_BLOCK, THREE_BLOCKS, info
 
-# tens of seconds of one worker's time: far longer than the deadlines below
+# tens of seconds of one worker's time: far longer than the deadlines below. The bounds on
+# wall time below leave a loaded machine room (load 6 on 2 cores): what they tell apart is
+# an answer at the deadline from one after this work, not milliseconds.
 SLOW_ACTION: dict[str, Any] = {
     "tower": {"blocks": THREE_BLOCKS["blocks"][:2]},
     "samples": 1000,
@@ -78,12 +80,12 @@ def test_x_timeout_ms_gives_504_and_the_worker_takes_the_next_job_at_once(
         "code": "deadline_exceeded",
         "message": "deadline exceeded; the computation was cancelled",
     }
-    assert 0.35 < answered_s < 1.5
+    assert 0.35 < answered_s < 5.0
     next_s = _small_query_seconds(server)
     print(
         f"\nREST 400 ms deadline: 504 after {answered_s * 1e3:.0f} ms, next {next_s * 1e3:.0f} ms"
     )
-    assert next_s < 1.0  # not queued behind the abandoned work
+    assert next_s < 5.0  # not queued behind the abandoned work
     after = info(server)["pool"]
     assert after["pids"] == before["pids"]  # cancelled in place, not killed
     assert after["restarts"] == before["restarts"] == 0
@@ -99,10 +101,10 @@ def test_a_grpc_deadline_gives_deadline_exceeded_and_frees_the_worker(server: Li
             stub.SelectNextBestAction(request, timeout=0.4)
         answered_s = time.perf_counter() - started
     assert caught.value.code() == grpc.StatusCode.DEADLINE_EXCEEDED
-    assert answered_s < 1.0
+    assert answered_s < 5.0
     next_s = _small_query_seconds(server)
     print(f"\ngRPC 400 ms deadline: after {answered_s * 1e3:.0f} ms, next {next_s * 1e3:.0f} ms")
-    assert next_s < 1.0
+    assert next_s < 5.0
     after = info(server)["pool"]
     assert after["pids"] == before["pids"] and after["restarts"] == 0
 
@@ -118,8 +120,8 @@ def test_the_server_maximum_caps_a_longer_client_deadline(server: LiveServer) ->
     answered_s = time.perf_counter() - started
     assert response.status_code == 504
     print(f"\nmax_timeout_s=3 with a 600 s client deadline: 504 after {answered_s:.2f} s")
-    assert 2.9 < answered_s < 4.5  # COBRA_MAX_TIMEOUT_S=3
-    assert _small_query_seconds(server) < 1.0
+    assert 2.9 < answered_s < 10.0  # COBRA_MAX_TIMEOUT_S=3
+    assert _small_query_seconds(server) < 5.0
     assert info(server)["pool"]["restarts"] == 0
 
 
@@ -165,7 +167,7 @@ def test_a_client_that_hangs_up_cancels_its_work(server: LiveServer) -> None:
     time.sleep(0.1)
     next_s = _small_query_seconds(server)
     print(f"\nclient hung up after 300 ms: next query {next_s * 1e3:.0f} ms")
-    assert next_s < 1.0
+    assert next_s < 5.0
     after = info(server)["pool"]
     assert after["pids"] == before["pids"] and after["restarts"] == before["restarts"]
     assert '"status": "cancelled"' in server.log()

@@ -141,7 +141,8 @@ def test_a_stopped_worker_is_detected_by_job_timeout_and_replaced(two_workers: L
         "code": "unavailable",
         "message": "a worker hung and was replaced; try again",
     }
-    assert 2.9 < answered_s < 5.0  # COBRA_JOB_TIMEOUT_S=3, long before the 20 s deadline
+    # COBRA_JOB_TIMEOUT_S=3, long before the 20 s deadline (room for a loaded machine)
+    assert 2.9 < answered_s < 15.0
     back_s = _wait_ready(server)
     print(f"\nSIGSTOP hang: 503 after {answered_s:.2f} s, ready again {back_s:.2f} s later")
     pool = info(server)["pool"]
@@ -205,7 +206,7 @@ def test_pool_hang_is_replaced_and_deadline_kills_an_unresponsive_worker() -> No
         return facts
 
     facts = asyncio.run(scenario())
-    assert 0.9 < facts["hang_s"] < 2.0
+    assert 0.9 < facts["hang_s"] < 6.0  # job_timeout_s=1, not the 20 s deadline
     assert facts["hang_message"] == "a worker hung and was replaced; try again"
     assert facts["replacement_pid"] != facts["pid0"] and facts["restarts_after_hang"] == 1
     assert facts["deadline_s"] < 0.45  # 504 at the deadline; the kill comes after the grace

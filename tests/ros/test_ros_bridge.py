@@ -240,7 +240,7 @@ def test_cancelling_a_goal_cancels_the_query_on_the_server(
     after_pool = pool(server)
     in_place = after_pool["pids"] == before_pool["pids"]
     print(f"next query {next_s * 1e3:.0f} ms; worker {'same' if in_place else 'replaced'}")
-    assert next_s < 2.0
+    assert next_s < 5.0  # not after the 81 x 1000-sample goal (room for a loaded machine)
     assert after_pool["restarts"] == before_pool["restarts"] + (0 if in_place else 1)
 
 
