@@ -4,10 +4,12 @@
         --tree /path/to/other/checkout --tree .
 
 Each round starts one server per tree (alternating, so both see the same machine), waits
-for its ready file, asks one stability and one next-best action over REST, sends SIGTERM
-and waits for the exit. A tree is a checkout whose ``service`` and ``client`` folders go
-first on the server's PYTHONPATH (its spawned workers inherit it). Prints the median of
-every phase per tree and the ratio of each tree to the first.
+for its ready file, asks one stability and seven next-best actions over REST (the first,
+and the median of the other six; the answer cache is off), reads the server process's
+RSS (its workers not counted), sends SIGTERM and waits for the exit. A tree is a
+checkout whose ``service`` and ``client`` folders go first on the server's PYTHONPATH
+(its spawned workers inherit it). Prints the median of every figure per tree and the
+ratio of each tree to the first.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ def one_round(tree: Path, workers: int) -> dict[str, float]:
                 body = {**ACTION, "seed": seed}
                 client.post("/v1/next-best-action", json=body).raise_for_status()
                 steady.append(time.monotonic() - started)
+            rss_mb = _rss_mb(server.process.pid)
     finally:
         started = time.monotonic()
         code = server.stop()
@@ -59,7 +62,16 @@ def one_round(tree: Path, workers: int) -> dict[str, float]:
         "first_action_s": action,
         "action_p50_s": statistics.median(steady),
         "stop_s": stop,
+        "server_rss_mb": rss_mb,
     }
+
+
+def _rss_mb(pid: int) -> float:
+    """The server process's resident memory (its workers not counted), MB."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Limits, Noise, Tower
 
-from .toys import ThresholdSimulator
+from .toys import FirstKSimulator, ThresholdSimulator
 
 SIGMA = 0.01  # observation sigma, m
 Z_X = 0.004  # observed x of the bottom block
@@ -44,6 +44,14 @@ def test_flat_prior_matches_closed_form_posterior_and_weights_are_equal():
     assert result.ess == pytest.approx(N, rel=1e-9)  # flat prior: equal weights
     assert abs(result.p_stable - exact) < binomial_tolerance(exact, N)
     assert result.interval[0] < exact < result.interval[1]
+
+
+def test_p_stable_at_the_threshold_as_a_fraction_is_stable_whatever_the_rounding():
+    # 6 of 12 equal weights sum to 0.49999999999999994: still p = 0.5 = the threshold
+    with Reasoner(simulator=FirstKSimulator(6)) as reasoner:
+        result = reasoner.stability(tower(), samples=12, seed=1, threshold=0.5)
+    assert result.p_stable == pytest.approx(0.5, abs=1e-15)
+    assert result.stable
 
 
 def test_observation_mean_shifts_the_posterior():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cobra_ppm.core.decision import select_action
+from cobra_ppm.core.decision import TIE, select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Tower
@@ -33,7 +33,7 @@ def test_answer_holds_every_candidate_and_a_consistent_stable_set(offset_answer)
     assert len(offset_answer.candidates) == 25
     p = np.array([c.p_stable for c in offset_answer.candidates])
     chosen = list(offset_answer.stable_set)
-    assert chosen and all(p[i] >= 0.8 for i in chosen)
+    assert chosen and all(p[i] >= 0.8 - TIE for i in chosen)
     assert max(p) - min(p[chosen]) <= 0.2 + 1e-9
     centroid = np.mean(
         [[offset_answer.candidates[i].x, offset_answer.candidates[i].y] for i in chosen], axis=0
@@ -49,6 +49,37 @@ def test_decision_rule_takes_the_centroid_of_the_near_best_set():
     assert selection.best_index == 0
     assert selection.stable_set == (0, 1, 3)
     assert selection.action_xy == pytest.approx((4 / 3, 0.0))
+
+
+def uniform_phi(stable_rows: list[list[bool]]) -> np.ndarray:
+    """Φ of each row on equal weights, summed as the model sums (sample order)."""
+    stable = np.array(stable_rows, dtype=float)
+    weights = np.full(stable.shape[1], 1.0 / stable.shape[1])
+    return stable @ weights
+
+
+def test_a_cell_at_tau_as_a_fraction_is_in_the_stable_set_whatever_the_rounding():
+    # 24 of 30 samples stable is Φ = 0.8 = τ_stable, summed to 0.7999999999999999
+    p = uniform_phi([[True] * 24 + [False] * 6, [True] * 20 + [False] * 10])
+    assert p[0] < 0.8 and abs(p[0] - 0.8) < 1e-15
+    selection = select_action(np.array([[0.0, 0.0], [1.0, 0.0]]), p, 0.8, 0.2)
+    assert selection.feasible and selection.stable_set == (0,)
+    # and τ_cluster likewise: 18 of 30 is exactly 0.2 below 24 of 30
+    p = uniform_phi([[True] * 30, [True] * 24 + [False] * 6])
+    assert select_action(np.array([[0.0, 0.0], [1.0, 0.0]]), p, 0.8, 0.2).stable_set == (0, 1)
+
+
+def test_candidates_tied_as_fractions_give_the_first_as_best_whatever_the_sum_order():
+    # 45 of 50 stable at different samples: the same fraction, summed to different last
+    # bits (0.8999999999999999, 0.9, 0.9000000000000002 all occur)
+    tied = [0.9, np.nextafter(0.9, 1.0), np.nextafter(0.9, 0.0)]
+    for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0], [2, 0, 1]):
+        p = np.array([*(tied[i] for i in order), 0.1])
+        points = np.array([[float(i), 0.0] for i in range(4)])
+        selection = select_action(points, p, 0.95, 0.2)  # infeasible: the argmax
+        assert not selection.feasible and selection.best_index == 0
+        selection = select_action(points, p, 0.8, 0.0)  # feasible: the tied ones
+        assert selection.best_index == 0 and selection.stable_set == (0, 1, 2)
 
 
 def test_decision_rule_falls_back_to_the_argmax_when_nothing_reaches_tau():

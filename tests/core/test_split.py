@@ -105,3 +105,28 @@ def test_shares_dealt_in_any_interleaving_merge_into_the_unsplit_answer():
     assert all(p.decided.any() and not p.decided.all() for p in parts)
     p, ess, rollouts = merge_parts(parts)
     assert np.array_equal(p, whole[0]) and ess == whole[1] and rollouts == whole[2]
+
+
+def test_merged_phi_is_the_models_weighted_sum_and_decides_alike():
+    """The merge sums in numpy (the server process has no torch): the same Φ as the
+    posterior mean in torch to the last bits, and with the rule's TIE the same decision."""
+    import torch
+
+    from cobra_ppm.bench.workload import action_towers
+    from cobra_ppm.core.decision import select_action
+    from cobra_ppm.core.inference import posterior_mean
+    from cobra_ppm.core.procedure import action_points
+
+    with Reasoner() as reasoner:
+        for i, tower in enumerate(action_towers(4)):
+            query = reasoner.action_query(tower, samples=30, seed=40 + i)
+            grid, points = action_points(query)
+            part = reasoner.candidate_part(query, points)
+            p, ess, _ = merge_parts([part])
+            weights = torch.as_tensor(part.weights)
+            stable = torch.as_tensor(part.stable, dtype=torch.float64)
+            p_torch = posterior_mean(weights, stable).numpy()
+            assert np.max(np.abs(p - p_torch)) < 1e-15
+            assert abs(ess - float(1.0 / torch.sum(weights * weights))) < 1e-9
+            ours, theirs = (select_action(grid, x[:-1], 0.8, 0.2) for x in (p, p_torch))
+            assert ours == theirs

@@ -23,6 +23,19 @@ class ThresholdSimulator:
         return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
 
 
+class FirstKSimulator:
+    """'Stable' for the first ``k`` start states of every batch, whatever they are."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.config = PhysicsConfig()
+
+    def rollout(self, batch: RolloutBatch, options: RolloutOptions = REFERENCE) -> RolloutResult:
+        stable = np.arange(batch.count) < self.k
+        zeros = np.zeros(batch.count)
+        return RolloutResult(stable, zeros, zeros, np.zeros(batch.count, dtype=np.int64))
+
+
 class PlacementWindowSimulator:
     """'Stable' iff the placed block lands within ``half_width`` of x = 0 (top block's x)."""
 

@@ -1,4 +1,5 @@
-"""One-sided Clopper-Pearson bounds of a proportion, exact, in plain floats.
+"""Intervals of a proportion in plain floats (no torch: the server process imports this):
+one-sided Clopper-Pearson bounds, exact, and the Wilson score interval.
 
 The regularised incomplete beta by its continued fraction (modified Lentz) and its
 quantile by Newton steps kept inside a bisection bracket: what
@@ -92,3 +93,13 @@ def upper_bound(successes: float, n: float, alpha: float) -> float:
     if n <= 0 or x >= n:
         return 1.0
     return _beta_quantile(1.0 - alpha, round(x + 1.0, 9), round(n - x, 9))
+
+
+def wilson_interval(p: float, n_eff: float, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score interval for a proportion ``p`` at effective sample size ``n_eff``."""
+    if n_eff <= 0:
+        return (0.0, 1.0)
+    denom = 1 + z * z / n_eff
+    centre = (p + z * z / (2 * n_eff)) / denom
+    half = z * math.sqrt(max(p * (1 - p) / n_eff + z * z / (4 * n_eff * n_eff), 0.0)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from cobra_ppm.core.adaptive import Outcomes, RelevantDraws
-from cobra_ppm.core.inference import wilson_interval
+from cobra_ppm.core.bounds import wilson_interval
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery
 from cobra_ppm.core.results import Causes, CounterfactualResult, ScoredAction

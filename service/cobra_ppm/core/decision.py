@@ -9,6 +9,11 @@ Given every candidate's success probability Φ_a:
 
 If ``A_tau`` is empty the answer is infeasible: the argmax over all candidates
 is the fallback action and the stable set is empty.
+
+Φ is a float sum of importance weights, and estimates equal as fractions (24 of 30
+samples stable, against τ = 0.8) can differ in their last bits with the order of the
+sum (0.7999999999999999): every comparison allows ``TIE``, and of tied candidates the
+first is the argmax, so the rule decides on the fractions, not on the rounding.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+TIE = 1e-12  # far below one sample's weight at the largest accepted N (1/1000)
 
 
 @dataclass(frozen=True)
@@ -31,14 +38,18 @@ def select_action(
 ) -> Selection:
     """Apply the decision rule to candidates (C, 2) with probabilities (C,)."""
     p = np.asarray(p_stable, dtype=float)
-    feasible_mask = p >= tau_stable
+    feasible_mask = p >= tau_stable - TIE
     if not feasible_mask.any():
-        best = int(np.argmax(p))
+        best = _first_best(p)
         x, y = candidates[best]
         return Selection(False, best, (), (float(x), float(y)))
-    masked = np.where(feasible_mask, p, -np.inf)
-    best = int(np.argmax(masked))
-    in_cluster = feasible_mask & (p[best] - p <= tau_cluster + 1e-12)
+    best = _first_best(np.where(feasible_mask, p, -np.inf))
+    in_cluster = feasible_mask & (p[best] - p <= tau_cluster + TIE)
     stable_set = tuple(int(i) for i in np.flatnonzero(in_cluster))
     centroid = candidates[list(stable_set)].mean(axis=0)
     return Selection(True, best, stable_set, (float(centroid[0]), float(centroid[1])))
+
+
+def _first_best(p: np.ndarray) -> int:
+    """The first of the candidates tied (within ``TIE``) for the largest Φ."""
+    return int(np.flatnonzero(p >= np.max(p) - TIE)[0])

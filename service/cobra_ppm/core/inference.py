@@ -17,7 +17,6 @@ effective sample size, which stays inside [0, 1] and is honest at p = 0 or 1.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -97,16 +96,6 @@ def site_value(trace: poutine.Trace, name: str) -> torch.Tensor:
 def posterior_mean(weights: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
     """Self-normalised estimate; ``values`` (..., N) against weights (N,)."""
     return torch.sum(values * weights, dim=-1)
-
-
-def wilson_interval(p: float, n_eff: float, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval for a proportion ``p`` at effective sample size ``n_eff``."""
-    if n_eff <= 0:
-        return (0.0, 1.0)
-    denom = 1 + z * z / n_eff
-    centre = (p + z * z / (2 * n_eff)) / denom
-    half = z * math.sqrt(max(p * (1 - p) / n_eff + z * z / (4 * n_eff * n_eff), 0.0)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def seeded(seed: int) -> Any:

@@ -36,7 +36,7 @@ from cobra_ppm.core.adaptive import (
     first_draws,
     weighted_mean,
 )
-from cobra_ppm.core.decision import Selection, select_action
+from cobra_ppm.core.decision import TIE, Selection, select_action
 from cobra_ppm.core.geometry import candidate_grid
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery
@@ -214,7 +214,7 @@ def assemble(
     best = candidates[selection.best_index]
     action = ScoredAction(selection.action_xy[0], selection.action_xy[1], p_action)
     chosen_by = "centroid" if selection.feasible else "best"
-    if selection.feasible and p_action < query.tau_stable:
+    if selection.feasible and p_action < query.tau_stable - TIE:
         action, chosen_by = best, "best"
     x, y = query.tower.top.position[:2]
     return NextBestActionResult(

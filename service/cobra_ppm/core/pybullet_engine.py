@@ -28,7 +28,6 @@ Two routes for a start state, chosen per sample by the rollout's options:
 
 from __future__ import annotations
 
-import contextlib
 import math
 from typing import Any
 
@@ -99,8 +98,11 @@ class PyBulletSimulator:
         self.close()
 
     def __del__(self) -> None:  # best effort; close() is the real API
-        with contextlib.suppress(Exception):
+        # plain try: at interpreter exit the module's globals (contextlib) may be gone
+        try:  # noqa: SIM105
             self.close()
+        except Exception:
+            pass
 
     # -- the transition ----------------------------------------------------------
 

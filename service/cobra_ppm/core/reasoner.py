@@ -40,15 +40,16 @@ from cobra_ppm.core.adaptive import (
     Sampler,
     Triage,
 )
+from cobra_ppm.core.bounds import wilson_interval
 from cobra_ppm.core.counterfactual import Evidence, Twins
 from cobra_ppm.core.counterfactual import answer as answer_counterfactual
+from cobra_ppm.core.decision import TIE
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
 from cobra_ppm.core.inference import (
     importance,
     posterior_mean,
     seeded,
     site_value,
-    wilson_interval,
 )
 from cobra_ppm.core.model import FlatPrior, GaussianPositionPrior, Prior, TowerModel
 from cobra_ppm.core.physics import SKIPPED, UNDECIDED, RolloutOptions, Routes, Simulator
@@ -242,7 +243,7 @@ class Reasoner:
             )
         return StabilityResult(
             p_stable=p,
-            stable=p >= query.threshold,
+            stable=p >= query.threshold - TIE,  # on the fraction, not its rounding
             threshold=query.threshold,
             samples=query.samples,
             ess=ess,

@@ -34,10 +34,8 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import torch
 
-from cobra_ppm.core.adaptive import Outcomes
-from cobra_ppm.core.inference import posterior_mean
+from cobra_ppm.core.adaptive import Outcomes, weighted_mean
 from cobra_ppm.core.physics import SCREEN, SKIPPED, UNDECIDED, Routes
 
 
@@ -206,14 +204,13 @@ def merge_outcomes(parts: Sequence[CandidatePart]) -> Outcomes:
 
 
 def merge_parts(parts: Sequence[CandidatePart]) -> tuple[np.ndarray, float, Routes]:
-    """Φ (C,), ESS and the routes of the shares of one evaluation, merged."""
-    if not covers(parts):
-        raise RuntimeError("the shares of a candidate evaluation left samples undecided")
-    stable = np.logical_or.reduce([p.stable for p in parts])
-    weights = torch.as_tensor(parts[0].weights)
-    ess = float(1.0 / torch.sum(weights * weights))
-    p = posterior_mean(weights, torch.as_tensor(stable, dtype=torch.float64)).numpy()
-    return p, ess, sum((part.routes for part in parts), Routes())
+    """Φ (C,), ESS and the routes of the shares of one evaluation, merged: Φ is
+    :func:`adaptive.weighted_mean`, the adaptive answers' own estimate, so a candidate
+    given every draw has the same Φ on either path (plain floats: the server process
+    does not import torch)."""
+    outcomes = merge_outcomes(parts)
+    weights = np.asarray(outcomes.weights, dtype=float)
+    return weighted_mean(outcomes), float(1.0 / (weights @ weights)), outcomes.routes
 
 
 def part_of(

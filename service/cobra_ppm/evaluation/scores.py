@@ -199,7 +199,7 @@ def stability_report(labels: np.ndarray, scores: np.ndarray, bins: int = 10) -> 
 
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """Wilson score 95 % interval of a proportion ``successes / n`` (n trials)."""
-    from cobra_ppm.core.inference import wilson_interval
+    from cobra_ppm.core.bounds import wilson_interval
 
     return wilson_interval(successes / n if n else 0.0, float(n), z)
 

@@ -110,8 +110,8 @@ class InferenceService:
         return True, "ready"
 
     def info(self) -> dict[str, Any]:
-        import pyro
-        import torch
+        # the versions the workers run, read without importing torch into this process
+        from importlib.metadata import version
 
         with c_output_silenced():  # its import prints a banner from C
             import pybullet
@@ -121,8 +121,8 @@ class InferenceService:
             "version": __version__,
             "versions": {
                 "cobra_ppm": __version__,
-                "torch": torch.__version__,
-                "pyro": pyro.__version__,
+                "torch": version("torch"),
+                "pyro": version("pyro-ppl"),
                 "pybullet": str(pybullet.getAPIVersion()),
             },
             "defaults": self.defaults.as_dict(),
