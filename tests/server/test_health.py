@@ -148,9 +148,14 @@ def test_health_and_readyz_agree_while_draining(server: InProcessServer) -> None
             time.sleep(0.01)
         assert server.call(lambda: server.service.inflight) == 1  # still answering it
         assert _agree(server, stub) is False
+        refused = httpx.get(f"{server.http_url}/readyz", timeout=10)
+        assert refused.status_code == 503 and refused.headers["connection"] == "close"
         watcher.wait_for(NOT_SERVING)
         thread.join(120)
-        assert slow.result().status_code == 200  # the admitted request was answered
+        answered = slow.result()
+        assert answered.status_code == 200  # the admitted request was answered
+        # answered while draining: the client is told not to reuse the connection
+        assert answered.headers["connection"] == "close"
         assert drain.result(60) is True
     finally:
         watcher.close()

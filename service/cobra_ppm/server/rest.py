@@ -30,7 +30,9 @@ def create_app(service: InferenceService) -> FastAPI:
         "and next-best placement from a Pyro model with PyBullet transitions. SI units.",
     )
     app.state.service = service
-    install_request_context(app, settings.api_keys, service.metrics)
+    install_request_context(
+        app, settings.api_keys, service.metrics, lambda: service.admission.draining
+    )
     app.add_middleware(BodyLimit, limit=settings.max_body_bytes, metrics=service.metrics)
     install_error_handlers(app, service.metrics)
 

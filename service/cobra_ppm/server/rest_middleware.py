@@ -22,9 +22,23 @@ from cobra_ppm.server.telemetry import count_rejection
 OPEN_PATHS = frozenset({"/healthz", "/readyz"})
 
 
-def install_request_context(app: FastAPI, api_keys: list[str], metrics: Metrics) -> None:
-    """``x-request-id`` in and out (a new one when absent); 401 without a right key."""
+def install_request_context(
+    app: FastAPI, api_keys: list[str], metrics: Metrics, draining: Callable[[], bool]
+) -> None:
+    """``x-request-id`` in and out (a new one when absent); 401 without a right key.
+
+    While the server drains, every response says ``Connection: close``: a client then
+    sends its next request on a new connection (refused with 503 while the listener is
+    open, or at connect once it is closed), never on a keep-alive connection the server
+    is about to close, where it would be lost in transit (a RemoteProtocolError, not a
+    refusal the client can tell from a lost answer)."""
     keys = [k.encode() for k in api_keys]
+
+    def finish(response: Response, request_id: str) -> Response:
+        response.headers["x-request-id"] = request_id
+        if draining():
+            response.headers["connection"] = "close"
+        return response
 
     @app.middleware("http")
     async def request_context(
@@ -38,12 +52,8 @@ def install_request_context(app: FastAPI, api_keys: list[str], metrics: Metrics)
         if keys and request.url.path not in OPEN_PATHS and key is None:
             error = Unauthenticated("missing or wrong API key (Authorization: Bearer KEY)")
             count_rejection(metrics, "rest", error)
-            response: Response = error_response(error)
-            response.headers["x-request-id"] = request_id
-            return response
-        response = await call_next(request)
-        response.headers["x-request-id"] = request_id
-        return response
+            return finish(error_response(error), request_id)
+        return finish(await call_next(request), request_id)
 
 
 class BodyLimit:
