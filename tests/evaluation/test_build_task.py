@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from cobra_ppm.evaluation.build_task import (
+    DEFAULT_POLICIES,
     PLACED_FELL,
     POLICIES,
     STOOD,
@@ -80,7 +81,7 @@ def test_every_policy_sees_the_same_perception_and_placement_draws() -> None:
 
 
 def test_a_trials_policies_sharing_answers_build_what_each_builds_alone() -> None:
-    settings = BuildSettings(trials=1, retries=1, seed=3, **SMALL)
+    settings = BuildSettings(trials=1, retries=1, seed=3, policies=POLICIES, **SMALL)
     shared = build_trials((0, settings, None))
     alone = [build_trial((0, p, settings, None)) for p in POLICIES]
 
@@ -94,6 +95,46 @@ def test_a_trials_policies_sharing_answers_build_what_each_builds_alone() -> Non
     assert nba["steps"][0]["reused"] is False and cf["steps"][0]["reused"] is True
     assert cf["steps"][0]["latency_s"] == nba["steps"][0]["latency_s"] > 0.0
     assert not any(s.get("reused") for s in alone[POLICIES.index("nba-cf")]["steps"])
+
+
+def test_truth_centre_aims_at_the_true_top_centre_and_centre_at_the_perceived_one() -> None:
+    settings = BuildSettings(trials=1, retries=1, seed=5, **SMALL)
+    for index in range(3):
+        rule = build_trial((index, "truth-centre", settings, None))
+        centre = build_trial((index, "centre", settings, None))
+        for step in rule["steps"]:
+            assert step["action"] == step["true_top"]  # no perception error
+            assert step["latency_s"] == 0.0 and step["p_stable"] is None
+        # the first release: the same true cube and the same draws; only the aim differs,
+        # by the perception error, and the applied placements differ by exactly that
+        first, seen = rule["steps"][0], centre["steps"][0]
+        assert seen["action"] == seen["perceived_top"] != first["action"]
+        assert np.subtract(seen["applied"][:2], first["applied"][:2]) == pytest.approx(
+            np.subtract(seen["perceived_top"], first["true_top"]), abs=1e-12
+        )
+
+
+def test_truth_centre_is_not_a_default_and_the_defaults_are_the_five_compared_before() -> None:
+    assert DEFAULT_POLICIES == ("centre", "nba", "nba-adaptive", "nba-cf", "truth")
+    assert BuildSettings().policies == DEFAULT_POLICIES
+    assert set(POLICIES) - set(DEFAULT_POLICIES) == {"truth-centre"}
+
+
+def test_the_summary_pairs_truth_with_truth_centre_and_truth_centre_with_centre(
+    tmp_path: Path,
+) -> None:
+    settings = BuildSettings(trials=2, policies=("centre", "truth", "truth-centre"), **SMALL)
+    report = run_build(settings, tmp_path, progress=False)
+    assert set(report["summary"]["paired_at_top"]) == {
+        "truth - truth-centre",
+        "truth-centre - centre",
+    }
+    table = report["summary"]["policies"]
+    assert table["truth-centre"]["decision_latency_s"] is None
+    assert table["truth"]["decision_latency_s"]["decisions"] >= 2
+    rule = report["summary"]["decisions_by_level"]["truth-centre"]["1"]
+    assert rule["offset_from_true_m"] == 0.0 and rule["model_p_stable"] is None
+    assert "| truth-centre | 1 |" in (tmp_path / "build.md").read_text()
 
 
 def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> None:
@@ -182,14 +223,14 @@ def test_eval_build_command_over_grpc(live_server, tmp_path: Path) -> None:
         [
             sys.executable, "-m", "cobra_ppm", "eval", "build", "--trials", "1",
             "--blocks", "2", "--samples", "6", "--grid", "2x2", "--policies", "centre", "nba",
-            "--workers", "1", "--no-progress", "--grpc", live_server.grpc_target,
+            "truth-centre", "--workers", "1", "--no-progress", "--grpc", live_server.grpc_target,
             "--out", str(tmp_path),
         ],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
-    assert set(summary["summary"]["policies"]) == {"centre", "nba"}
+    assert set(summary["summary"]["policies"]) == {"centre", "nba", "truth-centre"}
     assert "P(height ≥ 2)" in done.stderr
     saved = json.loads((tmp_path / "build.json").read_text())
     assert saved["service"] == f"grpc://{live_server.grpc_target}"

@@ -481,7 +481,8 @@ def register(subparsers: Any) -> None:
         "--policies",
         nargs="+",
         default=["centre", "nba", "nba-adaptive", "nba-cf", "truth"],
-        choices=("centre", "nba", "nba-adaptive", "nba-cf", "truth"),
+        choices=("centre", "nba", "nba-adaptive", "nba-cf", "truth", "truth-centre"),
+        help="default: every policy but truth-centre (the centre of the true top block)",
     )
     build.add_argument(
         "--start", type=Path, default=None, help="a tower JSON to start from (default one cube)"

@@ -16,8 +16,11 @@ The trial ends at ``blocks`` cubes or a fall. Policies: ``centre`` (the centre o
 the perceived top block), ``nba`` (next-best action, fixed samples), ``nba-adaptive``
 (sequential allocation), ``nba-cf`` (as ``nba``, but a retry asks the counterfactual
 of the failure and carries its ``posterior`` into the retry's query as ``prior``),
-and ``truth`` (the next-best action on the true tower with a negligible perception
-noise: the ceiling of perception). Every policy sees the same perception draws and
+``truth`` (the next-best action on the true tower with a negligible perception
+noise: the ceiling of perception) and ``truth-centre`` (the centre of the true top
+block, no query: the centre rule with perfect perception; ``truth`` against it says
+whether the model's decision beats the centre when perception is not the question;
+not in the default list). Every policy sees the same perception draws and
 placement draws at the same (trial, level, attempt): common random numbers, so the
 policies are compared on paired trials.
 
@@ -66,7 +69,10 @@ from cobra_ppm.evaluation.runner import ground_truth, run_cases
 from cobra_ppm.evaluation.scores import paired_difference, wilson
 from cobra_ppm.evaluation.towers import EDGE
 
-POLICIES = ("centre", "nba", "nba-adaptive", "nba-cf", "truth")
+POLICIES = ("centre", "nba", "nba-adaptive", "nba-cf", "truth", "truth-centre")
+DEFAULT_POLICIES = POLICIES[:5]
+# the policies that place without asking the model
+RULE_POLICIES = ("centre", "truth-centre")
 # the perception noise the "truth" policy tells the model: the smallest σ it accepts
 TRUTH_SIGMA = 1e-6
 STOOD, PLACED_FELL, TOWER_FELL = "stood", "placed-fell", "tower-fell"
@@ -92,7 +98,7 @@ class BuildSettings:
     model_noise: ModelNoiseName = "isotropic"
     world_observation_sigma: Vec3 = TABLE_I_OBSERVATION_SIGMA
     placement_noise: PlacementNoiseName = "anisotropic"
-    policies: tuple[str, ...] = POLICIES
+    policies: tuple[str, ...] = DEFAULT_POLICIES
     # the true start tower's block centres (bottom first): one cube at the origin
     start: tuple[Vec3, ...] = ((0.0, 0.0, EDGE / 2),)
 
@@ -217,8 +223,8 @@ def decide(
     answers: Answers,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """The policy's next-best-action body and its decision: (x, y), latency, Φ."""
-    if policy == "centre":
-        top = fuse_looks(looks).top.position
+    if policy in RULE_POLICIES:
+        top = (fuse_looks(looks) if policy == "centre" else truth).top.position
         return {}, {"action": [top[0], top[1]], "latency_s": 0.0, "p_stable": None}
     noise = model_noise(settings.model_noise)
     if policy == "truth":
@@ -367,7 +373,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
             "placed_counts": {str(k): int(np.sum(placed == k)) for k in np.unique(placed)},
             "retries": int(sum(s["attempt"] > 0 for r in rows for s in r["steps"])),
             "reused_decisions": int(sum(s.get("reused", False) for r in rows for s in r["steps"])),
-            "decision_latency_s": _latency(latencies) if policy != "centre" else None,
+            "decision_latency_s": _latency(latencies) if policy not in RULE_POLICIES else None,
             "decision_latency_by_level_s": {
                 str(level): _latency(
                     np.array(
@@ -376,7 +382,7 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
                 )
                 for level in range(start, settings.blocks)
             }
-            if policy != "centre"
+            if policy not in RULE_POLICIES
             else None,
             "counterfactual_latency_s": _latency(
                 np.array(
@@ -398,6 +404,8 @@ def summary(records: list[dict[str, Any]], settings: BuildSettings) -> dict[str,
         ("nba-cf", "centre"),
         ("nba-cf", "nba"),
         ("truth", "nba"),
+        ("truth", "truth-centre"),
+        ("truth-centre", "centre"),
     ):
         if first in by_policy and second in by_policy:
             a = np.array([r["height"] >= top for r in by_policy[first]])
