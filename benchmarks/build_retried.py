@@ -64,6 +64,9 @@ def main(first: str = "nba-cf", second: str = "nba") -> None:
     print(f"the other {len(rest)} trials: {differ} differ at height {top}")
     both = [i for i in subset if i in retried[first] and i in retried[second]]
     pairs = [(first_retry(by[first][i]), first_retry(by[second][i])) for i in both]
+    if not pairs:
+        print("first retries paired: 0")
+        return
     stood = [np.array([pair[k]["outcome"] == "stood" for pair in pairs]) for k in (0, 1)]
     r = paired_difference(stood[0], stood[1])
     lo, hi = r["interval"]
