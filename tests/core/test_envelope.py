@@ -22,6 +22,8 @@ from cobra_ppm.core.queries import Defaults
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Limits, Noise, PhysicsConfig, PlacedBlock, Tower
 
+from .pool import submit_all
+
 BIG = Defaults(limits=Limits(max_samples=1000))
 
 
@@ -169,10 +171,15 @@ def test_a_tower_of_30_cm_cubes_takes_the_scaled_shortcuts_and_agrees_with_the_r
 OUTSIDE = ("rate",)
 
 
+@pytest.fixture(scope="module")
+def outside(cpu_pool):
+    return submit_all(cpu_pool, ef.region_fidelity, list(OUTSIDE), samples=12, grid=(2, 2), seed=5)
+
+
 @pytest.mark.parametrize("region", OUTSIDE)
-def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region):
+def test_outside_the_envelope_fast_equals_reference_sample_for_sample(region, outside):
     """Bounded version of ``cobra-ppm bench --only envelope``: one random query per region."""
-    result = ef.region_fidelity(region, 1, samples=12, grid=(2, 2), seed=5)
+    result = outside[region].result()
     assert result.compared == 12 + 5 * 12  # stability, and a 2 x 2 grid with its baseline
     assert result.agreement == 1.0 and result.max_dp == 0.0
     assert result.routes["screen"] == result.routes["early_stop"] == 0  # no shortcut taken
@@ -188,8 +195,19 @@ INSIDE = ["paper", "drops", "noise", "large", "widened", "horizon", "long"]
 SAMPLES = {"horizon": 12, "long": 12}
 
 
+@pytest.fixture(scope="module")
+def inside(cpu_pool):
+    """Every region's query, queued at once on the two-process pool (tests/core/conftest)."""
+    return {
+        region: cpu_pool.submit(
+            ef.region_fidelity, region, 1, samples=SAMPLES.get(region, 20), grid=(3, 3), seed=5
+        )
+        for region in INSIDE
+    }
+
+
 @pytest.mark.parametrize("region", INSIDE)
-def test_where_shortcuts_apply_fast_agrees_with_reference(region):
+def test_where_shortcuts_apply_fast_agrees_with_reference(region, inside):
     """One random query per region at 20 samples (12 for the long horizons) on a 3 x 3
     grid (200 verdicts): no cell more than one sample off the reference, and at most 2 %
     of the verdicts differing (a query alone can differ on 1 %: 4 of 400 on the first
@@ -198,7 +216,7 @@ def test_where_shortcuts_apply_fast_agrees_with_reference(region):
     its size: ``cobra-ppm bench --only envelope --envelope-towers 8``,
     docs/calibration.md."""
     samples = SAMPLES.get(region, 20)
-    result = ef.region_fidelity(region, 1, samples=samples, grid=(3, 3), seed=5)
+    result = inside[region].result()
     assert result.compared == samples + 9 * samples  # the baseline is the grid's middle cell
     assert result.agreement >= 0.98
     assert result.max_dp <= 1 / samples + 1e-9

@@ -8,6 +8,8 @@ import pytest
 from cobra_ppm.bench import scenes
 from cobra_ppm.core.queries import action_query, stability_query
 
+from .pool import submit_all
+
 
 @pytest.mark.parametrize("family", scenes.FAMILIES)
 def test_every_family_draws_queries_the_api_accepts(family):
@@ -20,12 +22,23 @@ def test_every_family_draws_queries_the_api_accepts(family):
 
 
 # families whose every query used to take the full route (the robot-scene issue's table)
-@pytest.mark.parametrize("family", [f for f in scenes.FAMILIES if f != "paper"])
-def test_each_family_takes_the_shortcuts_and_agrees_with_the_reference(family):
+ROBOT_FAMILIES = [f for f in scenes.FAMILIES if f != "paper"]
+
+
+@pytest.fixture(scope="module")
+def fidelity(cpu_pool):
+    """Every family's query, queued at once on the two-process pool (tests/core/conftest)."""
+    return submit_all(
+        cpu_pool, scenes.family_fidelity, ROBOT_FAMILIES, samples=10, grid=(2, 2), seed=11
+    )
+
+
+@pytest.mark.parametrize("family", ROBOT_FAMILIES)
+def test_each_family_takes_the_shortcuts_and_agrees_with_the_reference(family, fidelity):
     """One random query per family, 10 samples on a 2 x 2 grid: fast against reference on
     the same samples. The bar of the bench is 99.5 % over >= 4,000 verdicts per family
     (docs/scenes.md); here one query of 60 verdicts may differ on one."""
-    result = scenes.family_fidelity(family, 1, samples=10, grid=(2, 2), seed=11)
+    result = fidelity[family].result()
     assert result.compared == 10 + 5 * 10
     assert result.agreement >= 59 / 60, result.cases
     assert result.max_dp <= 0.1 + 1e-9
