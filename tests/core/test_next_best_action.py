@@ -69,17 +69,24 @@ def test_a_cell_at_tau_as_a_fraction_is_in_the_stable_set_whatever_the_rounding(
     assert select_action(np.array([[0.0, 0.0], [1.0, 0.0]]), p, 0.8, 0.2).stable_set == (0, 1)
 
 
-def test_candidates_tied_as_fractions_give_the_first_as_best_whatever_the_sum_order():
+def test_of_candidates_tied_as_fractions_the_one_nearest_the_centre_is_best():
     # 45 of 50 stable at different samples: the same fraction, summed to different last
     # bits (0.8999999999999999, 0.9, 0.9000000000000002 all occur)
+    grid = np.array([[x, y] for y in (-1.0, 0.0, 1.0) for x in (-1.0, 0.0, 1.0)])
     tied = [0.9, np.nextafter(0.9, 1.0), np.nextafter(0.9, 0.0)]
-    for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0], [2, 0, 1]):
-        p = np.array([*(tied[i] for i in order), 0.1])
-        points = np.array([[float(i), 0.0] for i in range(4)])
-        selection = select_action(points, p, 0.95, 0.2)  # infeasible: the argmax
-        assert not selection.feasible and selection.best_index == 0
-        selection = select_action(points, p, 0.8, 0.0)  # feasible: the tied ones
-        assert selection.best_index == 0 and selection.stable_set == (0, 1, 2)
+    for cells in ([0, 4, 8], [8, 4, 0], [2, 8, 4]):  # a corner, the middle, a corner
+        for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0]):
+            p = np.full(9, 0.1)
+            p[cells] = [tied[i] for i in order]
+            selection = select_action(grid, p, 0.95, 0.2)  # infeasible: the argmax
+            assert not selection.feasible and selection.best_index == 4  # the middle
+            selection = select_action(grid, p, 0.8, 0.0)  # feasible: every tied cell
+            assert selection.best_index == 4 and selection.stable_set == tuple(sorted(cells))
+    # equally far from the centre: the first in grid order, whatever the rounding
+    for order in ([0, 1], [1, 0]):
+        p = np.full(9, 0.1)
+        p[[1, 3]] = [tied[i] for i in order]
+        assert select_action(grid, p, 0.95, 0.2).best_index == 1
 
 
 def test_decision_rule_falls_back_to_the_argmax_when_nothing_reaches_tau():
