@@ -107,7 +107,7 @@ def quality_case(job: tuple[int, QualitySettings]) -> dict[str, Any]:
             "chosen_by": answer.chosen_by,
             "stable_set": list(answer.stable_set),
             "p_action": answer.action.p_stable,
-            "candidate_samples": int(sum(c.samples for c in answer.candidates)),
+            "candidate_samples": int(sum(c.samples or 0 for c in answer.candidates)),
             "rollouts": answer.routes.early_stop + answer.routes.full,
             "ms": elapsed,
         }

@@ -62,9 +62,10 @@ OPEN_ENVELOPE = Envelope(OPEN_DOMAIN, OPEN_DOMAIN, OPEN_DOMAIN)
 def describe(case: Case) -> dict[str, Any]:
     """A drawn query in a few numbers (the bench's per-tower rows)."""
     blocks = case.tower.blocks
+    every: list[Any] = [*blocks, case.placed]
     return {
         "blocks": len(blocks),
-        "edges_m": sorted({round(e, 4) for b in (*blocks, case.placed) for e in b.size}),
+        "edges_m": sorted({round(e, 4) for b in every for e in b.size}),
         "masses_kg": [round(b.mass, 4) for b in blocks] + [round(case.placed.mass, 4)],
         "frictions": [round(b.friction, 3) for b in blocks] + [round(case.placed.friction, 3)],
         "horizon_s": case.physics.horizon,

@@ -502,8 +502,8 @@ def measure_speed(
                 progress(f"speed round {r + 1}/{rounds}")
     out: dict[str, dict[str, Any]] = {}
     base = {k: float(np.median(v)) for k, v in rows[BASELINE].items() if v}
-    for name, kinds in rows.items():
-        p50 = {k: float(np.median(v)) for k, v in kinds.items() if v}
+    for name, by_kind in rows.items():
+        p50 = {k: float(np.median(v)) for k, v in by_kind.items() if v}
         out[name] = {
             "p50_ms": p50,
             "ratio_to_paper": {k: p50[k] / base[k] for k in p50 if base.get(k)},

@@ -451,7 +451,8 @@ class Envelope:
         }
         if not open_:
             return None
-        return replace(self, **{name: open_.get(name) for name in SHORTCUTS}, noise=noise)
+        shortcuts: dict[str, Any] = {name: open_.get(name) for name in SHORTCUTS}
+        return replace(self, **shortcuts, noise=noise)
 
     def world_of(self, config: PhysicsConfig, noise: Noise, blocks: Any) -> str:
         """Which rule set a query's samples take, by its physics, noise and blocks

@@ -87,7 +87,7 @@ def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
 
     if getattr(query, "mode", None) == "reference":
         return method
-    blocks = list(query.tower.blocks)
+    blocks: list[Any] = list(query.tower.blocks)  # the placed block's type differs
     if isinstance(query, ActionQuery):
         blocks.append(query.block)
     world = DEFAULT_ENVELOPE.world_of(PhysicsConfig(), query.noise, blocks)
