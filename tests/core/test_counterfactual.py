@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from cobra_ppm.core.counterfactual import Posterior, posterior_positions
 from cobra_ppm.core.queries import Defaults, counterfactual_query
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.types import Block, Limits, Noise, Tower
@@ -95,6 +96,34 @@ def test_counterfactual_matches_the_closed_form_in_every_cell_and_both_causes(st
     if not stood:
         assert mean < Z_X - 0.001
     assert block.sigma[1] == pytest.approx(SIGMA_Z, rel=0.1)
+
+
+def _predictive_z2(agree_rate: float, n_draws: int, reps: int, seed: int) -> np.ndarray:
+    """z² of a fresh S from the exact posterior against the reported N(mean, σ²).
+
+    The evidence is independent of S here, so the exact posterior is the proposal's
+    N(0, 1); a posterior with fewer than 10 agreeing draws is not reported (min_ess).
+    """
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(reps):
+        agrees = rng.random(n_draws) < agree_rate
+        if agrees.sum() < 10:
+            continue
+        weights = agrees / agrees.sum()
+        found = Posterior(weights, float(agrees.sum()), agree_rate, int(agrees.sum()))
+        (block,) = posterior_positions(found, rng.normal(size=(n_draws, 1, 2)))
+        fresh = rng.normal(size=2)
+        out.extend(((fresh - np.array(block.mean)) / np.array(block.sigma)) ** 2)
+    return np.array(out)
+
+
+def test_the_posterior_sigma_covers_the_monte_carlo_error_of_few_draws() -> None:
+    # sent back as a prior, the posterior is taken as exact: from ~15 effective draws a
+    # plug-in σ made a fresh true S look 1.3 σ² away on average (overconfident)
+    z2 = _predictive_z2(agree_rate=0.1, n_draws=150, reps=4000, seed=0)
+    assert len(z2) > 6000
+    assert float(np.mean(z2)) == pytest.approx(1.0, abs=0.07)
 
 
 def test_the_achieved_position_weighs_the_draws_by_its_gaussian_likelihood() -> None:

@@ -124,16 +124,32 @@ def more_samples(query: CounterfactualQuery, drawn: int, found: Posterior) -> in
     return int(min(query.max_samples, max(2 * drawn, wanted)))
 
 
+# below this many effective draws the predictive σ is taken as at it (the t's variance
+# grows without bound as n falls to 3); only a server configured with min_ess under it
+_PREDICTIVE_MIN_N = 5.0
+
+
 def posterior_positions(found: Posterior, horizontal: np.ndarray) -> tuple[PositionPrior, ...]:
     """Per-block horizontal mean and σ of S given the evidence, in the ``prior`` shape.
 
-    σ is floored at the smallest σ a request may carry, so the answer can be sent back
-    as the next query's ``prior`` as it is.
+    The moments are estimated from an effective n = ESS draws, but the next query takes
+    its ``prior`` as exact. So σ is that of the posterior predictive of S given those
+    draws: a Student t with n - 1 degrees of freedom about the weighted mean, scale
+    s·sqrt(1 + 1/n) with s² the unbiased weighted variance, matched to a Gaussian by its
+    variance v·(n + 1)/(n - 3), v the plug-in weighted variance. The plug-in σ from
+    15 draws (about what a fall leaves of 150) is under two thirds of the true σ one
+    time in twenty, and leaves out the error of the mean: a fresh true S was 1.34 σ²
+    away on average, not 1 (``tests/core/test_counterfactual.py``), and so a prior
+    that outweighed the retry's fresh look. At n = 1000 the factor is 1.004 (σ 0.2 %
+    wider). σ is floored at the smallest σ a request may carry, so the
+    answer can be sent back as the next query's ``prior`` as it is.
     """
     w = found.weights
     mean = np.einsum("n,nbk->bk", w, horizontal)
     var = np.einsum("n,nbk->bk", w, (horizontal - mean[None]) ** 2)
-    sigma = np.maximum(np.sqrt(np.maximum(var, 0.0)), DEFAULT_LIMITS.min_sigma)
+    n = max(found.ess, _PREDICTIVE_MIN_N)
+    predictive = np.maximum(var, 0.0) * (n + 1.0) / (n - 3.0)
+    sigma = np.maximum(np.sqrt(predictive), DEFAULT_LIMITS.min_sigma)
     return tuple(
         PositionPrior(
             b, (float(mean[b, 0]), float(mean[b, 1])), (float(sigma[b, 0]), float(sigma[b, 1]))
