@@ -10,12 +10,21 @@ placement draw for both), how often the placed cube stood and how far the comman
 actions were apart.
 
     .venv/bin/python benchmarks/build_retried.py docs/results/build_n3_200/build.json
+
+With ``--expected K`` it also re-examines each first retry without the luck of its one
+placement draw (:mod:`cobra_ppm.evaluation.retry_value`): every arm's action (nba,
+nba-cf, the two attempts' looks fused, and the counterfactual re-asked with each
+``--cf-samples`` S) released K times on the recorded true tower with common placement
+draws, and each arm's mean P(stood) against nba's with a 95 % interval:
+
+    .venv/bin/python benchmarks/build_retried.py RUN/build.json --expected 100 \
+        --cf-samples 50 400 --workers 2 --out RUN/retry_value.json
 """
 
 from __future__ import annotations
 
+import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +47,41 @@ def first_retry(trial: dict[str, Any]) -> dict[str, Any] | None:
 
 
 def main(first: str = "nba-cf", second: str = "nba") -> None:
-    report = json.loads(Path(sys.argv[1]).read_text())
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("run", type=Path, help="a build.json with nba and nba-cf")
+    parser.add_argument("--expected", type=int, default=0, metavar="K", help="placement draws")
+    parser.add_argument("--cf-samples", type=int, nargs="*", default=[])
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=None, help="write the study's JSON here")
+    args = parser.parse_args()
+    report = json.loads(args.run.read_text())
+    verdicts(report, first, second)
+    if args.expected:
+        expected(report, args)
+
+
+def expected(report: dict[str, Any], args: argparse.Namespace) -> None:
+    from cobra_ppm.evaluation.retry_value import study
+
+    found = study(
+        report, draws=args.expected, cf_samples=tuple(args.cf_samples), workers=args.workers
+    )
+    print(
+        f"expected P(stood) of the first retries over {found['draws']} common placement "
+        f"draws each ({found['situations']} situations):"
+    )
+    for arm, value in found["expected_stood"].items():
+        line = f"  {arm:>8}: {value:.3f}"
+        if f"{arm} - nba" in found["paired"]:
+            d = found["paired"][f"{arm} - nba"]
+            lo, hi = d["interval"]
+            line += f"   {arm} - nba {d['difference']:+.3f} [{lo:+.3f}, {hi:+.3f}]"
+        print(line)
+    if args.out is not None:
+        args.out.write_text(json.dumps(found, indent=1) + "\n")
+
+
+def verdicts(report: dict[str, Any], first: str, second: str) -> None:
     top = report["settings"]["blocks"]
     by = {p: {t["trial"]: t for t in report["trials"] if t["policy"] == p} for p in (first, second)}
     trials = sorted(by[second])

@@ -30,3 +30,44 @@ def test_the_plain_and_counterfactual_retries_agree_on_every_step_before_the_fir
     assert f"reached a retry: nba-cf {len(retried)}, nba {len(retried)}" in out
     assert f"the other {8 - len(retried)} trials: 0 differ" in out
     assert re.search(rf"first retries paired: {len(retried)} \(\d+ with the counterfactual", out)
+
+
+def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_draws(
+    tmp_path: Path,
+) -> None:
+    from cobra_ppm.evaluation.build_task import Answers, decide
+    from cobra_ppm.evaluation.retry_value import looks_of, situations, study, tower_of
+
+    settings = BuildSettings(
+        trials=8, policies=("nba", "nba-cf"), samples=6, grid=(2, 2), blocks=3, retries=1
+    )
+    report = run_build(settings, tmp_path, progress=False)
+    found = situations(report)
+    assert found  # Table I's placement noise drops some first cubes off
+    # the recorded looks and true tower re-ask the plain retry's very decision
+    first = found[0]
+    _, again = decide(
+        "nba", looks_of(first.retry), tower_of(first.retry["true_tower"]), None, settings,
+        first.retry["seed"], Answers(None),
+    )  # fmt: skip
+    assert again["action"] == first.retry["action"]
+    result = study(report, draws=12, cf_samples=(6, 40))
+    assert result["situations"] == len(found)
+    for row in result["rows"]:
+        # the counterfactual re-asked as the run asked it gives nba-cf's own retry
+        assert row["actions"]["cf@6"] == row["actions"]["nba-cf"]
+        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6", "cf@40"}
+        values = row["expected_stood"]
+        assert all(0.0 <= v <= 1.0 for v in values.values())
+        # common draws: one action is worth the same to every arm that chose it
+        for arm, action in row["actions"].items():
+            if action == row["actions"]["nba"]:
+                assert values[arm] == values["nba"]
+    assert result["paired"]["cf@6 - nba"]["n"] == len(found)
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), str(tmp_path / "build.json"), "--expected", "6",
+         "--cf-samples", "6", "--out", str(tmp_path / "retry.json")],
+        capture_output=True, text=True, timeout=300, check=True,
+    )  # fmt: skip
+    assert f"({len(found)} situations)" in done.stdout and "fused - nba" in done.stdout
+    assert (tmp_path / "retry.json").exists()

@@ -334,6 +334,7 @@ def _build(args: argparse.Namespace) -> int:
             looks=args.looks,
             retries=args.retries,
             samples=args.samples,
+            cf_samples=args.cf_samples,
             seed=args.seed,
             grid=args.grid,
             model_noise=args.model_noise,
@@ -486,6 +487,13 @@ def register(subparsers: Any) -> None:
     )
     build.add_argument(
         "--start", type=Path, default=None, help="a tower JSON to start from (default one cube)"
+    )
+    build.add_argument(
+        "--cf-samples",
+        type=int,
+        default=None,
+        help="draws of nba-cf's counterfactual on a failure (default --samples): its "
+        "posterior becomes the retry's prior",
     )
     _model(build)
     _world(build)

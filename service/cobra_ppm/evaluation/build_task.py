@@ -91,6 +91,8 @@ class BuildSettings:
     looks: int = 1
     retries: int = 1
     samples: int = 50
+    # the counterfactual's draws on a retry (None: ``samples``); its posterior is the prior
+    cf_samples: int | None = None
     seed: int = 0
     grid: tuple[int, int] = (5, 5)
     tau_stable: float = 0.8
@@ -112,6 +114,8 @@ class BuildSettings:
             raise ValueError(f"blocks must exceed the start tower's {len(self.start)}")
         if self.looks < 1 or self.retries < 0 or self.trials < 1:
             raise ValueError("looks and trials must be at least 1, retries at least 0")
+        if self.cf_samples is not None and self.cf_samples < 1:
+            raise ValueError("cf_samples must be at least 1")
 
 
 def start_tower(settings: BuildSettings) -> Tower:
@@ -226,6 +230,31 @@ def decide(
     if policy in RULE_POLICIES:
         top = (fuse_looks(looks) if policy == "centre" else truth).top.position
         return {}, {"action": [top[0], top[1]], "latency_s": 0.0, "p_stable": None}
+    body = query_body(policy, looks, truth, prior, settings, seed)
+    reply, latency, reused = answers.ask("next_best_action", body)
+    return body, {
+        "action": [reply["action"]["x"], reply["action"]["y"]],
+        "latency_s": latency,
+        "reused": reused,
+        "elapsed_ms": reply["elapsed_ms"],
+        "p_stable": reply["action"]["p_stable"],
+        "feasible": reply["feasible"],
+        # what the decision rule saw: Φ of the perceived centre, the set it averaged
+        "p_baseline": reply["baseline"]["p_stable"],
+        "stable_set": list(reply["stable_set"]),
+        "chosen_by": reply["chosen_by"],
+    }
+
+
+def query_body(
+    policy: str,
+    looks: list[Tower],
+    truth: Tower,
+    prior: list[dict[str, Any]] | None,
+    settings: BuildSettings,
+    seed: int,
+) -> dict[str, Any]:
+    """The next-best-action body a model-asking policy sends."""
     noise = model_noise(settings.model_noise)
     if policy == "truth":
         noise = replace(noise, observation_sigma=(TRUTH_SIGMA,) * 3)
@@ -245,19 +274,7 @@ def decide(
         body["adaptive"] = True
     if prior:
         body["prior"] = prior
-    reply, latency, reused = answers.ask("next_best_action", body)
-    return body, {
-        "action": [reply["action"]["x"], reply["action"]["y"]],
-        "latency_s": latency,
-        "reused": reused,
-        "elapsed_ms": reply["elapsed_ms"],
-        "p_stable": reply["action"]["p_stable"],
-        "feasible": reply["feasible"],
-        # what the decision rule saw: Φ of the perceived centre, the set it averaged
-        "p_baseline": reply["baseline"]["p_stable"],
-        "stable_set": list(reply["stable_set"]),
-        "chosen_by": reply["chosen_by"],
-    }
+    return body
 
 
 def build_trials(job: tuple[int, BuildSettings, ServiceTarget | None]) -> list[dict[str, Any]]:
@@ -296,6 +313,9 @@ def _build_trial(
         # where the top block was seen and where it was: the offsets of a decision
         step["perceived_top"] = list(fuse_looks(looks).top.position[:2])
         step["true_top"] = list(truth.top.position[:2])
+        # what the decision faced, to re-ask or re-release it offline (benchmarks/build_retried.py)
+        step["true_tower"] = [[*b.position, *b.orientation] for b in truth.blocks]
+        step["looks"] = [[list(b.position) for b in look.blocks] for look in looks]
         step["prior"] = prior is not None
         prior = None
         steps.append(step)
@@ -330,19 +350,24 @@ def _counterfactual_prior(
     settings: BuildSettings,
     answers: Answers,
     seed: int,
+    samples: int | None = None,
 ) -> list[dict[str, Any]] | None:
-    """The failure's counterfactual on the decision's own perception: its ``posterior``."""
+    """The failure's counterfactual on the decision's own perception: its ``posterior``.
+
+    ``samples``: the counterfactual's draws (default the run's ``cf_samples``)."""
     query: dict[str, Any] = {
         key: body[key] for key in ("tower", "observations", "prior", "noise", "grid") if key in body
     }
     query.update(
         action={"x": step["action"][0], "y": step["action"][1]},
         outcome={"stood": False, "moved": list(result.moved)},
-        samples=settings.samples,
+        samples=samples or settings.cf_samples or settings.samples,
         seed=seed,
     )
     reply, latency, _ = answers.ask("counterfactual", query)
     step["counterfactual"] = {
+        "seed": seed,
+        "samples": reply["samples"],
         "latency_s": latency,
         "supported": reply["supported"],
         "ess": reply["ess"],

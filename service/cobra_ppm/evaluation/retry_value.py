@@ -1,0 +1,207 @@
+"""What a retry's decision is worth, without the luck of its one placement draw.
+
+A build run's first retry (:mod:`~cobra_ppm.evaluation.build_task`) faced a true tower
+and fresh looks; its verdict is one draw of the placement noise W_A. Two retry
+policies compared on those verdicts differ mostly by that luck: 93 first retries in a
+200-trial run, a few discordant pairs. Here each arm's commanded action on the
+recorded true tower is released ``draws`` times in MuJoCo, with placement draws common
+to every arm of a situation. That gives P(stood | true tower, action), the verdict
+averaged over W_A, so the paired differences between arms are much tighter than the
+verdicts' differences.
+
+The situations are the first retries of ``nba`` (``nba-cf`` sends the same bodies up
+to them). The arms:
+
+* ``nba``: the plain retry's action as recorded (its fresh looks only);
+* ``nba-cf``: the counterfactual retry's action as recorded (the failure's
+  ``posterior`` as ``prior``), when the run holds that policy;
+* ``fused``: the next-best action on the failed attempt's looks and the retry's looks
+  together, no counterfactual. The failure's posterior holds the first look, so this
+  says what keeping that look alone is worth;
+* ``cf@S`` for each S in ``cf_samples``: the counterfactual re-asked with S draws, its
+  posterior carried as the retry's prior (the run's query seeds).
+
+Steps recorded before ``true_tower`` and ``looks`` existed cannot be re-examined, and
+the study says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+from cobra_ppm.core.types import Block, Tower
+from cobra_ppm.evaluation.build_task import (
+    _COUNTERFACTUAL_SEEDS,
+    PLACED_FELL,
+    STOOD,
+    Answers,
+    BuildSettings,
+    Release,
+    _counterfactual_prior,
+    _query_seed,
+    decide,
+    query_body,
+    release,
+)
+from cobra_ppm.evaluation.noise import placement_sigma
+from cobra_ppm.evaluation.runner import run_cases
+
+
+@dataclass(frozen=True)
+class Situation:
+    """One first retry of ``nba``: the failed step, the retry and nba-cf's retry."""
+
+    trial: int
+    decision: int  # the failed step's index among the trial's decisions
+    failed: dict[str, Any]
+    retry: dict[str, Any]
+    cf_retry: dict[str, Any] | None
+
+
+def settings_of(report: dict[str, Any]) -> BuildSettings:
+    """The run's :class:`BuildSettings` from its ``build.json``."""
+    known = {f.name for f in fields(BuildSettings)}
+    raw = {k: v for k, v in report["settings"].items() if k in known}
+    for key in ("grid", "world_observation_sigma", "policies"):
+        raw[key] = tuple(raw[key])
+    raw["start"] = tuple(tuple(p) for p in raw["start"])
+    return BuildSettings(**raw)
+
+
+def situations(report: dict[str, Any]) -> list[Situation]:
+    """Every trial's first retry under ``nba``, with nba-cf's retry of the same trial."""
+    by = {
+        p: {t["trial"]: t for t in report["trials"] if t["policy"] == p} for p in ("nba", "nba-cf")
+    }
+    out = []
+    for trial, record in sorted(by["nba"].items()):
+        steps = record["steps"]
+        k = next((i for i, s in enumerate(steps) if s["attempt"] > 0), None)
+        if k is None:
+            continue
+        if "true_tower" not in steps[k] or "looks" not in steps[k - 1]:
+            raise ValueError(
+                f"trial {trial}: its steps carry no true_tower/looks (a run from before "
+                "they were recorded); run eval build again"
+            )
+        other = by["nba-cf"].get(trial)
+        cf_retry = other["steps"][k] if other is not None and len(other["steps"]) > k else None
+        out.append(Situation(trial, k - 1, steps[k - 1], steps[k], cf_retry))
+    return out
+
+
+def tower_of(rows: list[list[float]]) -> Tower:
+    """A recorded true tower: [x, y, z, qx, qy, qz, qw] per block, bottom first."""
+    return Tower(
+        tuple(
+            Block(position=(r[0], r[1], r[2]), orientation=(r[3], r[4], r[5], r[6]), id=f"b{i}")
+            for i, r in enumerate(rows)
+        )
+    )
+
+
+def looks_of(step: dict[str, Any]) -> list[Tower]:
+    """A step's perceived towers (axis-aligned cubes, as the loop perceives them)."""
+    return [
+        Tower(tuple(Block(position=(p[0], p[1], p[2]), id=f"b{i}") for i, p in enumerate(look)))
+        for look in step["looks"]
+    ]
+
+
+def expected_stood(truth: Tower, action: list[float], sigma: np.ndarray, w: np.ndarray) -> float:
+    """P(stood) of ``action`` on ``truth`` over the placement draws ``w`` (K, 3), in MuJoCo."""
+    aim = np.array([action[0], action[1], 0.0])
+    return float(np.mean([release(truth, aim + d * sigma).outcome == STOOD for d in w]))
+
+
+def arms_of(
+    job: tuple[Situation, BuildSettings, int, tuple[int, ...], int],
+) -> dict[str, Any]:
+    """Every arm's retry action in one situation and its expected P(stood)."""
+    situation, settings, draws, cf_samples, seed = job
+    failed, retry = situation.failed, situation.retry
+    truth = tower_of(retry["true_tower"])
+    answers = Answers(None)
+    actions: dict[str, list[float]] = {"nba": retry["action"]}
+    if situation.cf_retry is not None:
+        actions["nba-cf"] = situation.cf_retry["action"]
+    fused_looks = looks_of(failed) + looks_of(retry)
+    _, fused = decide("nba", fused_looks, truth, None, settings, retry["seed"], answers)
+    actions["fused"] = fused["action"]
+    failed_truth = tower_of(failed["true_tower"])
+    body = query_body("nba", looks_of(failed), failed_truth, None, settings, failed["seed"])
+    cf_seed = _query_seed(settings, situation.trial, _COUNTERFACTUAL_SEEDS + situation.decision + 1)
+    fell = Release(PLACED_FELL, (len(failed_truth),), truth)
+    for samples in cf_samples:
+        scratch = dict(failed)
+        prior = _counterfactual_prior(body, scratch, fell, settings, answers, cf_seed, samples)
+        _, step = decide("nba", looks_of(retry), truth, prior, settings, retry["seed"], answers)
+        actions[f"cf@{samples}"] = step["action"]
+    w = np.random.default_rng([seed, situation.trial]).normal(size=(draws, 3))
+    sigma = np.asarray(placement_sigma(settings.placement_noise))
+    return {
+        "trial": situation.trial,
+        "level": retry["level"],
+        "verdict": {"nba": retry["outcome"] == STOOD}
+        | (
+            {} if situation.cf_retry is None else {"nba-cf": situation.cf_retry["outcome"] == STOOD}
+        ),
+        "actions": actions,
+        "expected_stood": {arm: expected_stood(truth, a, sigma, w) for arm, a in actions.items()},
+    }
+
+
+def paired_mean(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
+    """Mean of a - b over situations, 95 % normal interval (the runs hold ~100 of them)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    n = int(d.size)
+    half = 1.96 * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else math.inf
+    mean = float(d.mean()) if n else math.nan
+    return {"difference": mean, "interval": [mean - half, mean + half], "n": n}
+
+
+def study(
+    report: dict[str, Any],
+    *,
+    draws: int = 100,
+    cf_samples: tuple[int, ...] = (),
+    seed: int = 0,
+    workers: int = 1,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Every situation's arms, their mean expected P(stood), each arm against ``nba``."""
+    settings = settings_of(report)
+    found = situations(report)
+    jobs = [(s, settings, draws, cf_samples, seed) for s in found]
+    rows = sorted(
+        run_cases(
+            arms_of,
+            jobs,
+            workers=workers,
+            total=len(jobs),
+            description="retries",
+            progress=progress,
+        ),
+        key=lambda r: r["trial"],
+    )
+    arms = list(rows[0]["expected_stood"]) if rows else []
+    table = {arm: float(np.mean([r["expected_stood"][arm] for r in rows])) for arm in arms}
+    paired = {
+        f"{arm} - nba": paired_mean(
+            np.array([r["expected_stood"][arm] for r in rows]),
+            np.array([r["expected_stood"]["nba"] for r in rows]),
+        )
+        for arm in arms
+        if arm != "nba"
+    }
+    return {
+        "situations": len(rows),
+        "draws": draws,
+        "expected_stood": table,
+        "paired": paired,
+        "rows": rows,
+    }
