@@ -2,23 +2,33 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
+
+import pytest
 
 from cobra_ppm.evaluation.build_task import BuildSettings, run_build
 
 SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "build_retried.py"
+SETTINGS = BuildSettings(
+    trials=8, policies=("nba", "nba-cf"), samples=6, grid=(2, 2), blocks=3, retries=1
+)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    out = tmp_path_factory.mktemp("build")
+    return run_build(SETTINGS, out, progress=False), out
 
 
 def test_the_plain_and_counterfactual_retries_agree_on_every_step_before_the_first_retry(
-    tmp_path: Path,
+    run: tuple[dict[str, Any], Path],
 ) -> None:
-    settings = BuildSettings(
-        trials=8, policies=("nba", "nba-cf"), samples=6, grid=(2, 2), blocks=3, retries=1
-    )
-    report = run_build(settings, tmp_path, progress=False)
+    report, tmp_path = run
     retried = {t["trial"] for t in report["trials"] if any(s["attempt"] > 0 for s in t["steps"])}
     assert retried  # Table I's placement noise drops some first cubes off
     done = subprocess.run(
@@ -33,15 +43,12 @@ def test_the_plain_and_counterfactual_retries_agree_on_every_step_before_the_fir
 
 
 def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_draws(
-    tmp_path: Path,
+    run: tuple[dict[str, Any], Path], tmp_path: Path
 ) -> None:
     from cobra_ppm.evaluation.build_task import Answers, decide
     from cobra_ppm.evaluation.retry_value import looks_of, situations, study, tower_of
 
-    settings = BuildSettings(
-        trials=8, policies=("nba", "nba-cf"), samples=6, grid=(2, 2), blocks=3, retries=1
-    )
-    report = run_build(settings, tmp_path, progress=False)
+    report, settings = json.loads(json.dumps(run[0])), SETTINGS
     found = situations(report)
     assert found  # Table I's placement noise drops some first cubes off
     # the recorded looks and true tower re-ask the plain retry's very decision
@@ -51,12 +58,17 @@ def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_d
         first.retry["seed"], Answers(None),
     )  # fmt: skip
     assert again["action"] == first.retry["action"]
-    result = study(report, draws=12, cf_samples=(6, 40))
-    assert result["situations"] == len(found)
+    # two situations keep the test quick: the arms ask up to four queries each
+    keep = {s.trial for s in found[:2]}
+    report["trials"] = [t for t in report["trials"] if t["trial"] in keep]
+    (tmp_path / "two.json").write_text(json.dumps(report))
+    found = situations(report)
+    result = study(report, draws=12, cf_samples=(6,))
+    assert result["situations"] == len(found) == len(keep)
     for row in result["rows"]:
         # the counterfactual re-asked as the run asked it gives nba-cf's own retry
         assert row["actions"]["cf@6"] == row["actions"]["nba-cf"]
-        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6", "cf@40"}
+        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6", "cf+seen@6"}
         values = row["expected_stood"]
         assert all(0.0 <= v <= 1.0 for v in values.values())
         # common draws: one action is worth the same to every arm that chose it
@@ -65,8 +77,8 @@ def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_d
                 assert values[arm] == values["nba"]
     assert result["paired"]["cf@6 - nba"]["n"] == len(found)
     done = subprocess.run(
-        [sys.executable, str(SCRIPT), str(tmp_path / "build.json"), "--expected", "6",
-         "--cf-samples", "6", "--out", str(tmp_path / "retry.json")],
+        [sys.executable, str(SCRIPT), str(tmp_path / "two.json"), "--expected", "4",
+         "--out", str(tmp_path / "retry.json")],
         capture_output=True, text=True, timeout=300, check=True,
     )  # fmt: skip
     assert f"({len(found)} situations)" in done.stdout and "fused - nba" in done.stdout

@@ -351,10 +351,12 @@ def _counterfactual_prior(
     answers: Answers,
     seed: int,
     samples: int | None = None,
+    achieved: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]] | None:
     """The failure's counterfactual on the decision's own perception: its ``posterior``.
 
-    ``samples``: the counterfactual's draws (default the run's ``cf_samples``)."""
+    ``samples``: the counterfactual's draws (default the run's ``cf_samples``);
+    ``achieved``: where the released cube was seen, as the wire's field."""
     query: dict[str, Any] = {
         key: body[key] for key in ("tower", "observations", "prior", "noise", "grid") if key in body
     }
@@ -364,6 +366,8 @@ def _counterfactual_prior(
         samples=samples or settings.cf_samples or settings.samples,
         seed=seed,
     )
+    if achieved is not None:
+        query["achieved"] = achieved
     reply, latency, _ = answers.ask("counterfactual", query)
     step["counterfactual"] = {
         "seed": seed,

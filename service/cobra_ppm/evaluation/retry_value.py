@@ -19,7 +19,10 @@ to them). The arms:
   together, no counterfactual. The failure's posterior holds the first look, so this
   says what keeping that look alone is worth;
 * ``cf@S`` for each S in ``cf_samples``: the counterfactual re-asked with S draws, its
-  posterior carried as the retry's prior (the run's query seeds).
+  posterior carried as the retry's prior (the run's query seeds);
+* ``cf+seen@S``: as ``cf@S``, and the robot saw where it let the cube go (SPEC §8
+  ``achieved``: the true release position through the world's perception noise, with
+  the model's σ), evidence on W_A that the loop does not assume.
 
 Steps recorded before ``true_tower`` and ``looks`` existed cannot be re-examined, and
 the study says so.
@@ -33,7 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.types import Block, Tower
+from cobra_ppm.core.geometry import placement_batch
+from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 from cobra_ppm.evaluation.build_task import (
     _COUNTERFACTUAL_SEEDS,
     PLACED_FELL,
@@ -47,8 +51,11 @@ from cobra_ppm.evaluation.build_task import (
     query_body,
     release,
 )
-from cobra_ppm.evaluation.noise import placement_sigma
+from cobra_ppm.evaluation.noise import model_noise, placement_sigma
 from cobra_ppm.evaluation.runner import run_cases
+
+# the seen release's perception draws: a stream of its own (the loop's are 1 and 2)
+_SEEN_STREAM = 7
 
 
 @dataclass(frozen=True)
@@ -112,6 +119,20 @@ def looks_of(step: dict[str, Any]) -> list[Tower]:
     ]
 
 
+def seen_release(
+    truth: Tower, applied: list[float], settings: BuildSettings, trial: int
+) -> dict[str, Any]:
+    """Where the robot saw the cube it let go: the ``achieved`` field of a counterfactual."""
+    positions = np.array([b.position for b in truth.blocks], dtype=float)[None]
+    batch = placement_batch(
+        positions, truth, PlacedBlock(), np.asarray(applied, dtype=float)[None], PhysicsConfig()
+    )
+    rng = np.random.default_rng([settings.seed, trial, _SEEN_STREAM])
+    seen = batch.positions[0, -1] + rng.normal(0.0, settings.world_observation_sigma)
+    sigma = model_noise(settings.model_noise).observation_sigma
+    return {"position": [float(v) for v in seen], "sigma": [float(v) for v in sigma]}
+
+
 def expected_stood(truth: Tower, action: list[float], sigma: np.ndarray, w: np.ndarray) -> float:
     """P(stood) of ``action`` on ``truth`` over the placement draws ``w`` (K, 3), in MuJoCo."""
     aim = np.array([action[0], action[1], 0.0])
@@ -136,11 +157,14 @@ def arms_of(
     body = query_body("nba", looks_of(failed), failed_truth, None, settings, failed["seed"])
     cf_seed = _query_seed(settings, situation.trial, _COUNTERFACTUAL_SEEDS + situation.decision + 1)
     fell = Release(PLACED_FELL, (len(failed_truth),), truth)
+    seen = seen_release(failed_truth, failed["applied"], settings, situation.trial)
     for samples in cf_samples:
-        scratch = dict(failed)
-        prior = _counterfactual_prior(body, scratch, fell, settings, answers, cf_seed, samples)
-        _, step = decide("nba", looks_of(retry), truth, prior, settings, retry["seed"], answers)
-        actions[f"cf@{samples}"] = step["action"]
+        for name, achieved in ((f"cf@{samples}", None), (f"cf+seen@{samples}", seen)):
+            prior = _counterfactual_prior(
+                body, dict(failed), fell, settings, answers, cf_seed, samples, achieved
+            )
+            _, step = decide("nba", looks_of(retry), truth, prior, settings, retry["seed"], answers)
+            actions[name] = step["action"]
     w = np.random.default_rng([seed, situation.trial]).normal(size=(draws, 3))
     sigma = np.asarray(placement_sigma(settings.placement_noise))
     return {
