@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -156,6 +157,11 @@ def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> N
     assert plain["steps"][1]["prior"] is False and "counterfactual" not in plain["steps"][0]
     # the retry differs by its prior only: the same looks, the same query seed
     assert [s["seed"] for s in plain["steps"][:2]] == [s["seed"] for s in record["steps"][:2]]
+    assert plain["steps"][1]["looks"] == retry["looks"]
+    # --cf-samples: the counterfactual draws at least that many, the retry's NBA does not
+    more = build_trial((index, "nba-cf", replace(settings, cf_samples=60), None))
+    assert more["steps"][0]["counterfactual"]["samples"] >= 60
+    assert more["steps"][0]["counterfactual"]["seed"] == failed["counterfactual"]["seed"]
 
 
 def test_run_build_writes_the_table_the_plot_and_the_paired_intervals(tmp_path: Path) -> None:
@@ -196,6 +202,8 @@ def test_settings_refuse_an_unknown_policy_and_a_height_already_reached() -> Non
         BuildSettings(policies=("centre", "greedy"))
     with pytest.raises(ValueError, match="blocks must exceed"):
         BuildSettings(blocks=1)
+    with pytest.raises(ValueError, match="cf_samples must be at least 1"):
+        BuildSettings(cf_samples=0)
 
 
 def test_build_through_a_service_gives_the_in_process_trials(live_server, tmp_path: Path) -> None:
