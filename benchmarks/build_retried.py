@@ -14,7 +14,8 @@ actions were apart.
 With ``--expected K`` it also re-examines each first retry without the luck of its one
 placement draw (:mod:`cobra_ppm.evaluation.retry_value`): every arm's action (nba,
 nba-cf, the two attempts' looks fused, and the counterfactual re-asked with each
-``--cf-samples`` S) released K times on the recorded true tower with common placement
+``--cf-samples`` S, and with ``--seen`` once more with the release position seen)
+released K times on the recorded true tower with common placement
 draws, and each arm's mean P(stood) against nba's with a 95 % interval:
 
     .venv/bin/python benchmarks/build_retried.py RUN/build.json --expected 100 \
@@ -51,6 +52,7 @@ def main(first: str = "nba-cf", second: str = "nba") -> None:
     parser.add_argument("run", type=Path, help="a build.json with nba and nba-cf")
     parser.add_argument("--expected", type=int, default=0, metavar="K", help="placement draws")
     parser.add_argument("--cf-samples", type=int, nargs="*", default=[])
+    parser.add_argument("--seen", action="store_true", help="also cf+seen@S: the release seen")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="write the study's JSON here")
     args = parser.parse_args()
@@ -64,7 +66,11 @@ def expected(report: dict[str, Any], args: argparse.Namespace) -> None:
     from cobra_ppm.evaluation.retry_value import study
 
     found = study(
-        report, draws=args.expected, cf_samples=tuple(args.cf_samples), workers=args.workers
+        report,
+        draws=args.expected,
+        cf_samples=tuple(args.cf_samples),
+        seen=args.seen,
+        workers=args.workers,
     )
     print(
         f"expected P(stood) of the first retries over {found['draws']} common placement "

@@ -68,7 +68,7 @@ def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_d
     for row in result["rows"]:
         # the counterfactual re-asked as the run asked it gives nba-cf's own retry
         assert row["actions"]["cf@6"] == row["actions"]["nba-cf"]
-        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6", "cf+seen@6"}
+        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6"}
         values = row["expected_stood"]
         assert all(0.0 <= v <= 1.0 for v in values.values())
         # common draws: one action is worth the same to every arm that chose it
@@ -83,3 +83,27 @@ def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_d
     )  # fmt: skip
     assert f"({len(found)} situations)" in done.stdout and "fused - nba" in done.stdout
     assert (tmp_path / "retry.json").exists()
+
+
+def test_the_seen_release_is_the_true_release_through_the_worlds_perception_noise(
+    run: tuple[dict[str, Any], Path],
+) -> None:
+    import numpy as np
+
+    from cobra_ppm.core.geometry import placement_batch
+    from cobra_ppm.core.types import PhysicsConfig, PlacedBlock
+    from cobra_ppm.evaluation.noise import model_noise
+    from cobra_ppm.evaluation.retry_value import seen_release, situations, tower_of
+
+    (first, *_) = situations(run[0])
+    truth = tower_of(first.failed["true_tower"])
+    seen = seen_release(truth, first.failed["applied"], SETTINGS, first.trial)
+    assert seen == seen_release(truth, first.failed["applied"], SETTINGS, first.trial)
+    positions = np.array([b.position for b in truth.blocks])[None]
+    applied = np.array(first.failed["applied"])[None]
+    released = placement_batch(positions, truth, PlacedBlock(), applied, PhysicsConfig())
+    error = np.subtract(seen["position"], released.positions[0, -1])
+    assert np.all(np.abs(error) < 5 * np.array(SETTINGS.world_observation_sigma))
+    # the arm let go at the applied (x, y): what the robot saw is near it, not the aim
+    assert np.allclose(released.positions[0, -1, :2], first.failed["applied"][:2])
+    assert seen["sigma"] == list(model_noise(SETTINGS.model_noise).observation_sigma)

@@ -20,9 +20,11 @@ to them). The arms:
   says what keeping that look alone is worth;
 * ``cf@S`` for each S in ``cf_samples``: the counterfactual re-asked with S draws, its
   posterior carried as the retry's prior (the run's query seeds);
-* ``cf+seen@S``: as ``cf@S``, and the robot saw where it let the cube go (SPEC §8
-  ``achieved``: the true release position through the world's perception noise, with
-  the model's σ), evidence on W_A that the loop does not assume.
+* ``cf+seen@S`` (with ``seen``): as ``cf@S``, and the robot saw where it let the cube go
+  (SPEC §8 ``achieved``: the true release position through the world's perception
+  noise, with the model's σ), evidence on W_A that the loop does not assume. Under the
+  loop's isotropic model noise it is mostly evidence the model thought impossible, and
+  the counterfactual draws up to its maximum to say so (seconds per situation).
 
 Steps recorded before ``true_tower`` and ``looks`` existed cannot be re-examined, and
 the study says so.
@@ -140,10 +142,10 @@ def expected_stood(truth: Tower, action: list[float], sigma: np.ndarray, w: np.n
 
 
 def arms_of(
-    job: tuple[Situation, BuildSettings, int, tuple[int, ...], int],
+    job: tuple[Situation, BuildSettings, int, tuple[int, ...], bool, int],
 ) -> dict[str, Any]:
     """Every arm's retry action in one situation and its expected P(stood)."""
-    situation, settings, draws, cf_samples, seed = job
+    situation, settings, draws, cf_samples, with_seen, seed = job
     failed, retry = situation.failed, situation.retry
     truth = tower_of(retry["true_tower"])
     answers = Answers(None)
@@ -159,7 +161,8 @@ def arms_of(
     fell = Release(PLACED_FELL, (len(failed_truth),), truth)
     seen = seen_release(failed_truth, failed["applied"], settings, situation.trial)
     for samples in cf_samples:
-        for name, achieved in ((f"cf@{samples}", None), (f"cf+seen@{samples}", seen)):
+        variants = [(f"cf@{samples}", None)] + [(f"cf+seen@{samples}", seen)] * with_seen
+        for name, achieved in variants:
             prior = _counterfactual_prior(
                 body, dict(failed), fell, settings, answers, cf_seed, samples, achieved
             )
@@ -193,6 +196,7 @@ def study(
     *,
     draws: int = 100,
     cf_samples: tuple[int, ...] = (),
+    seen: bool = False,
     seed: int = 0,
     workers: int = 1,
     progress: bool = False,
@@ -200,7 +204,7 @@ def study(
     """Every situation's arms, their mean expected P(stood), each arm against ``nba``."""
     settings = settings_of(report)
     found = situations(report)
-    jobs = [(s, settings, draws, cf_samples, seed) for s in found]
+    jobs = [(s, settings, draws, cf_samples, seen, seed) for s in found]
     rows = sorted(
         run_cases(
             arms_of,
