@@ -59,7 +59,10 @@ def main(first: str = "nba-cf", second: str = "nba") -> None:
     report = json.loads(args.run.read_text())
     verdicts(report, first, second)
     if args.expected:
-        expected(report, args)
+        try:
+            expected(report, args)
+        except ValueError as error:
+            raise SystemExit(f"{args.run}: {error}") from error
 
 
 def expected(report: dict[str, Any], args: argparse.Namespace) -> None:
