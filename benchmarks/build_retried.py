@@ -14,7 +14,8 @@ actions were apart.
 With ``--expected K`` it also re-examines each first retry without the luck of its one
 placement draw (:mod:`cobra_ppm.evaluation.retry_value`): every arm's action (nba,
 nba-cf, the two attempts' looks fused, and the counterfactual re-asked with each
-``--cf-samples`` S, and with ``--seen`` once more with the release position seen)
+``--cf-samples`` S, with ``--seen`` once more with the release position seen, and with
+``--rescore OTHER`` another run's nba-cf retries on the same situations)
 released K times on the recorded true tower with common placement
 draws, and each arm's mean P(stood) against nba's with a 95 % interval:
 
@@ -53,11 +54,28 @@ def main(first: str = "nba-cf", second: str = "nba") -> None:
     parser.add_argument("--expected", type=int, default=0, metavar="K", help="placement draws")
     parser.add_argument("--cf-samples", type=int, nargs="*", default=[])
     parser.add_argument("--seen", action="store_true", help="also cf+seen@S: the release seen")
+    parser.add_argument(
+        "--rescore",
+        type=Path,
+        default=None,
+        metavar="OTHER",
+        help="also score OTHER build.json's nba-cf retries, where its nba trials are this run's",
+    )
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--out", type=Path, default=None, help="write the study's JSON here")
     args = parser.parse_args()
+    if (args.cf_samples or args.seen or args.out or args.rescore) and not args.expected:
+        parser.error("--cf-samples, --seen, --rescore and --out belong to --expected K")
+    if args.seen and not args.cf_samples:
+        parser.error("--seen re-asks the counterfactual: give --cf-samples S too")
     report = json.loads(args.run.read_text())
-    verdicts(report, first, second)
+    held = {t["policy"] for t in report["trials"]}
+    if second not in held:
+        raise SystemExit(f"{args.run}: the run holds no {second} trials")
+    if first in held:
+        verdicts(report, first, second)
+    else:
+        print(f"no {first} trials: the verdicts' comparison is skipped")
     if args.expected:
         try:
             expected(report, args)
@@ -66,13 +84,19 @@ def main(first: str = "nba-cf", second: str = "nba") -> None:
 
 
 def expected(report: dict[str, Any], args: argparse.Namespace) -> None:
-    from cobra_ppm.evaluation.retry_value import study
+    from cobra_ppm.evaluation.retry_value import rescored, study
 
+    extra = {}
+    if args.rescore is not None:
+        other = json.loads(args.rescore.read_text())
+        extra["rescored"] = rescored(report, other, str(args.rescore))
+        print(f"rescored: {args.rescore}'s nba-cf retries, on {len(extra['rescored'])} situations")
     found = study(
         report,
         draws=args.expected,
         cf_samples=tuple(args.cf_samples),
         seen=args.seen,
+        extra=extra,
         workers=args.workers,
     )
     print(

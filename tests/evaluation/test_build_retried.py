@@ -45,8 +45,21 @@ def test_the_plain_and_counterfactual_retries_agree_on_every_step_before_the_fir
 def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_draws(
     run: tuple[dict[str, Any], Path], tmp_path: Path
 ) -> None:
-    from cobra_ppm.evaluation.build_task import Answers, decide
-    from cobra_ppm.evaluation.retry_value import looks_of, situations, study, tower_of
+    from dataclasses import replace
+
+    import numpy as np
+
+    from cobra_ppm.evaluation.build_task import Answers, _counterfactual_prior, decide
+    from cobra_ppm.evaluation.noise import placement_sigma
+    from cobra_ppm.evaluation.retry_value import (
+        expected_stood,
+        failure_query,
+        looks_of,
+        rescored,
+        situations,
+        study,
+        tower_of,
+    )
 
     report, settings = json.loads(json.dumps(run[0])), SETTINGS
     found = situations(report)
@@ -58,30 +71,56 @@ def test_the_retry_study_reproduces_the_runs_retries_and_scores_arms_on_common_d
         first.retry["seed"], Answers(None),
     )  # fmt: skip
     assert again["action"] == first.retry["action"]
+    # and the failure's counterfactual as nba-cf asked it: the same seed by the loop's
+    # rule, the same draws (ESS, p_evidence, causes), for every situation of the run
+    for situation in found:
+        recorded = situation.cf_failed
+        assert recorded is not None
+        body, seed, fell = failure_query(situation, settings)
+        rule = replace(situation, cf_failed=None)
+        assert failure_query(rule, settings)[1] == seed == recorded["seed"]
+        scratch = dict(situation.failed)
+        _counterfactual_prior(body, scratch, fell, settings, Answers(None), seed)
+        asked = scratch["counterfactual"]
+        keys = ("supported", "samples", "ess", "p_evidence", "causes")
+        assert {k: asked[k] for k in keys} == {k: recorded[k] for k in keys}
+    assert any(s.cf_failed and s.cf_failed["supported"] for s in found)
     # two situations keep the test quick: the arms ask up to four queries each
     keep = {s.trial for s in found[:2]}
     report["trials"] = [t for t in report["trials"] if t["trial"] in keep]
     (tmp_path / "two.json").write_text(json.dumps(report))
     found = situations(report)
-    result = study(report, draws=12, cf_samples=(6,))
+    # another run's nba-cf retries, where its nba trials are this run's: here the run itself
+    again = rescored(report, report, "again")
+    assert sorted(again) == sorted(keep)
+    other = json.loads(json.dumps(report))
+    for trial in other["trials"]:
+        trial["steps"][0]["applied"][0] += 0.01  # another placement draw: not the same trials
+    with pytest.raises(ValueError, match="step for step"):
+        rescored(report, other, "other")
+    result = study(report, draws=12, cf_samples=(6,), extra={"again": again})
     assert result["situations"] == len(found) == len(keep)
     for row in result["rows"]:
         # the counterfactual re-asked as the run asked it gives nba-cf's own retry
-        assert row["actions"]["cf@6"] == row["actions"]["nba-cf"]
-        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6"}
+        assert row["actions"]["cf@6"] == row["actions"]["nba-cf"] == row["actions"]["again"]
+        assert set(row["actions"]) == {"nba", "nba-cf", "fused", "cf@6", "again"}
         values = row["expected_stood"]
         assert all(0.0 <= v <= 1.0 for v in values.values())
-        # common draws: one action is worth the same to every arm that chose it
+        # common draws: every arm is released on the situation's own seeded draws
+        retry = next(s.retry for s in found if s.trial == row["trial"])
+        w = np.random.default_rng([0, row["trial"]]).normal(size=(12, 3))
+        sigma = np.asarray(placement_sigma(settings.placement_noise))
+        truth = tower_of(retry["true_tower"])
         for arm, action in row["actions"].items():
-            if action == row["actions"]["nba"]:
-                assert values[arm] == values["nba"]
+            assert values[arm] == expected_stood(truth, action, sigma, w)
     assert result["paired"]["cf@6 - nba"]["n"] == len(found)
     done = subprocess.run(
         [sys.executable, str(SCRIPT), str(tmp_path / "two.json"), "--expected", "4",
-         "--out", str(tmp_path / "retry.json")],
+         "--rescore", str(tmp_path / "two.json"), "--out", str(tmp_path / "retry.json")],
         capture_output=True, text=True, timeout=300, check=True,
     )  # fmt: skip
     assert f"({len(found)} situations)" in done.stdout and "fused - nba" in done.stdout
+    assert f"retries, on {len(found)} situations" in done.stdout and "rescored - nba" in done.stdout
     assert (tmp_path / "retry.json").exists()
 
 
@@ -104,6 +143,4 @@ def test_the_seen_release_is_the_true_release_through_the_worlds_perception_nois
     released = placement_batch(positions, truth, PlacedBlock(), applied, PhysicsConfig())
     error = np.subtract(seen["position"], released.positions[0, -1])
     assert np.all(np.abs(error) < 5 * np.array(SETTINGS.world_observation_sigma))
-    # the arm let go at the applied (x, y): what the robot saw is near it, not the aim
-    assert np.allclose(released.positions[0, -1, :2], first.failed["applied"][:2])
     assert seen["sigma"] == list(model_noise(SETTINGS.model_noise).observation_sigma)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -20,7 +21,9 @@ from cobra_ppm.evaluation.build_task import (
     POLICIES,
     STOOD,
     TOWER_FELL,
+    Answers,
     BuildSettings,
+    _build_trial,
     build_trial,
     build_trials,
     release,
@@ -158,8 +161,17 @@ def test_the_counterfactual_retry_carries_the_failures_posterior_as_prior() -> N
     # the retry differs by its prior only: the same looks, the same query seed
     assert [s["seed"] for s in plain["steps"][:2]] == [s["seed"] for s in record["steps"][:2]]
     assert plain["steps"][1]["looks"] == retry["looks"]
-    # --cf-samples: the counterfactual draws at least that many, the retry's NBA does not
-    more = build_trial((index, "nba-cf", replace(settings, cf_samples=60), None))
+    # --cf-samples: the counterfactual is asked for that many, the decisions are not
+    asked: list[tuple[str, int]] = []
+
+    class Recording(Answers):
+        def ask(self, method: Any, body: dict[str, Any]) -> Any:
+            asked.append((method, body["samples"]))
+            return super().ask(method, body)
+
+    more = _build_trial(index, "nba-cf", replace(settings, cf_samples=60), Recording(None))
+    assert ("counterfactual", 60) in asked
+    assert {n for m, n in asked if m == "next_best_action"} == {settings.samples}
     assert more["steps"][0]["counterfactual"]["samples"] >= 60
     assert more["steps"][0]["counterfactual"]["seed"] == failed["counterfactual"]["seed"]
 

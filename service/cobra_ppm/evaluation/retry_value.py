@@ -20,6 +20,7 @@ to them). The arms:
   says what keeping that look alone is worth;
 * ``cf@S`` for each S in ``cf_samples``: the counterfactual re-asked with S draws, its
   posterior carried as the retry's prior (the run's query seeds);
+* ``extra`` arms: another run's nba-cf retries on the same situations (:func:`rescored`);
 * ``cf+seen@S`` (with ``seen``): as ``cf@S``, and the robot saw where it let the cube go
   (SPEC §8 ``achieved``: the true release position through the world's perception
   noise, with the model's σ), evidence on W_A that the loop does not assume. Under the
@@ -69,6 +70,7 @@ class Situation:
     failed: dict[str, Any]
     retry: dict[str, Any]
     cf_retry: dict[str, Any] | None
+    cf_failed: dict[str, Any] | None = None  # nba-cf's record of the failure's counterfactual
 
 
 def settings_of(report: dict[str, Any]) -> BuildSettings:
@@ -99,7 +101,13 @@ def situations(report: dict[str, Any]) -> list[Situation]:
             )
         other = by["nba-cf"].get(trial)
         cf_retry = other["steps"][k] if other is not None and len(other["steps"]) > k else None
-        out.append(Situation(trial, k - 1, steps[k - 1], steps[k], cf_retry))
+        if other is not None and (cf_retry is None or cf_retry["attempt"] != steps[k]["attempt"]):
+            raise ValueError(
+                f"trial {trial}: nba-cf's step {k} is not its first retry, though nba and "
+                "nba-cf send the same bodies until one (a run edited or mixed from two runs?)"
+            )
+        cf_failed = other["steps"][k - 1].get("counterfactual") if other is not None else None
+        out.append(Situation(trial, k - 1, steps[k - 1], steps[k], cf_retry, cf_failed))
     return out
 
 
@@ -141,24 +149,68 @@ def expected_stood(truth: Tower, action: list[float], sigma: np.ndarray, w: np.n
     return float(np.mean([release(truth, aim + d * sigma).outcome == STOOD for d in w]))
 
 
+def failure_query(
+    situation: Situation, settings: BuildSettings
+) -> tuple[dict[str, Any], int, Release]:
+    """The failed decision's body, its counterfactual's seed and the release that failed.
+
+    The seed is the one the run recorded (nba-cf's failed step), else the loop's rule:
+    ``_build_trial`` asks the k-th decision's counterfactual with seed index
+    ``_COUNTERFACTUAL_SEEDS + k + 1``.
+    """
+    failed = situation.failed
+    truth = tower_of(failed["true_tower"])
+    body = query_body("nba", looks_of(failed), truth, None, settings, failed["seed"])
+    rule = _query_seed(settings, situation.trial, _COUNTERFACTUAL_SEEDS + situation.decision + 1)
+    seed = int(situation.cf_failed.get("seed", rule)) if situation.cf_failed else rule
+    fell = Release(PLACED_FELL, (len(truth),), tower_of(situation.retry["true_tower"]))
+    return body, seed, fell
+
+
+def rescored(report: dict[str, Any], other: dict[str, Any], name: str) -> dict[int, list[float]]:
+    """``other`` run's nba-cf first-retry actions, per trial, to score as arm ``name``.
+
+    Only where ``other``'s nba trial is ``report``'s step for step (action, applied
+    placement, outcome): the same situation. An older run, recorded before
+    ``true_tower``, can be scored this way on a newer run of the same seeds.
+    """
+
+    def steps(run: dict[str, Any], policy: str) -> dict[int, list[dict[str, Any]]]:
+        return {t["trial"]: t["steps"] for t in run["trials"] if t["policy"] == policy}
+
+    ours, theirs, cf = steps(report, "nba"), steps(other, "nba"), steps(other, "nba-cf")
+    out = {}
+    for trial, mine in ours.items():
+        keys = [(s["action"], s["applied"], s["outcome"]) for s in mine]
+        if trial not in cf or keys != [
+            (s["action"], s["applied"], s["outcome"]) for s in theirs.get(trial, [])
+        ]:
+            continue
+        k = next((i for i, s in enumerate(mine) if s["attempt"] > 0), None)
+        if k is not None and len(cf[trial]) > k:
+            out[trial] = cf[trial][k]["action"]
+    if not out:
+        raise ValueError(f"{name}: no trial of that run is this run's nba trial step for step")
+    return out
+
+
 def arms_of(
-    job: tuple[Situation, BuildSettings, int, tuple[int, ...], bool, int],
+    job: tuple[Situation, BuildSettings, int, tuple[int, ...], bool, int, dict[str, Any]],
 ) -> dict[str, Any]:
     """Every arm's retry action in one situation and its expected P(stood)."""
-    situation, settings, draws, cf_samples, with_seen, seed = job
+    situation, settings, draws, cf_samples, with_seen, seed, extra = job
     failed, retry = situation.failed, situation.retry
     truth = tower_of(retry["true_tower"])
     answers = Answers(None)
     actions: dict[str, list[float]] = {"nba": retry["action"]}
     if situation.cf_retry is not None:
         actions["nba-cf"] = situation.cf_retry["action"]
+    actions.update({name: by[situation.trial] for name, by in extra.items()})
     fused_looks = looks_of(failed) + looks_of(retry)
     _, fused = decide("nba", fused_looks, truth, None, settings, retry["seed"], answers)
     actions["fused"] = fused["action"]
+    body, cf_seed, fell = failure_query(situation, settings)
     failed_truth = tower_of(failed["true_tower"])
-    body = query_body("nba", looks_of(failed), failed_truth, None, settings, failed["seed"])
-    cf_seed = _query_seed(settings, situation.trial, _COUNTERFACTUAL_SEEDS + situation.decision + 1)
-    fell = Release(PLACED_FELL, (len(failed_truth),), truth)
     seen = seen_release(failed_truth, failed["applied"], settings, situation.trial)
     for samples in cf_samples:
         variants = [(f"cf@{samples}", None)] + [(f"cf+seen@{samples}", seen)] * with_seen
@@ -197,6 +249,7 @@ def study(
     draws: int = 100,
     cf_samples: tuple[int, ...] = (),
     seen: bool = False,
+    extra: dict[str, dict[int, list[float]]] | None = None,
     seed: int = 0,
     workers: int = 1,
     progress: bool = False,
@@ -204,7 +257,10 @@ def study(
     """Every situation's arms, their mean expected P(stood), each arm against ``nba``."""
     settings = settings_of(report)
     found = situations(report)
-    jobs = [(s, settings, draws, cf_samples, seen, seed) for s in found]
+    extra = extra or {}
+    # an extra arm (``rescored``) is compared on the situations it has an action for
+    found = [s for s in found if all(s.trial in by for by in extra.values())]
+    jobs = [(s, settings, draws, cf_samples, seen, seed, extra) for s in found]
     rows = sorted(
         run_cases(
             arms_of,
