@@ -10,22 +10,33 @@ fixed-N's draws it is not.
 
 from __future__ import annotations
 
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 
-from cobra_ppm.bench.adaptive_quality import QualitySettings, decision_quality, paired_interval
+from cobra_ppm.bench.adaptive_quality import (
+    QualitySettings,
+    paired_interval,
+    quality_case,
+    summarise,
+)
 
 SETTINGS = QualitySettings(
     towers=16, trials=20, truth=False, reference=False, models=("fixed", "adaptive")
 )
 
 
-def test_adaptive_true_success_is_within_1_5_points_of_fixed_n() -> None:
-    run = decision_quality(SETTINGS, workers=1, progress=False)
-    summary = run["summary"]
+def test_adaptive_true_success_is_within_1_5_points_of_fixed_n(
+    cpu_pool: ProcessPoolExecutor,
+) -> None:
+    # decision_quality's cases on the session's two processes (the suite's one thread
+    # would leave the second core idle); each case is a pure function of its index
+    futures = [cpu_pool.submit(quality_case, (i, SETTINGS)) for i in range(SETTINGS.towers)]
+    records = sorted((f.result() for f in futures), key=lambda r: r["index"])
+    summary = summarise(records, SETTINGS)
     fixed, adaptive = summary["success"]["fixed"], summary["success"]["adaptive"]
     assert adaptive >= fixed - 0.015, (adaptive, fixed)
     # the policies were executed with the same draws, and the baseline beside them
-    records = run["towers"]
     assert all(len(r["executions"][p]) == 20 for r in records for p in ("fixed", "adaptive"))
     assert summary["success"]["baseline"] < fixed
     # and adaptive spent fewer candidate-samples
