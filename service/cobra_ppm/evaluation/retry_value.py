@@ -83,6 +83,11 @@ def settings_of(report: dict[str, Any]) -> BuildSettings:
     return BuildSettings(**raw)
 
 
+def first_retry_index(steps: list[dict[str, Any]]) -> int | None:
+    """The index of a trial's first retry step, or None if it never retried."""
+    return next((i for i, s in enumerate(steps) if s["attempt"] > 0), None)
+
+
 def situations(report: dict[str, Any]) -> list[Situation]:
     """Every trial's first retry under ``nba``, with nba-cf's retry of the same trial."""
     by = {
@@ -91,7 +96,7 @@ def situations(report: dict[str, Any]) -> list[Situation]:
     out = []
     for trial, record in sorted(by["nba"].items()):
         steps = record["steps"]
-        k = next((i for i, s in enumerate(steps) if s["attempt"] > 0), None)
+        k = first_retry_index(steps)
         if k is None:
             continue
         if "true_tower" not in steps[k] or "looks" not in steps[k - 1]:
@@ -186,7 +191,7 @@ def rescored(report: dict[str, Any], other: dict[str, Any], name: str) -> dict[i
             (s["action"], s["applied"], s["outcome"]) for s in theirs.get(trial, [])
         ]:
             continue
-        k = next((i for i, s in enumerate(mine) if s["attempt"] > 0), None)
+        k = first_retry_index(mine)
         if k is not None and len(cf[trial]) > k:
             out[trial] = cf[trial][k]["action"]
     if not out:
@@ -210,11 +215,14 @@ def arms_of(
     _, fused = decide("nba", fused_looks, truth, None, settings, retry["seed"], answers)
     actions["fused"] = fused["action"]
     body, cf_seed, fell = failure_query(situation, settings)
-    failed_truth = tower_of(failed["true_tower"])
-    seen = seen_release(failed_truth, failed["applied"], settings, situation.trial)
+    variants: list[tuple[str, dict[str, Any] | None]] = [("cf", None)]
+    if with_seen:
+        failed_truth = tower_of(failed["true_tower"])
+        seen = seen_release(failed_truth, failed["applied"], settings, situation.trial)
+        variants.append(("cf+seen", seen))
     for samples in cf_samples:
-        variants = [(f"cf@{samples}", None)] + [(f"cf+seen@{samples}", seen)] * with_seen
-        for name, achieved in variants:
+        for arm, achieved in variants:
+            name = f"{arm}@{samples}"
             prior = _counterfactual_prior(
                 body, dict(failed), fell, settings, answers, cf_seed, samples, achieved
             )
