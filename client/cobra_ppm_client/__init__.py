@@ -61,6 +61,7 @@ from cobra_ppm_client.models import (
     SampleDetail,
     StabilityRequest,
     StabilityResult,
+    Support,
     Tower,
 )
 from cobra_ppm_client.retry import RetryPolicy
@@ -134,6 +135,7 @@ __all__ = [
     "ServerError",
     "StabilityRequest",
     "StabilityResult",
+    "Support",
     "Tower",
     "TransportError",
     "Unauthenticated",

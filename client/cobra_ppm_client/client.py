@@ -46,6 +46,7 @@ from cobra_ppm_client.models import (
     PriorLike,
     StabilityRequest,
     StabilityResult,
+    TargetLike,
     TowerLike,
 )
 from cobra_ppm_client.retry import RetryPolicy
@@ -149,6 +150,7 @@ class _Calls(Generic[T, S, N, D]):
         tau_cluster: Optional[float] = None,
         mode: Optional[str] = None,
         adaptive: Optional[bool] = None,
+        target: Optional[TargetLike] = None,
         timeout: Optional[float] = None,
         request_id: Optional[str] = None,
     ) -> N:
@@ -166,6 +168,7 @@ class _Calls(Generic[T, S, N, D]):
             observations=observations,
             prior=prior,
             adaptive=adaptive,
+            target=target,
         )
         return self.send(request, timeout=timeout, request_id=request_id)  # type: ignore[return-value]
 
@@ -175,7 +178,7 @@ class _Calls(Generic[T, S, N, D]):
         *,
         action: Any,
         stood: bool,
-        moved: Optional[Sequence[int]] = None,
+        moved: Optional[Sequence[Union[int, str]]] = None,
         achieved: Optional[Mapping[str, Any]] = None,
         observations: Optional[Sequence[TowerLike]] = None,
         prior: Optional[Sequence[PriorLike]] = None,
@@ -185,6 +188,7 @@ class _Calls(Generic[T, S, N, D]):
         samples: Optional[int] = None,
         seed: Optional[int] = None,
         mode: Optional[str] = None,
+        target: Optional[TargetLike] = None,
         timeout: Optional[float] = None,
         request_id: Optional[str] = None,
     ) -> Any:
@@ -204,6 +208,7 @@ class _Calls(Generic[T, S, N, D]):
             mode,
             observations=observations,
             prior=prior,
+            target=target,
         )
         return self.send(request, timeout=timeout, request_id=request_id)
 

@@ -114,6 +114,16 @@ BlockLike = Union[Block, Mapping[str, Any]]
 NoiseLike = Union[Noise, Mapping[str, Any]]
 
 
+TargetLike = Union[int, str, Sequence[Union[int, str]]]
+
+
+def _target(value: TargetLike) -> Any:
+    """A placement target on the wire: one index or id, or a list of two."""
+    if isinstance(value, (int, str)):
+        return value
+    return [i if isinstance(i, str) else int(i) for i in value]
+
+
 def block_dict(block: BlockLike) -> JSONDict:
     return block.to_dict() if isinstance(block, Block) else dict(block)
 
@@ -129,14 +139,16 @@ def noise_dict(noise: NoiseLike) -> JSONDict:
 
 @dataclass(frozen=True)
 class PositionPrior:
-    """A known horizontal position of block ``block``: N(mean, sigma²) on its x and y (m)."""
+    """A known horizontal position of block ``block`` (its index in the request, or its
+    id): N(mean, sigma²) on its x and y (m)."""
 
-    block: int
+    block: Union[int, str]
     mean: Sequence[float]  # [x, y]
     sigma: Sequence[float]  # [sx, sy]
 
     def to_dict(self) -> JSONDict:
-        return {"block": int(self.block), "mean": _floats(self.mean), "sigma": _floats(self.sigma)}
+        block = self.block if isinstance(self.block, str) else int(self.block)
+        return {"block": block, "mean": _floats(self.mean), "sigma": _floats(self.sigma)}
 
 
 PriorLike = Union[PositionPrior, Mapping[str, Any]]
@@ -216,6 +228,8 @@ class NextBestActionRequest:
     observations: Optional[Sequence[TowerLike]] = None  # 1 to 32 looks of the same blocks
     prior: Optional[Sequence[PriorLike]] = None
     adaptive: Optional[bool] = None  # sequential allocation; samples = per-candidate maximum
+    # the block to place on (index or id; default the highest), or two level ones [i, j]
+    target: Optional[TargetLike] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = _perceived(self)
@@ -229,6 +243,8 @@ class NextBestActionRequest:
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
+        if self.target is not None:
+            out["target"] = _target(self.target)
         return out
 
     @classmethod
@@ -250,7 +266,7 @@ class CounterfactualRequest:
     tower: Optional[TowerLike] = None  # one look; or ``observations``
     action: Any = None  # (x, y) or {"x": x, "y": y}; required
     stood: Optional[bool] = None  # required
-    moved: Optional[Sequence[int]] = None
+    moved: Optional[Sequence[Union[int, str]]] = None  # indices or ids
     achieved: Optional[Mapping[str, Any]] = None
     block: Optional[BlockLike] = None
     noise: Optional[NoiseLike] = None
@@ -260,6 +276,7 @@ class CounterfactualRequest:
     mode: Optional[str] = None
     observations: Optional[Sequence[TowerLike]] = None
     prior: Optional[Sequence[PriorLike]] = None
+    target: Optional[TargetLike] = None
 
     def to_dict(self) -> JSONDict:
         out: JSONDict = _perceived(self)
@@ -270,7 +287,7 @@ class CounterfactualRequest:
             out["action"] = dict(action)
         outcome: JSONDict = {"stood": self.stood}
         if self.moved is not None:
-            outcome["moved"] = [int(i) for i in self.moved]
+            outcome["moved"] = [i if isinstance(i, str) else int(i) for i in self.moved]
         out["outcome"] = outcome
         if self.achieved is not None:
             out["achieved"] = dict(self.achieved)
@@ -284,6 +301,8 @@ class CounterfactualRequest:
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
+        if self.target is not None:
+            out["target"] = _target(self.target)
         return out
 
     @classmethod
@@ -300,6 +319,48 @@ class CounterfactualRequest:
 
 # ---------------------------------------------------------------------------
 # results
+
+
+@dataclass(frozen=True)
+class Support:
+    """What one block rests on, read by the server from the perceived poses (SPEC §9):
+    ``block`` its index in the request, ``rests_on`` the indices beneath it (empty: the
+    table)."""
+
+    block: int
+    rests_on: Tuple[int, ...]
+    id: Optional[str] = None
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Support:
+        return cls(
+            int(data["block"]), tuple(int(j) for j in data.get("rests_on", ())), data.get("id")
+        )
+
+    def to_dict(self) -> JSONDict:
+        out: JSONDict = {"block": self.block, "rests_on": list(self.rests_on)}
+        if self.id is not None:
+            out["id"] = self.id
+        return out
+
+
+def _support(raw: Any) -> Optional[Tuple[Support, ...]]:
+    return None if raw is None else tuple(Support.from_dict(s) for s in raw)
+
+
+def _target_answer(raw: Any) -> Optional[Union[int, Tuple[int, ...]]]:
+    if raw is None:
+        return None
+    if isinstance(raw, (list, tuple)):
+        return int(raw[0]) if len(raw) == 1 else tuple(int(i) for i in raw)
+    return int(raw)
+
+
+def _scene_out(out: JSONDict, support: Any, target: Any = None) -> None:
+    if support is not None:
+        out["support"] = [s.to_dict() for s in support]
+    if target is not None:
+        out["target"] = list(target) if isinstance(target, tuple) else target
 
 
 @dataclass(frozen=True)
@@ -387,6 +448,8 @@ class StabilityResult:
     samples_detail: Optional[Tuple[SampleDetail, ...]] = field(default=None, compare=True)
     # samples decided by each route: {"screen": n, "early_stop": n, "full": n}
     routes: Optional[Mapping[str, int]] = None
+    # what each block rests on, in the request's order; None: not sent
+    support: Optional[Tuple[Support, ...]] = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> StabilityResult:
@@ -405,6 +468,7 @@ class StabilityResult:
             if detail is None
             else tuple(SampleDetail.from_dict(d) for d in detail),
             routes=_routes(data.get("routes")),
+            support=_support(data.get("support")),
         )
 
     def to_dict(self) -> JSONDict:
@@ -422,6 +486,7 @@ class StabilityResult:
             out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
         if self.routes is not None:
             out["routes"] = dict(self.routes)
+        _scene_out(out, self.support)
         return out
 
 
@@ -450,6 +515,8 @@ class NextBestActionResult:
     routes: Optional[Mapping[str, int]] = None
     chosen_by: Optional[str] = None  # "centroid" or "best" (the best cell); None: not sent
     confidence: Optional[float] = None
+    support: Optional[Tuple[Support, ...]] = None
+    target: Optional[Union[int, Tuple[int, ...]]] = None  # the target used: i, or (i, j)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> NextBestActionResult:
@@ -466,6 +533,8 @@ class NextBestActionResult:
             routes=_routes(data.get("routes")),
             chosen_by=data.get("chosen_by"),
             confidence=None if data.get("confidence") is None else float(data["confidence"]),
+            support=_support(data.get("support")),
+            target=_target_answer(data.get("target")),
         )
 
     def to_dict(self) -> JSONDict:
@@ -486,6 +555,7 @@ class NextBestActionResult:
             out["routes"] = dict(self.routes)
         if self.confidence is not None:
             out["confidence"] = self.confidence
+        _scene_out(out, self.support, self.target)
         return out
 
 
@@ -524,6 +594,8 @@ class CounterfactualResult:
     baseline: Optional[Action] = None
     causes: Optional[Causes] = None
     routes: Optional[Mapping[str, int]] = None
+    support: Optional[Tuple[Support, ...]] = None
+    target: Optional[Union[int, Tuple[int, ...]]] = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> CounterfactualResult:
@@ -551,6 +623,8 @@ class CounterfactualResult:
             if causes is None
             else Causes(float(causes["actuation"]), float(causes["perception"])),
             routes=_routes(data.get("routes")),
+            support=_support(data.get("support")),
+            target=_target_answer(data.get("target")),
         )
 
     def to_dict(self) -> JSONDict:
@@ -580,6 +654,7 @@ class CounterfactualResult:
             }
         if self.routes is not None:
             out["routes"] = dict(self.routes)
+        _scene_out(out, self.support, self.target)
         return out
 
 

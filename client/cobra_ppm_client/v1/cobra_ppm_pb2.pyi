@@ -22,6 +22,24 @@ class Block(_message.Message):
     friction: float
     def __init__(self, id: _Optional[str] = ..., position: _Optional[_Iterable[float]] = ..., orientation: _Optional[_Iterable[float]] = ..., size: _Optional[_Iterable[float]] = ..., mass: _Optional[float] = ..., friction: _Optional[float] = ...) -> None: ...
 
+class BlockRef(_message.Message):
+    __slots__ = ("index", "id")
+    INDEX_FIELD_NUMBER: _ClassVar[int]
+    ID_FIELD_NUMBER: _ClassVar[int]
+    index: int
+    id: str
+    def __init__(self, index: _Optional[int] = ..., id: _Optional[str] = ...) -> None: ...
+
+class Support(_message.Message):
+    __slots__ = ("block", "id", "rests_on")
+    BLOCK_FIELD_NUMBER: _ClassVar[int]
+    ID_FIELD_NUMBER: _ClassVar[int]
+    RESTS_ON_FIELD_NUMBER: _ClassVar[int]
+    block: int
+    id: str
+    rests_on: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, block: _Optional[int] = ..., id: _Optional[str] = ..., rests_on: _Optional[_Iterable[int]] = ...) -> None: ...
+
 class Tower(_message.Message):
     __slots__ = ("blocks",)
     BLOCKS_FIELD_NUMBER: _ClassVar[int]
@@ -41,14 +59,16 @@ class Noise(_message.Message):
     def __init__(self, observation_sigma: _Optional[_Iterable[float]] = ..., observation_mean: _Optional[_Iterable[float]] = ..., action_sigma: _Optional[_Iterable[float]] = ..., action_mean: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class PositionPrior(_message.Message):
-    __slots__ = ("block", "mean", "sigma")
+    __slots__ = ("block", "block_id", "mean", "sigma")
     BLOCK_FIELD_NUMBER: _ClassVar[int]
+    BLOCK_ID_FIELD_NUMBER: _ClassVar[int]
     MEAN_FIELD_NUMBER: _ClassVar[int]
     SIGMA_FIELD_NUMBER: _ClassVar[int]
     block: int
+    block_id: str
     mean: _containers.RepeatedScalarFieldContainer[float]
     sigma: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, block: _Optional[int] = ..., mean: _Optional[_Iterable[float]] = ..., sigma: _Optional[_Iterable[float]] = ...) -> None: ...
+    def __init__(self, block: _Optional[int] = ..., block_id: _Optional[str] = ..., mean: _Optional[_Iterable[float]] = ..., sigma: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class StabilityRequest(_message.Message):
     __slots__ = ("tower", "observations", "prior", "noise", "samples", "seed", "threshold", "return_samples", "mode")
@@ -93,7 +113,7 @@ class SampleDetail(_message.Message):
     def __init__(self, positions: _Optional[_Iterable[float]] = ..., weight: _Optional[float] = ..., stable: _Optional[bool] = ...) -> None: ...
 
 class StabilityResponse(_message.Message):
-    __slots__ = ("p_stable", "stable", "threshold", "samples", "ess", "interval", "seed", "elapsed_ms", "samples_detail", "routes")
+    __slots__ = ("p_stable", "stable", "threshold", "samples", "ess", "interval", "seed", "elapsed_ms", "samples_detail", "routes", "support")
     P_STABLE_FIELD_NUMBER: _ClassVar[int]
     STABLE_FIELD_NUMBER: _ClassVar[int]
     THRESHOLD_FIELD_NUMBER: _ClassVar[int]
@@ -104,6 +124,7 @@ class StabilityResponse(_message.Message):
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
     SAMPLES_DETAIL_FIELD_NUMBER: _ClassVar[int]
     ROUTES_FIELD_NUMBER: _ClassVar[int]
+    SUPPORT_FIELD_NUMBER: _ClassVar[int]
     p_stable: float
     stable: bool
     threshold: float
@@ -114,10 +135,11 @@ class StabilityResponse(_message.Message):
     elapsed_ms: float
     samples_detail: _containers.RepeatedCompositeFieldContainer[SampleDetail]
     routes: Routes
-    def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ...) -> None: ...
+    support: _containers.RepeatedCompositeFieldContainer[Support]
+    def __init__(self, p_stable: _Optional[float] = ..., stable: _Optional[bool] = ..., threshold: _Optional[float] = ..., samples: _Optional[int] = ..., ess: _Optional[float] = ..., interval: _Optional[_Iterable[float]] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., samples_detail: _Optional[_Iterable[_Union[SampleDetail, _Mapping]]] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., support: _Optional[_Iterable[_Union[Support, _Mapping]]] = ...) -> None: ...
 
 class NextBestActionRequest(_message.Message):
-    __slots__ = ("tower", "observations", "prior", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode", "adaptive")
+    __slots__ = ("tower", "observations", "prior", "block", "noise", "grid", "samples", "seed", "tau_stable", "tau_cluster", "mode", "adaptive", "target")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     PRIOR_FIELD_NUMBER: _ClassVar[int]
@@ -130,6 +152,7 @@ class NextBestActionRequest(_message.Message):
     TAU_CLUSTER_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
     ADAPTIVE_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     observations: _containers.RepeatedCompositeFieldContainer[Tower]
     prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
@@ -142,7 +165,8 @@ class NextBestActionRequest(_message.Message):
     tau_cluster: float
     mode: str
     adaptive: bool
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ...) -> None: ...
+    target: _containers.RepeatedCompositeFieldContainer[BlockRef]
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., tau_stable: _Optional[float] = ..., tau_cluster: _Optional[float] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ..., target: _Optional[_Iterable[_Union[BlockRef, _Mapping]]] = ...) -> None: ...
 
 class Action(_message.Message):
     __slots__ = ("x", "y", "p_stable", "samples", "unsimulated")
@@ -159,7 +183,7 @@ class Action(_message.Message):
     def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ..., p_stable: _Optional[float] = ..., samples: _Optional[int] = ..., unsimulated: _Optional[int] = ...) -> None: ...
 
 class NextBestActionResponse(_message.Message):
-    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by", "confidence")
+    __slots__ = ("action", "feasible", "best", "baseline", "candidates", "stable_set", "samples", "seed", "elapsed_ms", "routes", "chosen_by", "confidence", "support", "target")
     ACTION_FIELD_NUMBER: _ClassVar[int]
     FEASIBLE_FIELD_NUMBER: _ClassVar[int]
     BEST_FIELD_NUMBER: _ClassVar[int]
@@ -172,6 +196,8 @@ class NextBestActionResponse(_message.Message):
     ROUTES_FIELD_NUMBER: _ClassVar[int]
     CHOSEN_BY_FIELD_NUMBER: _ClassVar[int]
     CONFIDENCE_FIELD_NUMBER: _ClassVar[int]
+    SUPPORT_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
     action: Action
     feasible: bool
     best: Action
@@ -184,7 +210,9 @@ class NextBestActionResponse(_message.Message):
     routes: Routes
     chosen_by: str
     confidence: float
-    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ..., confidence: _Optional[float] = ...) -> None: ...
+    support: _containers.RepeatedCompositeFieldContainer[Support]
+    target: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, action: _Optional[_Union[Action, _Mapping]] = ..., feasible: _Optional[bool] = ..., best: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., stable_set: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., chosen_by: _Optional[str] = ..., confidence: _Optional[float] = ..., support: _Optional[_Iterable[_Union[Support, _Mapping]]] = ..., target: _Optional[_Iterable[int]] = ...) -> None: ...
 
 class CommandedAction(_message.Message):
     __slots__ = ("x", "y")
@@ -195,12 +223,14 @@ class CommandedAction(_message.Message):
     def __init__(self, x: _Optional[float] = ..., y: _Optional[float] = ...) -> None: ...
 
 class Outcome(_message.Message):
-    __slots__ = ("stood", "moved")
+    __slots__ = ("stood", "moved", "moved_ids")
     STOOD_FIELD_NUMBER: _ClassVar[int]
     MOVED_FIELD_NUMBER: _ClassVar[int]
+    MOVED_IDS_FIELD_NUMBER: _ClassVar[int]
     stood: bool
     moved: _containers.RepeatedScalarFieldContainer[int]
-    def __init__(self, stood: _Optional[bool] = ..., moved: _Optional[_Iterable[int]] = ...) -> None: ...
+    moved_ids: _containers.RepeatedScalarFieldContainer[str]
+    def __init__(self, stood: _Optional[bool] = ..., moved: _Optional[_Iterable[int]] = ..., moved_ids: _Optional[_Iterable[str]] = ...) -> None: ...
 
 class Achieved(_message.Message):
     __slots__ = ("position", "sigma")
@@ -211,7 +241,7 @@ class Achieved(_message.Message):
     def __init__(self, position: _Optional[_Iterable[float]] = ..., sigma: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class CounterfactualRequest(_message.Message):
-    __slots__ = ("tower", "observations", "prior", "block", "noise", "action", "outcome", "achieved", "grid", "samples", "seed", "mode", "adaptive")
+    __slots__ = ("tower", "observations", "prior", "block", "noise", "action", "outcome", "achieved", "grid", "samples", "seed", "mode", "adaptive", "target")
     TOWER_FIELD_NUMBER: _ClassVar[int]
     OBSERVATIONS_FIELD_NUMBER: _ClassVar[int]
     PRIOR_FIELD_NUMBER: _ClassVar[int]
@@ -225,6 +255,7 @@ class CounterfactualRequest(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     MODE_FIELD_NUMBER: _ClassVar[int]
     ADAPTIVE_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
     tower: Tower
     observations: _containers.RepeatedCompositeFieldContainer[Tower]
     prior: _containers.RepeatedCompositeFieldContainer[PositionPrior]
@@ -238,7 +269,8 @@ class CounterfactualRequest(_message.Message):
     seed: int
     mode: str
     adaptive: bool
-    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., action: _Optional[_Union[CommandedAction, _Mapping]] = ..., outcome: _Optional[_Union[Outcome, _Mapping]] = ..., achieved: _Optional[_Union[Achieved, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ...) -> None: ...
+    target: _containers.RepeatedCompositeFieldContainer[BlockRef]
+    def __init__(self, tower: _Optional[_Union[Tower, _Mapping]] = ..., observations: _Optional[_Iterable[_Union[Tower, _Mapping]]] = ..., prior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., block: _Optional[_Union[Block, _Mapping]] = ..., noise: _Optional[_Union[Noise, _Mapping]] = ..., action: _Optional[_Union[CommandedAction, _Mapping]] = ..., outcome: _Optional[_Union[Outcome, _Mapping]] = ..., achieved: _Optional[_Union[Achieved, _Mapping]] = ..., grid: _Optional[_Iterable[int]] = ..., samples: _Optional[int] = ..., seed: _Optional[int] = ..., mode: _Optional[str] = ..., adaptive: _Optional[bool] = ..., target: _Optional[_Iterable[_Union[BlockRef, _Mapping]]] = ...) -> None: ...
 
 class Causes(_message.Message):
     __slots__ = ("actuation", "perception")
@@ -249,7 +281,7 @@ class Causes(_message.Message):
     def __init__(self, actuation: _Optional[float] = ..., perception: _Optional[float] = ...) -> None: ...
 
 class CounterfactualResponse(_message.Message):
-    __slots__ = ("supported", "reason", "candidates", "action", "baseline", "causes", "posterior", "p_evidence", "p_evidence_interval", "ess", "agreeing", "samples", "samples_requested", "seed", "elapsed_ms", "routes")
+    __slots__ = ("supported", "reason", "candidates", "action", "baseline", "causes", "posterior", "p_evidence", "p_evidence_interval", "ess", "agreeing", "samples", "samples_requested", "seed", "elapsed_ms", "routes", "support", "target")
     SUPPORTED_FIELD_NUMBER: _ClassVar[int]
     REASON_FIELD_NUMBER: _ClassVar[int]
     CANDIDATES_FIELD_NUMBER: _ClassVar[int]
@@ -266,6 +298,8 @@ class CounterfactualResponse(_message.Message):
     SEED_FIELD_NUMBER: _ClassVar[int]
     ELAPSED_MS_FIELD_NUMBER: _ClassVar[int]
     ROUTES_FIELD_NUMBER: _ClassVar[int]
+    SUPPORT_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
     supported: bool
     reason: str
     candidates: _containers.RepeatedCompositeFieldContainer[Action]
@@ -282,7 +316,9 @@ class CounterfactualResponse(_message.Message):
     seed: int
     elapsed_ms: float
     routes: Routes
-    def __init__(self, supported: _Optional[bool] = ..., reason: _Optional[str] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., action: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., causes: _Optional[_Union[Causes, _Mapping]] = ..., posterior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., p_evidence: _Optional[float] = ..., p_evidence_interval: _Optional[_Iterable[float]] = ..., ess: _Optional[float] = ..., agreeing: _Optional[int] = ..., samples: _Optional[int] = ..., samples_requested: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ...) -> None: ...
+    support: _containers.RepeatedCompositeFieldContainer[Support]
+    target: _containers.RepeatedScalarFieldContainer[int]
+    def __init__(self, supported: _Optional[bool] = ..., reason: _Optional[str] = ..., candidates: _Optional[_Iterable[_Union[Action, _Mapping]]] = ..., action: _Optional[_Union[Action, _Mapping]] = ..., baseline: _Optional[_Union[Action, _Mapping]] = ..., causes: _Optional[_Union[Causes, _Mapping]] = ..., posterior: _Optional[_Iterable[_Union[PositionPrior, _Mapping]]] = ..., p_evidence: _Optional[float] = ..., p_evidence_interval: _Optional[_Iterable[float]] = ..., ess: _Optional[float] = ..., agreeing: _Optional[int] = ..., samples: _Optional[int] = ..., samples_requested: _Optional[int] = ..., seed: _Optional[int] = ..., elapsed_ms: _Optional[float] = ..., routes: _Optional[_Union[Routes, _Mapping]] = ..., support: _Optional[_Iterable[_Union[Support, _Mapping]]] = ..., target: _Optional[_Iterable[int]] = ...) -> None: ...
 
 class InfoRequest(_message.Message):
     __slots__ = ()

@@ -48,8 +48,24 @@ SCALAR_OR_VECTOR = frozenset(
         "cobra_ppm.v1.Noise.observation_sigma",
         "cobra_ppm.v1.Noise.action_sigma",
         "cobra_ppm.v1.Achieved.sigma",
+        "cobra_ppm.v1.NextBestActionResponse.target",
+        "cobra_ppm.v1.CounterfactualResponse.target",
     }
 )
+# A block named by index or id: JSON one number or string, or a list of them; the proto a
+# repeated BlockRef (the request's target, SPEC §9).
+BLOCK_REFS = frozenset(
+    {
+        "cobra_ppm.v1.NextBestActionRequest.target",
+        "cobra_ppm.v1.CounterfactualRequest.target",
+    }
+)
+# A JSON field that holds block indices or ids: the ids travel in a field of their own.
+ID_FIELDS = {
+    "cobra_ppm.v1.PositionPrior.block": "block_id",
+    "cobra_ppm.v1.Outcome.moved": "moved_ids",
+}
+_ID_OF = {f"{name.rsplit('.', 1)[0]}.{ids}": name for name, ids in ID_FIELDS.items()}
 # Flat [x, y, z, x, y, z, ...] in the proto, [[x, y, z], ...] in JSON.
 TRIPLES = frozenset({"cobra_ppm.v1.SampleDetail.positions"})
 # Lists an answer leaves out when empty (REST omits them unless they were asked for).
@@ -151,6 +167,11 @@ def _fill(message: Message, data: Any, path: str) -> None:
         if value is None:
             continue  # JSON null means "not given", as on REST
         entry = plan.get(key) if isinstance(key, str) else None
+        if entry is not None and (
+            entry[0].full_name in ID_FIELDS or entry[0].full_name in BLOCK_REFS
+        ):
+            _fill_reference(message, entry[0], value, f"{path}.{key}" if path else str(key))
+            continue
         if entry is not None and entry[1] == SCALAR:  # the common case: no path built
             try:
                 setattr(message, key, _scalar(entry[0], value))
@@ -170,6 +191,40 @@ def _fill(message: Message, data: Any, path: str) -> None:
             _fill(target, value, where)
         else:
             _fill_map(getattr(message, key), field, value, where)
+
+
+def _fill_reference(message: Message, field: FieldDescriptor, value: Any, where: str) -> None:
+    """A block reference field: ids into their own field, or BlockRef messages."""
+    if field.full_name in BLOCK_REFS:
+        items = value if isinstance(value, (list, tuple)) else [value]
+        for i, item in enumerate(items):
+            at = f"{where}[{i}]" if isinstance(value, (list, tuple)) else where
+            ref = getattr(message, field.name).add()
+            if isinstance(item, str):
+                ref.id = item
+            elif isinstance(item, int) and not isinstance(item, bool):
+                ref.index = item
+            else:
+                raise InvalidArgument(f"{at}: must be a block index or id", field=at)
+        return
+    ids = ID_FIELDS[field.full_name]
+    if _repeated(field):
+        if not isinstance(value, (list, tuple)):
+            raise InvalidArgument(f"{where}: must be a list", field=where)
+        for i, item in enumerate(value):
+            if isinstance(item, str):
+                getattr(message, ids).append(item)
+            elif isinstance(item, int) and not isinstance(item, bool):
+                getattr(message, field.name).append(item)
+            else:
+                at = f"{where}[{i}]"
+                raise InvalidArgument(f"{at}: must be a block index or id", field=at)
+    elif isinstance(value, str):
+        setattr(message, ids, value)
+    elif isinstance(value, int) and not isinstance(value, bool):
+        setattr(message, field.name, value)
+    else:
+        raise InvalidArgument(f"{where}: must be a block index or id", field=where)
 
 
 def _fill_list(target: Any, field: FieldDescriptor, value: Any, where: str) -> None:
@@ -255,6 +310,22 @@ def to_dict(message: Message, *, request: bool = False) -> Dict[str, Any]:
     out: Dict[str, Any] = {}
     for field, kind in _plan(message.DESCRIPTOR).values():
         value = getattr(message, field.name)
+        if field.full_name in BLOCK_REFS:
+            refs = [r.id if r.WhichOneof("ref") == "id" else r.index for r in value]
+            if refs:
+                out[field.name] = refs[0] if len(refs) == 1 else refs
+            continue
+        if field.full_name in _ID_OF:  # ids join their field (below)
+            continue
+        if field.full_name in ID_FIELDS:
+            ids = getattr(message, ID_FIELDS[field.full_name])
+            if _repeated(field):
+                if value or ids or not request:
+                    out[field.name] = list(value) + list(ids)
+                continue
+            if message.HasField(ID_FIELDS[field.full_name]):
+                out[field.name] = ids
+                continue
         if kind == SCALAR and not _has_presence(field):
             if not request or value != field.default_value:
                 out[field.name] = _value(field, value, request)
@@ -289,6 +360,8 @@ def _value(field: FieldDescriptor, value: Any, request: bool) -> Any:
 
 
 __all__ = [
+    "BLOCK_REFS",
+    "ID_FIELDS",
     "OMITTED_WHEN_EMPTY",
     "RPCS",
     "SCALAR_OR_VECTOR",

@@ -41,9 +41,11 @@ import numpy as np
 
 from cobra_ppm.core.adaptive import Outcomes, RelevantDraws
 from cobra_ppm.core.bounds import wilson_interval
+from cobra_ppm.core.geometry import target_face
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery, CounterfactualQuery
 from cobra_ppm.core.results import Causes, CounterfactualResult, ScoredAction
+from cobra_ppm.core.scene import Scene
 from cobra_ppm.core.types import DEFAULT_LIMITS, PositionPrior
 
 
@@ -158,6 +160,15 @@ def posterior_positions(found: Posterior, horizontal: np.ndarray) -> tuple[Posit
     )
 
 
+def in_request_order(
+    posterior: tuple[PositionPrior, ...], scene: Scene | None
+) -> tuple[PositionPrior, ...]:
+    """Per-block entries of the canonical order, listed and numbered as the request's."""
+    if scene is None:
+        return posterior
+    return tuple(replace(posterior[k], block=i) for i, k in enumerate(scene.canonical_of))
+
+
 def points_of(query: ActionQuery) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The grid (C, 2), the distinct points to score (grid cells and the centre
     baseline) and each grid cell's then the baseline's index among them."""
@@ -211,6 +222,7 @@ def unsupported(
         posterior=(),
         **_evidence_figures(query, evidence, found, started),
         routes=evidence.routes,
+        scene=query.base.scene,
     )
 
 
@@ -232,7 +244,7 @@ def assemble(
         ScoredAction(float(x), float(y), float(phi[k]), n)
         for (x, y), k in zip(grid, inverse[:-1], strict=True)
     )
-    cx, cy = base.tower.top.position[:2]
+    cx, cy = target_face(base.tower).position[:2]
     return CounterfactualResult(
         supported=True,
         reason=None,
@@ -240,9 +252,12 @@ def assemble(
         action=ScoredAction(query.action[0], query.action[1], found.mean(evidence.stable)),
         baseline=ScoredAction(float(cx), float(cy), float(phi[inverse[-1]])),
         causes=Causes(found.mean(twins.actuation), found.mean(twins.perception)),
-        posterior=posterior_positions(found, evidence.horizontal),
+        posterior=in_request_order(
+            posterior_positions(found, evidence.horizontal), query.base.scene
+        ),
         **_evidence_figures(query, evidence, found, started),
         routes=routes,
+        scene=query.base.scene,
     )
 
 

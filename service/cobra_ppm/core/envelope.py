@@ -483,6 +483,9 @@ class Envelope:
         edge = float(np.min(batch.sizes))
         if (
             domain is None
+            # every rule was measured on columns: a scene of another shape (SPEC §9) steps
+            # aside to the full route until a rule is measured on it
+            or not getattr(batch, "column", True)
             or not domain.blocks_hold(batch.sizes, batch.masses, batch.frictions)
             or (self.noise is not None and not domain.noise_holds(self.noise, edge))
         ):

@@ -52,7 +52,7 @@ import torch
 from pyro.distributions import constraints
 from pyro.distributions.torch_distribution import TorchDistribution
 
-from cobra_ppm.core.geometry import placement_batch, stability_batch
+from cobra_ppm.core.geometry import placement_batch, stability_batch, target_centres
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult
 from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
@@ -144,8 +144,23 @@ class _PartlyGaussian(TorchDistribution):
 
 
 def centre_policy(observation: torch.Tensor) -> torch.Tensor:
-    """The naive policy: the (x, y) centre of the perceived top block."""
+    """The naive policy on a column: the (x, y) centre of the perceived top block."""
     return observation[-1, :2]
+
+
+def target_policy(tower: Tower) -> Policy:
+    """The naive policy on a scene: the centre of the perceived target's face (SPEC §9);
+    on a column, :func:`centre_policy`."""
+    target = tower.target or (len(tower) - 1,)
+    if len(target) == 1:
+        index = target[0]
+        return lambda observation: observation[index, :2]
+
+    def face_centre(observation: torch.Tensor) -> torch.Tensor:
+        centre = target_centres(tower, observation.detach().cpu().numpy())
+        return torch.as_tensor(centre, dtype=observation.dtype)
+
+    return face_centre
 
 
 @dataclass
@@ -166,12 +181,15 @@ class TowerModel:
     simulate: Callable[[RolloutBatch], RolloutResult]
     prior: Prior
     placed: PlacedBlock | None = None
-    policy: Policy = centre_policy
+    # None: the centre of the perceived target (the top block of a column)
+    policy: Policy | None = None
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     # every look z_1..z_K of the tower; empty: the one look ``observed``
     looks: tuple[Tower, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.policy is None:
+            self.policy = centre_policy if self.observed.is_column else target_policy(self.observed)
         self.z = torch.tensor([b.position for b in self.observed.blocks], dtype=torch.float64)
         self.z_looks = torch.tensor(
             [[b.position for b in look.blocks] for look in self.looks or (self.observed,)],
@@ -187,6 +205,7 @@ class TowerModel:
         return len(self.observed)
 
     def _policy_distribution(self) -> TorchDistribution:
+        assert self.policy is not None
         return dist.Delta(self.policy(self.z), event_dim=1)
 
     def _actuation_distribution(self) -> TorchDistribution:

@@ -38,7 +38,9 @@ class RolloutBatch:
     Shapes: ``sizes`` (B, 3) full edge lengths; ``masses``, ``frictions`` (B,);
     ``positions`` (M, B, 3) start centres; ``orientations`` (M, B, 4) quaternions
     (x, y, z, w); ``rest_positions`` (M, B, 3) reference centres for the movement
-    verdict (equal to ``positions`` except for released blocks).
+    verdict (equal to ``positions`` except for released blocks). ``column``: the blocks
+    stand as one column in their order, each on the one before it (the column rules and
+    shortcuts hold); False for any other scene (SPEC §9), which takes the full route.
     """
 
     sizes: np.ndarray
@@ -47,6 +49,7 @@ class RolloutBatch:
     positions: np.ndarray
     orientations: np.ndarray
     rest_positions: np.ndarray
+    column: bool = True
 
     def __post_init__(self) -> None:
         m, b = self.positions.shape[:2]
@@ -71,6 +74,7 @@ class RolloutBatch:
             self.positions[index],
             self.orientations[index],
             self.rest_positions[index],
+            self.column,
         )
 
 

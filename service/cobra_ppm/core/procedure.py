@@ -37,7 +37,7 @@ from cobra_ppm.core.adaptive import (
     weighted_mean,
 )
 from cobra_ppm.core.decision import TIE, Selection, select_action
-from cobra_ppm.core.geometry import candidate_grid
+from cobra_ppm.core.geometry import candidate_grid, target_face
 from cobra_ppm.core.physics import Routes
 from cobra_ppm.core.queries import ActionQuery
 from cobra_ppm.core.results import NextBestActionResult, ScoredAction
@@ -153,8 +153,9 @@ def _adaptive(query: ActionQuery, plan: Plan) -> Procedure:
 
 def action_points(query: ActionQuery) -> tuple[np.ndarray, np.ndarray]:
     """The grid (C, 2) and the points of the first pass: the grid plus the baseline."""
-    grid = candidate_grid(query.tower.top, query.grid)
-    baseline = np.array(query.tower.top.position[:2], dtype=float)
+    face = target_face(query.tower)
+    grid = candidate_grid(face, query.grid)
+    baseline = np.array(face.position[:2], dtype=float)
     return grid, np.vstack([grid, baseline[None]])
 
 
@@ -216,7 +217,7 @@ def assemble(
     chosen_by = "centroid" if selection.feasible else "best"
     if selection.feasible and p_action < query.tau_stable - TIE:
         action, chosen_by = best, "best"
-    x, y = query.tower.top.position[:2]
+    x, y = target_face(query.tower).position[:2]
     return NextBestActionResult(
         action=action,
         feasible=selection.feasible,
@@ -231,6 +232,7 @@ def assemble(
         routes=routes,
         chosen_by=chosen_by,
         confidence=confidence,
+        scene=query.scene,
     )
 
 

@@ -21,7 +21,15 @@ from typing import Any, Literal
 
 import numpy as np
 
-from cobra_ppm.core.geometry import yaw_of
+from cobra_ppm.core.geometry import target_face, yaw_of
+from cobra_ppm.core.scene import (
+    ReadScene,
+    Scene,
+    block_reference,
+    column_scene,
+    parse_target,
+    read_scene,
+)
 from cobra_ppm.core.types import (
     DEFAULT_LIMITS,
     MAX_OBSERVATIONS,
@@ -34,7 +42,6 @@ from cobra_ppm.core.types import (
     Vec3,
     check_mass_ratio,
     finite_number,
-    fuse_looks,
     reject_unknown,
     sigma3,
     vec3,
@@ -95,6 +102,8 @@ class StabilityQuery:
     mode: Mode | None = None  # None: the reasoner's own (the server's setting)
     observations: tuple[Tower, ...] = ()
     prior: tuple[PositionPrior, ...] = ()
+    # the request's scene (supports, canonical order; SPEC §9); None: a hand-built column
+    scene: Scene | None = None
 
     @property
     def looks(self) -> tuple[Tower, ...]:
@@ -120,6 +129,7 @@ class ActionQuery:
     adaptive: bool = False
     adaptive_confidence: float = 0.95
     adaptive_margin: float = 0.0
+    scene: Scene | None = None
 
     @property
     def looks(self) -> tuple[Tower, ...]:
@@ -223,21 +233,40 @@ def _looks(data: Mapping[str, Any], limits: Limits) -> tuple[Tower, ...]:
     return looks
 
 
-def _prior(data: Mapping[str, Any], n_blocks: int, limits: Limits) -> tuple[PositionPrior, ...]:
+def _prior(data: Mapping[str, Any], read: ReadScene, limits: Limits) -> tuple[PositionPrior, ...]:
+    """The request's ``prior`` (blocks by index or ``id``), in the canonical order."""
     raw = data.get("prior")
     if raw is None:
         return ()
     if isinstance(raw, str | bytes) or not isinstance(raw, list | tuple):
         raise InvalidInput("prior", "must be a list of {block, mean, sigma}")
+    n_blocks = len(read.tower)
+    entries = []
+    for i, item in enumerate(raw):
+        if isinstance(item, Mapping) and isinstance(item.get("block"), str):
+            index = block_reference(item["block"], f"prior[{i}].block", read.scene.ids)
+            item = {**item, "block": index}
+        entries.append(item)
     priors = tuple(
-        _prior_entry(item, f"prior[{i}]", n_blocks, limits) for i, item in enumerate(raw)
+        _prior_entry(item, f"prior[{i}]", n_blocks, limits) for i, item in enumerate(entries)
     )
     seen: set[int] = set()
     for i, entry in enumerate(priors):
         if entry.block in seen:
             raise InvalidInput(f"prior[{i}].block", f"block {entry.block} has a prior already")
         seen.add(entry.block)
-    return priors
+    return read.prior(priors)
+
+
+def _scene(
+    data: Mapping[str, Any], looks: tuple[Tower, ...], noise: Noise, limits: Limits
+) -> ReadScene:
+    names = (
+        ["tower"]
+        if data.get("tower") is not None
+        else [f"observations[{k}]" for k in range(len(looks))]
+    )
+    return read_scene(looks, noise, target=parse_target(data), names=names, limits=limits)
 
 
 def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> StabilityQuery:
@@ -254,18 +283,21 @@ def stability_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) ->
         raise InvalidInput("return_samples", "must be a boolean")
     samples = data.get("samples")
     threshold = data.get("threshold")
+    noise = _noise(data.get("noise"), defaults)
+    read = _scene(data, looks, noise, limits)
     return StabilityQuery(
-        tower=fuse_looks(looks),
-        noise=_noise(data.get("noise"), defaults),
+        tower=read.tower,
+        noise=noise,
         samples=defaults.samples
         if samples is None
         else check_int(samples, "samples", 1, limits.max_samples),
         seed=check_seed(data.get("seed")),
         threshold=defaults.threshold if threshold is None else check_unit(threshold, "threshold"),
         return_samples=return_samples,
-        observations=looks,
-        prior=_prior(data, len(looks[0]), limits),
+        observations=read.looks,
+        prior=_prior(data, read, limits),
         mode=check_mode(data.get("mode")),
+        scene=read.scene,
     )
 
 
@@ -274,7 +306,7 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     reject_unknown(
         data,
         {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
-        | {"tau_stable", "tau_cluster", "mode", "adaptive"},
+        | {"tau_stable", "tau_cluster", "mode", "adaptive", "target"},
     )
     adaptive = data.get("adaptive")
     if adaptive is None:
@@ -283,7 +315,9 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         raise InvalidInput("adaptive", "must be a boolean")
     limits = defaults.limits
     looks = _looks(data, limits)
-    tower = fuse_looks(looks)
+    noise = _noise(data.get("noise"), defaults)
+    read = _scene(data, looks, noise, limits)
+    tower = read.tower
     if len(tower) >= limits.max_blocks:
         raise InvalidInput(
             "tower.blocks" if data.get("tower") is not None else "observations[0].blocks",
@@ -294,11 +328,12 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
     tau_stable = data.get("tau_stable")
     tau_cluster = data.get("tau_cluster")
     block = _placed(data.get("block"), limits)
-    check_mass_ratio(block.mass, tower.top.mass, "block.mass", limits)
+    for target in tower.targets:
+        check_mass_ratio(block.mass, target.mass, "block.mass", limits)
     return ActionQuery(
         tower=tower,
         block=block,
-        noise=_noise(data.get("noise"), defaults),
+        noise=noise,
         grid=defaults.grid if grid is None else check_grid(grid, limits),
         samples=defaults.samples
         if samples is None
@@ -310,12 +345,13 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         tau_cluster=defaults.tau_cluster
         if tau_cluster is None
         else check_unit(tau_cluster, "tau_cluster"),
-        observations=looks,
-        prior=_prior(data, len(tower), limits),
+        observations=read.looks,
+        prior=_prior(data, read, limits),
         mode=check_mode(data.get("mode")),
         adaptive=adaptive,
         adaptive_confidence=defaults.adaptive_confidence,
         adaptive_margin=defaults.adaptive_margin,
+        scene=read.scene,
     )
 
 
@@ -380,7 +416,7 @@ class CounterfactualQuery:
 
 
 def _action_on_top(raw: Any, top: Block) -> tuple[float, float]:
-    """The commanded (x, y): it must lie on the top face of the perceived top block."""
+    """The commanded (x, y): it must lie on the target's top face (``geometry.target_face``)."""
     if not isinstance(raw, Mapping):
         raise InvalidInput("action", "is required: {x, y}, the commanded placement")
     reject_unknown(raw, ("x", "y"), "action")
@@ -396,14 +432,18 @@ def _action_on_top(raw: Any, top: Block) -> tuple[float, float]:
     if abs(u) > half_x + 1e-9 or abs(v) > half_y + 1e-9:
         raise InvalidInput(
             "action",
-            f"({x:.4f}, {y:.4f}) is off the top face of the perceived top block "
+            f"({x:.4f}, {y:.4f}) is off the top face of the placement target "
             f"(centre ({top.position[0]:.4f}, {top.position[1]:.4f}), "
             f"{top.size[0]:.4f} x {top.size[1]:.4f} m)",
         )
     return (x, y)
 
 
-def _outcome(raw: Any, n_blocks: int) -> Outcome:
+def _outcome(raw: Any, scene: Scene) -> Outcome:
+    """``outcome`` with ``moved`` (request indices or ids; the placed block is
+    len(tower)) in the canonical order."""
+    n_blocks = len(scene.order)
+    canonical = (*scene.canonical_of, n_blocks)
     if not isinstance(raw, Mapping):
         raise InvalidInput("outcome", "is required: {stood, moved?}")
     reject_unknown(raw, ("stood", "moved"), "outcome")
@@ -418,7 +458,7 @@ def _outcome(raw: Any, n_blocks: int) -> Outcome:
     moved: list[int] = []
     for i, index in enumerate(moved_raw):
         name = f"outcome.moved[{i}]"
-        checked = check_int(index, name, 0, n_blocks)
+        checked = canonical[block_reference(index, name, scene.ids, extra=1)]
         if checked in moved:
             raise InvalidInput(name, f"block {checked} is listed twice")
         moved.append(checked)
@@ -462,7 +502,7 @@ def counterfactual_query(
     reject_unknown(
         data,
         {"tower", "observations", "prior", "block", "noise", "grid", "samples", "seed"}
-        | {"mode", "adaptive", "action", "outcome", "achieved"},
+        | {"mode", "adaptive", "action", "outcome", "achieved", "target"},
     )
     if data.get("adaptive"):
         raise InvalidInput(
@@ -470,7 +510,9 @@ def counterfactual_query(
             "sequential allocation is not available for counterfactual queries: every "
             "cell is answered on the draws that agree with the evidence (leave it out)",
         )
-    base_fields = {k: data.get(k) for k in ("tower", "observations", "prior", "block", "noise")}
+    base_fields = {
+        k: data.get(k) for k in ("tower", "observations", "prior", "block", "noise", "target")
+    }
     base = action_query(
         {**base_fields, "grid": data.get("grid"), "samples": data.get("samples")}
         | {"seed": data.get("seed"), "mode": data.get("mode")},
@@ -478,8 +520,8 @@ def counterfactual_query(
     )
     return CounterfactualQuery(
         base=base,
-        action=_action_on_top(data.get("action"), base.tower.top),
-        outcome=_outcome(data.get("outcome"), len(base.tower)),
+        action=_action_on_top(data.get("action"), target_face(base.tower)),
+        outcome=_outcome(data.get("outcome"), base.scene or column_scene(len(base.tower))),
         achieved=_achieved(data.get("achieved"), defaults.limits),
         min_ess=defaults.counterfactual_min_ess,
         # the server's own limit bounds how far it raises the draws

@@ -45,6 +45,7 @@ from cobra_ppm.core.counterfactual import Evidence, Twins
 from cobra_ppm.core.counterfactual import answer as answer_counterfactual
 from cobra_ppm.core.decision import TIE
 from cobra_ppm.core.envelope import DEFAULT_ENVELOPE, Envelope
+from cobra_ppm.core.geometry import target_centres
 from cobra_ppm.core.inference import (
     importance,
     posterior_mean,
@@ -197,9 +198,11 @@ class Reasoner:
         tau_cluster: float | None = None,
         mode: Mode | None = None,
         adaptive: bool | None = None,
+        target: int | str | Sequence[int | str] | None = None,
     ) -> ActionQuery:
         fields: dict[str, Any] = {
             **_placement_fields(tower, observations, prior, block, noise, grid, samples, seed),
+            "target": _target(target),
             "mode": mode,
             "tau_stable": tau_stable,
             "tau_cluster": tau_cluster,
@@ -233,6 +236,8 @@ class Reasoner:
         detail = None
         if query.return_samples:
             states = site_value(weighted.guide_trace, "true_state").numpy()
+            if query.scene is not None:  # the request's block order
+                states = states[:, list(query.scene.canonical_of)]
             detail = tuple(
                 SampleDetail(
                     tuple((float(b[0]), float(b[1]), float(b[2])) for b in states[i]),
@@ -252,6 +257,7 @@ class Reasoner:
             elapsed_ms=(time.perf_counter() - started) * 1e3,
             samples_detail=detail,
             routes=routes,
+            scene=query.scene,
         )
 
     # -- next-best action --------------------------------------------------------
@@ -363,7 +369,7 @@ class Reasoner:
         *,
         action: Sequence[float] | dict[str, float],
         stood: bool,
-        moved: Sequence[int] | None = None,
+        moved: Sequence[int | str] | None = None,
         achieved: dict[str, Any] | None = None,
         observations: Sequence[Tower | dict[str, Any]] | None = None,
         prior: Sequence[PositionPrior | dict[str, Any]] | None = None,
@@ -373,11 +379,13 @@ class Reasoner:
         seed: int | None = None,
         noise: Noise | dict[str, Any] | None = None,
         mode: Mode | None = None,
+        target: int | str | Sequence[int | str] | None = None,
     ) -> CounterfactualQuery:
         if not isinstance(action, dict):
             action = {"x": action[0], "y": action[1]}
         fields: dict[str, Any] = {
             **_placement_fields(tower, observations, prior, block, noise, grid, samples, seed),
+            "target": _target(target),
             "mode": mode,
             "action": action,
             "outcome": {"stood": stood, "moved": None if moved is None else list(moved)},
@@ -452,7 +460,7 @@ class Reasoner:
         self, query: CounterfactualQuery, samples: int, relevant: np.ndarray
     ) -> Twins:
         """The two cause worlds on the same draws: do(A = a, W_A = 0), and do(A = the
-        true top-block centre of each draw) with the same W_A. Only ``relevant`` draws
+        true target centre of each draw) with the same W_A. Only ``relevant`` draws
         are simulated (the others carry no weight)."""
         triage = _screen_triage(RelevantDraws(np.asarray(relevant, dtype=bool)), 1)
         options = self.rollout_options(query.mode, query.base.noise, WHOLE, triage)
@@ -467,7 +475,8 @@ class Reasoner:
                 intervention={"action": action, "actuation_noise": still},
             )
         state = site_value(weighted.guide_trace, "true_state")
-        aimed = state[:, -1, :2].reshape(1, samples, 2).detach().clone()
+        centres = target_centres(base.tower, state.detach().numpy())
+        aimed = torch.as_tensor(centres, dtype=torch.float64).reshape(1, samples, 2).clone()
         with seeded(base.seed):
             again, perception_trace = importance(
                 model.model, model.guide, samples, 1, intervention={"action": aimed}
@@ -506,6 +515,13 @@ def _placement_fields(
         "samples": samples,
         "seed": seed,
     }
+
+
+def _target(target: int | str | Sequence[int | str] | None) -> Any:
+    """A placement target as the wire has it: one block (index or id), or a list of two."""
+    if target is None or isinstance(target, int | str):
+        return target
+    return list(target)
 
 
 # what a rollout's triage is called with: (sure_stable (M,), ambiguous (M,)) -> simulate (M,)

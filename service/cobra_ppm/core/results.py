@@ -6,7 +6,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from cobra_ppm.core.physics import Routes
+from cobra_ppm.core.scene import Scene
 from cobra_ppm.core.types import PositionPrior
+
+
+def _scene_fields(out: dict[str, Any], scene: Scene | None, target: bool = True) -> None:
+    """The scene's ``support`` (and ``target``) in the request's block order (SPEC §9)."""
+    if scene is None:
+        return
+    out["support"] = scene.support()
+    if target:
+        out["target"] = scene.target_wire()
 
 
 @dataclass(frozen=True)
@@ -37,6 +47,7 @@ class StabilityResult:
     elapsed_ms: float = 0.0
     samples_detail: tuple[SampleDetail, ...] | None = None
     routes: Routes = field(default_factory=Routes)
+    scene: Scene | None = None
 
     @property
     def rollouts(self) -> int:
@@ -56,6 +67,7 @@ class StabilityResult:
         }
         if self.samples_detail is not None:
             out["samples_detail"] = [d.to_dict() for d in self.samples_detail]
+        _scene_fields(out, self.scene, target=False)
         return out
 
 
@@ -99,6 +111,7 @@ class NextBestActionResult:
     routes: Routes = field(default_factory=Routes)
     chosen_by: str = "centroid"  # or "best": see reasoner.assemble
     confidence: float | None = None  # adaptive answers: the confidence of the stopping tests
+    scene: Scene | None = None
 
     @property
     def rollouts(self) -> int:
@@ -120,6 +133,7 @@ class NextBestActionResult:
         }
         if self.confidence is not None:
             out["confidence"] = self.confidence
+        _scene_fields(out, self.scene)
         return out
 
 
@@ -161,6 +175,7 @@ class CounterfactualResult:
     seed: int
     elapsed_ms: float = 0.0
     routes: Routes = field(default_factory=Routes)
+    scene: Scene | None = None
 
     @property
     def rollouts(self) -> int:
@@ -189,4 +204,5 @@ class CounterfactualResult:
             out["baseline"] = self.baseline.to_dict()
         if self.causes is not None:
             out["causes"] = self.causes.to_dict()
+        _scene_fields(out, self.scene)
         return out

@@ -263,9 +263,19 @@ class Block:
 
 @dataclass(frozen=True)
 class Tower:
-    """An ordered single-column stack of blocks, bottom block first."""
+    """The blocks of a perceived scene.
+
+    Built by hand, a tower is a column in list order, bottom block first. Read from a
+    request (``scene.read_scene``), its blocks are in the scene's canonical order and it
+    carries the structure the perceived poses give (SPEC §9): ``target``, the indices of
+    the placement target (empty: the last block), and ``beneath``, for each block the
+    blocks it may rest on in a sampled state (None: each block on the one before it, a
+    column).
+    """
 
     blocks: tuple[Block, ...]
+    target: tuple[int, ...] = ()
+    beneath: tuple[tuple[int, ...], ...] | None = None
 
     def validated(self, name: str = "tower", limits: Limits = DEFAULT_LIMITS) -> Tower:
         blocks = tuple(self.blocks)
@@ -275,17 +285,11 @@ class Tower:
             raise InvalidInput(
                 f"{name}.blocks", f"holds {len(blocks)} blocks; the limit is {limits.max_blocks}"
             )
-        checked = Tower(
-            tuple(b.validated(f"{name}.blocks[{i}]", limits) for i, b in enumerate(blocks))
+        return Tower(
+            tuple(b.validated(f"{name}.blocks[{i}]", limits) for i, b in enumerate(blocks)),
+            self.target,
+            self.beneath,
         )
-        checked.check_mass_ratios(name, limits)
-        return checked
-
-    def check_mass_ratios(self, name: str = "tower", limits: Limits = DEFAULT_LIMITS) -> None:
-        """Refuse a block too much heavier or lighter than the one it rests on."""
-        for i in range(1, len(self.blocks)):
-            below, block = self.blocks[i - 1], self.blocks[i]
-            check_mass_ratio(block.mass, below.mass, f"{name}.blocks[{i}].mass", limits)
 
     @classmethod
     def from_dict(
@@ -301,14 +305,24 @@ class Tower:
             raise InvalidInput(
                 f"{name}.blocks", f"holds {len(raw)} blocks; the limit is {limits.max_blocks}"
             )
-        blocks = tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
-        tower = cls(blocks)
-        tower.check_mass_ratios(name, limits)
-        return tower
+        return cls(
+            tuple(Block.from_dict(b, f"{name}.blocks[{i}]", limits) for i, b in enumerate(raw))
+        )
+
+    @property
+    def is_column(self) -> bool:
+        """Each block on the one before it and the target on top (the column rules hold)."""
+        return self.beneath is None and self.target in ((), (len(self.blocks) - 1,))
+
+    @property
+    def targets(self) -> tuple[Block, ...]:
+        """The placement target: one block, or the two a lintel goes across."""
+        return tuple(self.blocks[i] for i in self.target) or (self.blocks[-1],)
 
     @property
     def top(self) -> Block:
-        return self.blocks[-1]
+        """The target block (the first of two): the top block of a column."""
+        return self.targets[0]
 
     def __len__(self) -> int:
         return len(self.blocks)
@@ -514,9 +528,10 @@ def fuse_looks(looks: Sequence[Tower]) -> Tower:
         tuple(sum(look.blocks[i].position[a] for look in looks) / len(looks) for a in range(3))
         for i in range(len(looks[0]))
     ]
-    return Tower(
-        tuple(
+    return replace(
+        looks[0],
+        blocks=tuple(
             replace(block, position=(c[0], c[1], c[2]))
             for block, c in zip(looks[0].blocks, centres, strict=True)
-        )
+        ),
     )

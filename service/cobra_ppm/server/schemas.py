@@ -62,7 +62,10 @@ class PlacedBlockModel(_Strict):
 
 
 class TowerModel(_Strict):
-    blocks: list[BlockModel] = Field(description="bottom block first")
+    blocks: list[BlockModel] = Field(
+        description="the blocks of the scene, in any order: the perceived poses decide what "
+        "rests on what (SPEC §9)"
+    )
 
 
 class NoiseModel(_Strict):
@@ -72,8 +75,11 @@ class NoiseModel(_Strict):
     action_mean: Vec3 | None = None
 
 
+BlockRef = Integer | str
+
+
 class PositionPriorModel(_Strict):
-    block: Integer = Field(description="index of the block in the tower, bottom = 0")
+    block: BlockRef = Field(description="the block: its index in the request, or its id")
     mean: Annotated[list[float], Field(min_length=2, max_length=2)] = Field(
         description="known horizontal centre [x, y], m"
     )
@@ -85,7 +91,8 @@ class PositionPriorModel(_Strict):
 Observations = Annotated[
     list[TowerModel],
     Field(
-        description="1 to 32 looks of the same blocks in the same order, instead of tower",
+        description="1 to 32 looks of the same blocks, instead of tower: in the same order, "
+        "or matched by id when the first look gives every block one",
     ),
 ]
 Priors = Annotated[
@@ -118,6 +125,11 @@ class NextBestActionRequest(_Strict):
     tau_stable: float | None = None
     tau_cluster: float | None = None
     mode: Mode | None = Field(None, description=MODE_HELP)
+    target: BlockRef | Annotated[list[BlockRef], Field(min_length=1, max_length=2)] | None = Field(
+        None,
+        description="the block to place on (index or id; default the highest), or two "
+        "whose top faces are level ([i, j]: a lintel across both)",
+    )
     adaptive: bool | None = Field(
         None,
         description="sequential allocation over candidates (default false: every candidate "
@@ -134,12 +146,13 @@ class OutcomeModel(_Strict):
     stood: bool = Field(description="did the tower (with the placed block) stand")
     moved: (
         Annotated[
-            list[Annotated[Integer, Field(ge=0)]], Field(json_schema_extra={"uniqueItems": True})
+            list[Annotated[Integer, Field(ge=0)] | str],
+            Field(json_schema_extra={"uniqueItems": True}),
         ]
         | None
     ) = Field(
         None,
-        description="indices of the blocks that moved past the verdict's thresholds; the "
+        description="the blocks (indices or ids) that moved past the verdict's thresholds; the "
         "placed block is len(tower)",
     )
 
@@ -164,6 +177,11 @@ class CounterfactualRequest(_Strict):
     )
     seed: Integer | None = None
     mode: Mode | None = Field(None, description=MODE_HELP)
+    target: BlockRef | Annotated[list[BlockRef], Field(min_length=1, max_length=2)] | None = Field(
+        None,
+        description="the block to place on (index or id; default the highest), or two "
+        "whose top faces are level ([i, j]: a lintel across both)",
+    )
     adaptive: Literal[False] | None = Field(None, description="not available: false or left out")
 
 
@@ -173,6 +191,19 @@ class RoutesModel(BaseModel):
     screen: int
     early_stop: int
     full: int
+
+
+class SupportModel(BaseModel):
+    block: int = Field(description="the block's index in the request")
+    id: str | None = None
+    rests_on: list[int] = Field(description="the blocks it rests on; empty: the table")
+
+
+SupportList = Annotated[
+    list[SupportModel],
+    Field(description="what each block rests on, read from the perceived poses (SPEC §9)"),
+]
+Target = int | list[int]
 
 
 class SampleDetailModel(BaseModel):
@@ -192,6 +223,7 @@ class StabilityResponse(BaseModel):
     elapsed_ms: float
     routes: RoutesModel
     samples_detail: list[SampleDetailModel] | None = None
+    support: SupportList | None = None
 
 
 class ActionModel(BaseModel):
@@ -224,6 +256,8 @@ class NextBestActionResponse(BaseModel):
     confidence: float | None = Field(
         None, description="adaptive answers: confidence level of the stopping tests"
     )
+    support: SupportList | None = None
+    target: Target | None = Field(None, description="the target the grid lies on")
 
 
 class CausesModel(BaseModel):
@@ -261,6 +295,8 @@ class CounterfactualResponse(BaseModel):
     seed: int
     elapsed_ms: float
     routes: RoutesModel
+    support: SupportList | None = None
+    target: Target | None = Field(None, description="the target the grid lies on")
 
 
 class ErrorDetail(BaseModel):
@@ -333,8 +369,8 @@ def document_limits(
         action_tower["title"] = "ActionTowerModel"
         action_tower["properties"]["blocks"]["maxItems"] = limits.max_blocks - 1
         action_tower["properties"]["blocks"]["description"] = (
-            f"bottom block first; at most {limits.max_blocks - 1}: with the placed "
-            f"block the tower holds at most max_blocks = {limits.max_blocks}"
+            f"the blocks of the scene, in any order; at most {limits.max_blocks - 1}: with "
+            f"the placed block the scene holds at most max_blocks = {limits.max_blocks}"
         )
         schemas["ActionTowerModel"] = action_tower
         for placement in ("NextBestActionRequest", "CounterfactualRequest"):
