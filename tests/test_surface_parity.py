@@ -90,6 +90,20 @@ _WHAT_IF = {
     "seed": 8,
 }
 
+# a scene, not a column (SPEC §9): a cube with a smaller one on it listed top-down, and a
+# loose cube beside them; every surface passes the blocks as they are
+_SCENE = {
+    "tower": {
+        "blocks": [
+            {"position": [0.035, 0.0, 0.125], "size": [0.05, 0.05, 0.05], "id": "small"},
+            {"position": [0.0, 0.0, 0.05], "size": [0.1, 0.1, 0.1], "id": "big"},
+            {"position": [0.3, 0.1, 0.0375], "id": "loose"},
+        ]
+    },
+    "samples": 8,
+    "seed": 9,
+}
+
 TABLE: dict[str, Feature] = {
     "mode": Feature(STABILITY, _MODE, _minus(_MODE, "mode")),
     "observations": Feature(
@@ -101,6 +115,7 @@ TABLE: dict[str, Feature] = {
     "grid": Feature(NBA, _GRID, _minus(_GRID, "grid")),
     "taus": Feature(NBA, _TAUS, _minus(_TAUS, "tau_stable", "tau_cluster")),
     "counterfactual": Feature(COUNTERFACTUAL, _WHAT_IF, None),
+    "scene": Feature(STABILITY, _SCENE, None),
 }
 
 
@@ -111,6 +126,13 @@ def _place(a: dict[str, Any] | None) -> tuple[float, float, float, int] | None:
     if a is None:
         return None
     return (a["x"], a["y"], a["p_stable"], int(a.get("samples") or 0))
+
+
+def _support(answer: dict[str, Any]) -> list[tuple[int, list[int]]] | None:
+    support = answer.get("support")
+    if support is None:
+        return None
+    return [(int(s["block"]), [int(j) for j in s["rests_on"]]) for s in support]
 
 
 def numbers(method: str, answer: dict[str, Any]) -> dict[str, Any]:
@@ -442,3 +464,38 @@ def test_every_surface_answers_a_feature_as_rest_does(
     else:
         answer = request.getfixturevalue("ros_answers")[feature]
     assert numbers(row.method, answer) == over_rest(feature)
+
+
+# -- the scene's structure and the target (SPEC §9) on the surfaces that carry them -----
+
+_TARGETED = {
+    "tower": {
+        "blocks": [
+            {"position": [0.3, 0.0, 0.0375], "id": "far"},
+            {"position": [0.0, 0.0, 0.0375], "id": "near"},
+        ]
+    },
+    "target": "near",
+    "grid": [2, 2],
+    "samples": 6,
+    "seed": 10,
+}
+
+
+@pytest.mark.parametrize("surface", ["rest", "grpc", "client", "async_client", "cli", "python"])
+def test_support_and_target_come_back_alike_on_every_surface(
+    surface: str, uncached_server: LiveServer, reasoner: Any, tmp_path: Path
+) -> None:
+    send = {
+        "rest": lambda b: rest(uncached_server, NBA, b),
+        "grpc": lambda b: _grpc(uncached_server, NBA, b),
+        "client": lambda b: _client(uncached_server, NBA, b),
+        "async_client": lambda b: _async_client(uncached_server, NBA, b),
+        "cli": lambda b: _cli(uncached_server, NBA, b, tmp_path),
+        "python": lambda b: _python(reasoner, NBA, b),
+    }[surface]
+    answer = send(_TARGETED)
+    assert answer["target"] == 1  # "near", the second block listed
+    assert [(s["block"], s["rests_on"]) for s in answer["support"]] == [(0, []), (1, [])]
+    assert answer["baseline"]["x"] == 0.0  # the centre of the target, not of the far cube
+    assert numbers(NBA, answer) == numbers(NBA, rest(uncached_server, NBA, _TARGETED))

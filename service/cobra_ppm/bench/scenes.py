@@ -63,6 +63,7 @@ class Scene:
     noise: Noise
     looks: tuple[Tower, ...] = ()
     prior: tuple[dict[str, Any], ...] = ()
+    target: int | list[int] | None = None  # the placement target (SPEC §9); None: highest
 
     def perceived(self) -> dict[str, Any]:
         """The tower fields of a query: ``tower`` or ``observations``, and ``prior``."""
@@ -72,6 +73,10 @@ class Scene:
         if self.prior:
             out["prior"] = list(self.prior)
         return out
+
+    def placement(self) -> dict[str, Any]:
+        """The placement fields beyond the perceived ones: ``target`` where one is set."""
+        return {} if self.target is None else {"target": self.target}
 
     def body(self) -> dict[str, Any]:
         """The same query as a REST body (SPEC §6-7)."""
@@ -83,6 +88,10 @@ class Scene:
         if self.prior:
             out["prior"] = list(self.prior)
         return out
+
+    def action_body(self) -> dict[str, Any]:
+        """The next-best-action body: :meth:`body` with the block and the target."""
+        return {**self.body(), "block": self.block_body(), **self.placement()}
 
     def block_body(self) -> dict[str, Any]:
         block: dict[str, Any] = {
@@ -221,7 +230,90 @@ def draw(family: str, rng: np.random.Generator) -> Scene:
         n = int(rng.integers(5, 10))
         tower = column(np.full((n, 3), CUBE), _offsets(rng, n, 0.004))
         return Scene(tower, PlacedBlock(), PAPER_NOISE)
+    if family in STRUCTURES:
+        tower, target = structure(family, rng)
+        return Scene(tower, PlacedBlock(), PAPER_NOISE, target=target)
     raise ValueError(f"unknown scene family {family!r}")
+
+
+# -- scenes, not columns (SPEC §9): what rests on what is read from the poses -----------
+
+STRUCTURES = (
+    "side_by_side",
+    "lintel",
+    "pyramid",
+    "jenga_layers",
+    "two_towers",
+    "tower_and_loose",
+    "shuffled",
+)
+LINTEL = (0.2, 0.05, 0.025)  # a brick laid across two cubes
+JENGA = (0.15, 0.05, 0.03)  # a layer is three side by side
+
+
+def _box(
+    x: float, y: float, z: float, size: tuple[float, float, float] = (CUBE,) * 3, yaw: float = 0.0
+) -> Block:
+    return Block((x, y, z), _yaw(yaw), size, 0.1 if size == (CUBE,) * 3 else 0.16)
+
+
+def _stack(x: float, y: float, n: int, jitter: np.ndarray) -> list[Block]:
+    """A column of ``n`` cubes at (x, y), each offset by ``jitter[k]`` from the one below."""
+    xy = np.array([x, y]) + np.cumsum(jitter[:n], axis=0)
+    return [_box(float(xy[k, 0]), float(xy[k, 1]), CUBE * (k + 0.5)) for k in range(n)]
+
+
+def structure(family: str, rng: np.random.Generator) -> tuple[Tower, int | list[int] | None]:
+    """A random scene of a structure ``family`` (true poses), listed in a random order, and
+    the placement target a robot would name (None: the highest block)."""
+    h = CUBE / 2
+    target: int | list[int] | None = None
+    if family == "side_by_side":  # 2-3 cubes on the table, 1-10 cm apart
+        blocks, x = [], 0.0
+        for _ in range(int(rng.integers(2, 4))):
+            blocks.append(_box(x, float(rng.uniform(-0.02, 0.02)), h))
+            x += CUBE + float(rng.uniform(0.01, 0.1))
+    elif family == "lintel":  # a brick across two cubes, its centre off by up to 4 cm
+        span = float(rng.uniform(0.1, 0.14))
+        shift = float(rng.normal(0.0, 0.02))
+        blocks = [_box(-span / 2, 0.0, h), _box(span / 2, 0.0, h)]
+        blocks.append(_box(shift, float(rng.normal(0, 0.005)), CUBE + LINTEL[2] / 2, LINTEL))
+    elif family == "pyramid":  # 2-1 or 3-2-1 cubes, each cube across the two below
+        rows = int(rng.integers(2, 4))
+        blocks = []
+        for level in range(rows):
+            count = rows - level
+            gap = float(rng.uniform(0.0, 0.02))
+            for k in range(count):
+                x = (k - (count - 1) / 2) * (CUBE + gap) + float(rng.normal(0.0, 0.004))
+                blocks.append(_box(x, 0.0, CUBE * (level + 0.5)))
+    elif family == "jenga_layers":  # 2-3 layers of three bricks, crossed layer to layer
+        blocks = []
+        for level in range(int(rng.integers(2, 4))):
+            turn = level % 2 == 1
+            for k in (-1, 0, 1):
+                offset = k * (JENGA[1] + 0.006) + float(rng.normal(0.0, 0.002))
+                x, y = (offset, 0.0) if turn else (0.0, offset)
+                z = JENGA[2] * (level + 0.5)
+                blocks.append(_box(x, y, z, JENGA, math.pi / 2 if turn else 0.0))
+    elif family == "two_towers":  # two columns of 1-3 cubes, 15-40 cm apart
+        distance = float(rng.uniform(0.15, 0.4))
+        jitter = rng.normal(0.0, 0.01, (6, 2))
+        blocks = _stack(0.0, 0.0, int(rng.integers(1, 4)), jitter[:3])
+        blocks += _stack(distance, 0.0, int(rng.integers(1, 4)), jitter[3:])
+    elif family == "tower_and_loose":  # a column of 2-3, 1-2 loose cubes 15-30 cm away
+        blocks = _stack(0.0, 0.0, int(rng.integers(2, 4)), rng.normal(0.0, 0.01, (3, 2)))
+        for _ in range(int(rng.integers(1, 3))):
+            angle, distance = float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.15, 0.3))
+            blocks.append(_box(distance * math.cos(angle), distance * math.sin(angle), h))
+    elif family == "shuffled":  # a column listed in a random order
+        blocks = list(_cubes(rng, int(rng.integers(2, 4))).blocks)
+    else:
+        raise ValueError(f"unknown structure family {family!r}")
+    order = rng.permutation(len(blocks))
+    if family == "lintel" and rng.random() < 0.5:  # a robot placing across the two cubes
+        target = [int(np.flatnonzero(order == 0)[0]), int(np.flatnonzero(order == 1)[0])]
+    return Tower(tuple(blocks[i] for i in order)), target
 
 
 FAMILIES = (
@@ -239,6 +331,7 @@ FAMILIES = (
     "looks_8",
     "prior",
     "tall",
+    *STRUCTURES,
 )
 
 
@@ -255,6 +348,7 @@ def scene_verdicts(
     )
     query = reasoner.action_query(
         **scene.perceived(),
+        **scene.placement(),
         block=scene.placed,
         samples=samples,
         seed=seed,

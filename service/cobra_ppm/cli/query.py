@@ -103,6 +103,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=None,
         help="sequential allocation: --samples is then the most any candidate gets",
     )
+    _target_flag(nba)
     nba.set_defaults(func=run_next_best_action)
 
     cf = subparsers.add_parser(
@@ -125,13 +126,33 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     outcome.add_argument("--stood", dest="stood", action="store_true", default=None)
     cf.add_argument(
         "--moved",
-        type=int,
+        type=_block_ref,
         nargs="+",
         metavar="I",
         help="blocks that moved past the thresholds (the placed block is len(tower))",
     )
     cf.add_argument("--grid", type=_grid, metavar="LxW", help="candidate grid, e.g. 5x5")
+    _target_flag(cf)
     cf.set_defaults(func=run_counterfactual)
+
+
+def _block_ref(text: str) -> int | str:
+    """A block named on the command line: an index, or else an id."""
+    try:
+        return int(text)
+    except ValueError:
+        return text
+
+
+def _target_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--target",
+        nargs="+",
+        type=_block_ref,
+        metavar="BLOCK",
+        help="the block to place on (an index or an id; default the highest), or two "
+        "level ones for a block laid across both (SPEC §9)",
+    )
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -198,7 +219,10 @@ def load_body(path: str) -> dict[str, Any]:
 
 
 def _overrides(args: argparse.Namespace, names: tuple[str, ...]) -> dict[str, Any]:
-    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+    out = {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+    if isinstance(out.get("target"), list) and len(out["target"]) == 1:
+        out["target"] = out["target"][0]  # one block: as the wire names it
+    return out
 
 
 def run_stability(args: argparse.Namespace) -> int:
@@ -223,7 +247,7 @@ def run_next_best_action(args: argparse.Namespace) -> int:
     return _run(
         args,
         build,
-        ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive", "mode"),
+        ("samples", "seed", "grid", "tau_stable", "tau_cluster", "adaptive", "mode", "target"),
         format_next_best_action,
     )
 
@@ -254,7 +278,7 @@ def run_counterfactual(args: argparse.Namespace) -> int:
     return _run(
         args,
         build,
-        ("samples", "seed", "grid", "action_xy", "stood", "moved", "mode"),
+        ("samples", "seed", "grid", "action_xy", "stood", "moved", "mode", "target"),
         format_counterfactual,
     )
 

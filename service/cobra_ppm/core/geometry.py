@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.physics import RolloutBatch
+from cobra_ppm.core.physics import BlockGroup, RolloutBatch
 from cobra_ppm.core.types import Block, PhysicsConfig, PlacedBlock, Tower
 
 
@@ -134,14 +134,24 @@ def tower_arrays(tower: Tower) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     )
 
 
-def stability_batch(tower_positions: np.ndarray, tower: Tower) -> RolloutBatch:
-    """Start states of the stability query: the sampled towers (M, B, 3), re-seated."""
+def stability_batch(
+    tower_positions: np.ndarray, tower: Tower, groups: tuple[BlockGroup, ...] | None = None
+) -> RolloutBatch:
+    """Start states of the stability query: the sampled towers (M, B, 3), re-seated;
+    ``groups``: a scene's separate groups of blocks (``scene.scene_groups``)."""
     _, orientations, sizes, masses, frictions = tower_arrays(tower)
     m = tower_positions.shape[0]
     orient = np.broadcast_to(orientations, (m, *orientations.shape)).copy()
     seated = seat(tower, tower_positions, orient)
     return RolloutBatch(
-        sizes, masses, frictions, seated, orient, seated.copy(), column=tower.beneath is None
+        sizes,
+        masses,
+        frictions,
+        seated,
+        orient,
+        seated.copy(),
+        column=tower.beneath is None,
+        groups=groups,
     )
 
 
@@ -151,6 +161,7 @@ def placement_batch(
     placed: PlacedBlock,
     placement: np.ndarray,
     config: PhysicsConfig,
+    groups: tuple[BlockGroup, ...] | None = None,
 ) -> RolloutBatch:
     """Start states of a placement: sampled towers (M, B, 3) plus the new block.
 
@@ -191,6 +202,7 @@ def placement_batch(
         orient,
         rest,
         column=column,
+        groups=None if column else groups,
     )
 
 

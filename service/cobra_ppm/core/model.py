@@ -54,6 +54,7 @@ from pyro.distributions.torch_distribution import TorchDistribution
 
 from cobra_ppm.core.geometry import placement_batch, stability_batch, target_centres
 from cobra_ppm.core.physics import RolloutBatch, RolloutResult
+from cobra_ppm.core.scene import horizontal_tolerance, scene_groups
 from cobra_ppm.core.types import Noise, PhysicsConfig, PlacedBlock, PositionPrior, Tower
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
@@ -199,6 +200,20 @@ class TowerModel:
         self.sigma_z = torch.tensor(self.noise.observation_sigma, dtype=torch.float64)
         self.mu_a = torch.tensor(self.noise.action_mean, dtype=torch.float64)
         self.sigma_a = torch.tensor(self.noise.action_sigma, dtype=torch.float64)
+        # a scene's separate groups of blocks, screened each on its own (the fast path)
+        looks = len(self.looks) or 1
+        contact = 4.0 / 3.0 * horizontal_tolerance(self.noise, looks)
+        self.groups = scene_groups(self.observed, contact)
+        self.placed_groups = None
+        if self.placed is not None:
+            sx, sy = self.placed.size[0], self.placed.size[1]
+            reach = (
+                0.5 * math.hypot(sx, sy)
+                + 4.0 * max(self.noise.action_sigma[:2])
+                + max(abs(m) for m in self.noise.action_mean[:2])
+                + 0.002
+            )
+            self.placed_groups = scene_groups(self.observed, contact, reach)
 
     @property
     def n_blocks(self) -> int:
@@ -270,7 +285,7 @@ class TowerModel:
         """IsStable of every start state, and the route that decided it (same shape)."""
         positions = state.detach().cpu().numpy()
         if action is None:
-            result = self.simulate(stability_batch(positions, self.observed))
+            result = self.simulate(stability_batch(positions, self.observed, self.groups))
             return (
                 torch.as_tensor(result.stable, dtype=torch.float64),
                 torch.as_tensor(result.routes, dtype=torch.float64),
@@ -314,4 +329,5 @@ class TowerModel:
             self.placed,
             applied.reshape(n_cand * n_samp, 3),
             self.physics,
+            self.placed_groups,
         )

@@ -32,6 +32,21 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
+class BlockGroup:
+    """Blocks of a scene that may touch one another, and no block of another group.
+
+    ``blocks``: their indices in the batch, in order; ``column``: they stand as one
+    column in that order (the column screen can judge them alone); ``isolated``: far
+    enough from every other group that, falling, they cannot be caught by one before
+    the verdict's thresholds.
+    """
+
+    blocks: tuple[int, ...]
+    column: bool
+    isolated: bool
+
+
+@dataclass(frozen=True)
 class RolloutBatch:
     """M start states of the same blocks (same sizes, masses, frictions), poses varying.
 
@@ -50,6 +65,8 @@ class RolloutBatch:
     orientations: np.ndarray
     rest_positions: np.ndarray
     column: bool = True
+    # a scene's separate groups of blocks (SPEC §9); None: one group
+    groups: tuple[BlockGroup, ...] | None = None
 
     def __post_init__(self) -> None:
         m, b = self.positions.shape[:2]
@@ -75,6 +92,19 @@ class RolloutBatch:
             self.orientations[index],
             self.rest_positions[index],
             self.column,
+            self.groups,
+        )
+
+    def blocks(self, index: tuple[int, ...]) -> RolloutBatch:
+        """The batch of some of the blocks only (a group of a scene), as a column."""
+        keep = list(index)
+        return RolloutBatch(
+            self.sizes[keep],
+            self.masses[keep],
+            self.frictions[keep],
+            self.positions[:, keep],
+            self.orientations[:, keep],
+            self.rest_positions[:, keep],
         )
 
 

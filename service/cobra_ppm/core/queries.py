@@ -315,14 +315,14 @@ def action_query(data: Mapping[str, Any], defaults: Defaults = Defaults()) -> Ac
         raise InvalidInput("adaptive", "must be a boolean")
     limits = defaults.limits
     looks = _looks(data, limits)
+    if len(looks[0]) >= limits.max_blocks:
+        raise InvalidInput(
+            "tower.blocks" if data.get("tower") is not None else "observations[0].blocks",
+            f"holds {len(looks[0])} blocks; with the placed block the limit is {limits.max_blocks}",
+        )
     noise = _noise(data.get("noise"), defaults)
     read = _scene(data, looks, noise, limits)
     tower = read.tower
-    if len(tower) >= limits.max_blocks:
-        raise InvalidInput(
-            "tower.blocks" if data.get("tower") is not None else "observations[0].blocks",
-            f"holds {len(tower)} blocks; with the placed block the limit is {limits.max_blocks}",
-        )
     samples = data.get("samples")
     grid = data.get("grid")
     tau_stable = data.get("tau_stable")

@@ -39,7 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.geometry import footprint_corners, footprint_depth, vertical_half_extents
+from cobra_ppm.core.geometry import (
+    footprint_corners,
+    footprint_depth,
+    target_face,
+    vertical_half_extents,
+)
+from cobra_ppm.core.physics import BlockGroup
 from cobra_ppm.core.types import (
     DEFAULT_LIMITS,
     Block,
@@ -359,10 +365,12 @@ def read_scene(
         for i in order
     )
     structure = None if column else beneath
+    held = None if column else canonical_rests
     canonical_looks = tuple(
-        Tower(tuple(look.blocks[i] for i in order), canonical_target, structure) for look in aligned
+        Tower(tuple(look.blocks[i] for i in order), canonical_target, structure, held)
+        for look in aligned
     )
-    tower = Tower(tuple(fused.blocks[i] for i in order), canonical_target, structure)
+    tower = Tower(tuple(fused.blocks[i] for i in order), canonical_target, structure, held)
     scene = Scene(
         order=order,
         rests_on=rests_on,
@@ -380,3 +388,79 @@ def parse_target(data: Mapping[str, Any]) -> Any:
     if raw is not None and not isinstance(raw, int | float | str | list | tuple):
         raise InvalidInput("target", "must be a block index, a block's id, or [i, j]")
     return raw
+
+
+# ---------------------------------------------------------------------------
+# separate groups of a scene, for the fast path
+
+
+def scene_groups(
+    tower: Tower, contact_gap: float, placed_reach: float | None = None
+) -> tuple[BlockGroup, ...] | None:
+    """The groups of blocks of a scene that may touch each other in a sampled state
+    (``physics.BlockGroup``), or None for a column (one group).
+
+    Two blocks are in one group when one rests on the other, or when their perceived
+    footprints come within ``contact_gap`` of each other (the noise may close it). With
+    ``placed_reach`` (how far the placed block's footprint may reach beyond the target's
+    face) the placed block, index ``len(tower)``, joins the target's group, and so does
+    every group within that reach. A group is a column when its blocks stand one on the
+    next (the placed block on the target, its top); it is isolated when every other group
+    is farther from it than its own height, so that falling it cannot be caught.
+    """
+    if tower.supports is None:
+        return None
+    n = len(tower)
+    supports = tower.supports
+    parent = list(range(n))
+
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    def join(a: int, b: int) -> None:
+        parent[root(a)] = root(b)
+
+    g = _geometry(tower)
+    depth = footprint_depth(g.corners[:, None], g.corners[None, :])
+    for k, below in enumerate(supports):
+        for j in below:
+            join(k, j)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if depth[i, j] > -contact_gap:
+                join(i, j)
+    target = tower.target or (n - 1,)
+    if placed_reach is not None:
+        face = target_face(tower)
+        corners = footprint_corners(
+            np.array([face.position]), np.array([face.size]), np.array([face.orientation])
+        )[0]
+        reach = footprint_depth(corners[None], g.corners)
+        for j in range(n):
+            if reach[j] > -placed_reach:
+                join(target[0], j)
+        for t in target:
+            join(target[0], t)
+    members: dict[int, list[int]] = {}
+    for k in range(n):
+        members.setdefault(root(k), []).append(k)
+    groups = list(members.values())
+    out = []
+    for blocks in groups:
+        column = supports[blocks[0]] == () and all(
+            supports[b] == (a,) for a, b in zip(blocks, blocks[1:], strict=False)
+        )
+        height = float(max(g.tops[k] for k in blocks))
+        placed_here = placed_reach is not None and target[0] in blocks
+        if placed_here:
+            column = column and target == (blocks[-1],)
+            height += 2 * float(max(g.tops - g.bottoms))  # the placed block, as tall as any
+        others = [k for k in range(n) if k not in blocks]
+        gap = min((-float(depth[k, j]) for k in blocks for j in others), default=math.inf)
+        if placed_here:
+            blocks = [*blocks, n]
+        out.append(BlockGroup(tuple(blocks), column, gap > height))
+    return tuple(out)

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.envelope import GeneralRule, Lengths, Scale, ScreenThresholds
-from cobra_ppm.core.geometry import rotation_matrices
+from cobra_ppm.core.envelope import Envelope, GeneralRule, Lengths, Scale, ScreenThresholds
+from cobra_ppm.core.geometry import footprint_corners, footprint_depth, rotation_matrices
 from cobra_ppm.core.physics import (
     REFERENCE,
     SCREEN,
@@ -84,6 +84,82 @@ def general_verdicts(
     return stands & ~falls, falls
 
 
+def static_verdicts(
+    batch: RolloutBatch, envelope: Envelope, gravity: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The screen's verdicts (M,) each on a column's start states: (sure stable, sure
+    unstable); neither: the start state needs simulating."""
+    t = envelope.screen_thresholds.scaled(Scale.of_batch(batch, gravity))
+    per_contact = contact_margins(batch)
+    margins = per_contact.min(axis=1)
+    static = screen_applies(batch, t)  # flat blocks, enough friction
+    lift = batch.positions[..., 2] - batch.rest_positions[..., 2]  # (M, B)
+    drop = lift.max(axis=1)
+    dropped = drop > 1e-9
+    # the at-rest rules were measured on towers at rest, the others on placements
+    in_domain = np.where(
+        dropped, envelope.where("released", batch), envelope.where("screen", batch)
+    )
+    applies = static & in_domain
+    needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
+    # the top block is the released one, and its own contact is the narrowest
+    top = dropped & (lift[:, -1] == drop) & (np.argmin(per_contact, axis=1) == batch.n_blocks - 1)
+    sure_stable = applies & (
+        (margins >= needed) | (top & (margins >= t.top_stable_margin) & (drop < t.top_stable_drop))
+    )
+    sure_unstable = applies & (
+        (margins < -t.unstable_margin)
+        | ((drop >= t.fall_drop) & (margins < t.fall_margin_drop))
+        | (top & (margins < t.top_fall_margin))
+    )
+    general = static & ~in_domain & envelope.where("general", batch)
+    if general.any():
+        rule = envelope.general_rule.scaled(Lengths.of_batch(batch), gravity)
+        stands, falls = general_verdicts(batch, per_contact, drop, rule)
+        sure_stable |= general & stands
+        sure_unstable |= general & falls
+    return sure_stable, sure_unstable
+
+
+CONTACT_SLACK = 0.001  # m: groups this close in a draw may touch
+
+
+def group_verdicts(
+    batch: RolloutBatch, envelope: Envelope, gravity: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The screen on a scene of separate groups of blocks (``RolloutBatch.groups``).
+
+    Stands: every group is a column the screen finds standing at rest, or with the
+    placed block settling on it; nothing moves, so groups that do not touch cannot
+    interact. Falls: a column the screen finds falling, far enough from every other
+    group that it cannot be caught before the verdict's thresholds (``isolated``).
+    Anything else, or a group that is not a column, is left to the simulation of the
+    whole scene.
+    """
+    assert batch.groups is not None
+    stands = np.ones(batch.count, dtype=bool)
+    falls = np.zeros(batch.count, dtype=bool)
+    # a draw that brings two groups into contact is judged by simulation, as one scene
+    corners = footprint_corners(batch.positions, batch.sizes, batch.orientations)
+    touching = np.zeros(batch.count, dtype=bool)
+    for a, first in enumerate(batch.groups):
+        for second in batch.groups[a + 1 :]:
+            for i in first.blocks:
+                for j in second.blocks:
+                    depth = footprint_depth(corners[:, i], corners[:, j])
+                    touching |= depth > -CONTACT_SLACK
+    for group in batch.groups:
+        if not group.column:
+            stands[:] = False
+            continue
+        part = batch.blocks(group.blocks)
+        stable, unstable = static_verdicts(part, envelope, gravity)
+        stands &= stable
+        if group.isolated:
+            falls |= unstable
+    return stands & ~falls & ~touching, falls & ~touching
+
+
 class ScreenedSimulator:
     """Decides clear-cut start states statically; simulates only the ambiguous ones.
 
@@ -104,38 +180,12 @@ class ScreenedSimulator:
         envelope = options.envelope
         if envelope is None or batch.count == 0:
             return self.inner.rollout(batch, options)
-        t = envelope.screen_thresholds.scaled(Scale.of_batch(batch, self.config.gravity))
-        per_contact = contact_margins(batch)
-        margins = per_contact.min(axis=1)
-        static = screen_applies(batch, t)  # flat blocks, enough friction
-        lift = batch.positions[..., 2] - batch.rest_positions[..., 2]  # (M, B)
-        drop = lift.max(axis=1)
-        dropped = drop > 1e-9
-        # the at-rest rules were measured on towers at rest, the others on placements
-        in_domain = np.where(
-            dropped, envelope.where("released", batch), envelope.where("screen", batch)
-        )
-        applies = static & in_domain
-        needed = np.where(dropped, t.stable_margin_drop, t.stable_margin)
-        # the top block is the released one, and its own contact is the narrowest
-        top = (
-            dropped & (lift[:, -1] == drop) & (np.argmin(per_contact, axis=1) == batch.n_blocks - 1)
-        )
-        sure_stable = applies & (
-            (margins >= needed)
-            | (top & (margins >= t.top_stable_margin) & (drop < t.top_stable_drop))
-        )
-        sure_unstable = applies & (
-            (margins < -t.unstable_margin)
-            | ((drop >= t.fall_drop) & (margins < t.fall_margin_drop))
-            | (top & (margins < t.top_fall_margin))
-        )
-        general = static & ~in_domain & envelope.where("general", batch)
-        if general.any():
-            rule = envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
-            stands, falls = general_verdicts(batch, per_contact, drop, rule)
-            sure_stable |= general & stands
-            sure_unstable |= general & falls
+        if not batch.column and batch.groups:
+            # a scene of separate columns: each screened on its own; what is left is
+            # simulated as the one scene it is, on the full route
+            sure_stable, sure_unstable = group_verdicts(batch, envelope, self.config.gravity)
+        else:
+            sure_stable, sure_unstable = static_verdicts(batch, envelope, self.config.gravity)
         undecided = ~(sure_stable | sure_unstable)
         route = np.full(batch.count, SCREEN, dtype=np.int8)
         if options.triage is not None and undecided.any():

@@ -276,6 +276,8 @@ class Tower:
     blocks: tuple[Block, ...]
     target: tuple[int, ...] = ()
     beneath: tuple[tuple[int, ...], ...] | None = None
+    # what each block rests on as perceived (empty: the table); None: a column
+    supports: tuple[tuple[int, ...], ...] | None = None
 
     def validated(self, name: str = "tower", limits: Limits = DEFAULT_LIMITS) -> Tower:
         blocks = tuple(self.blocks)
@@ -289,6 +291,7 @@ class Tower:
             tuple(b.validated(f"{name}.blocks[{i}]", limits) for i, b in enumerate(blocks)),
             self.target,
             self.beneath,
+            self.supports,
         )
 
     @classmethod

@@ -259,6 +259,13 @@ function buildBody(kind, tower) {
     if (length !== undefined || width !== undefined) body.grid = [length ?? state.config.defaults.grid[0], width ?? state.config.defaults.grid[1]];
     put("tau_stable", fieldValue("tau_stable"));
     put("tau_cluster", fieldValue("tau_cluster"));
+    const target = jsonField("target");
+    if (target !== undefined) {
+      if (target && target.error !== undefined && !Array.isArray(target)) {
+        return { error: { field: "target", message: `target: not an index, an "id" or [i, j] (${target.error})` } };
+      }
+      body.target = target;
+    }
   }
   return body;
 }
@@ -521,7 +528,7 @@ const FORM_FIELDS = {
   "x-timeout-ms": "timeout_s", mode: "mode", adaptive: "adaptive",
 };
 // fields of the form's JSON texts: an error anywhere inside one marks its text
-const JSON_FIELDS = { prior: "prior", observations: "looks" };
+const JSON_FIELDS = { prior: "prior", observations: "looks", target: "target" };
 
 function showError(error) {
   const box = $("error");

@@ -65,7 +65,7 @@ export async function runWhatIf(page) {
   // the counterfactual has no adaptive allocation: both maps on the same fixed draws
   delete base.adaptive;
   const body = { action, outcome: { stood } };
-  for (const name of ["tower", "observations", "prior", "noise", "samples", "seed", "grid", "mode"]) {
+  for (const name of ["tower", "observations", "prior", "noise", "samples", "seed", "grid", "mode", "target"]) {
     if (base[name] !== undefined) body[name] = base[name];
   }
   if (body.seed === undefined) body.seed = Math.floor(Math.random() * 2 ** 31); // both on the same draws
