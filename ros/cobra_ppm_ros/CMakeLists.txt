@@ -7,7 +7,7 @@ find_package(catkin REQUIRED COMPONENTS
 catkin_python_setup()
 
 add_message_files(FILES Block.msg Tower.msg Noise.msg Placement.msg Routes.msg
-  PositionPrior.msg Sample.msg)
+  PositionPrior.msg Sample.msg Support.msg)
 add_service_files(FILES Stability.srv Counterfactual.srv)
 add_action_files(FILES NextBestAction.action)
 generate_messages(DEPENDENCIES actionlib_msgs geometry_msgs std_msgs)

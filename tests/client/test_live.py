@@ -191,7 +191,8 @@ def test_cli_stability_json_gives_the_python_api_numbers(
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     answer = without_elapsed(json.loads(out.stdout))
-    # the example carries block ids; ids do not change the numbers
+    # the example carries block ids; ids do not change the numbers, the support names them
+    assert [entry.pop("id") for entry in answer["support"]] == ["bottom", "middle", "top"]
     assert answer == expected_stability
 
 

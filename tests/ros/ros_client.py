@@ -12,7 +12,8 @@ by ``--bridge`` and prints one JSON list of outcomes on stdout. Steps:
 - ``{"op": "action", "goal": {...}, "timeout": s}``: send a goal, wait for the result;
 - ``{"op": "cancel", "goal": {...}, "after": s}``: send a goal, cancel it ``after`` s
   into its "querying" stage, wait for the end;
-- ``{"op": "markers", "timeout": s}``: the latched ``<bridge>/markers`` message.
+- ``{"op": "markers", "timeout": s, "topic"?}``: the latched ``<bridge>/markers``
+  message (or ``<bridge>/<topic>``, e.g. ``support_markers``).
 
 Towers are ``{"frame_id", "stamp"?, "blocks": [{"position", "orientation"?, "size"?,
 "mass"?, "friction"?, "id"?}]}`` (``observations`` a list of them); ``prior`` entries
@@ -206,9 +207,8 @@ class Session:
         return outcome
 
     def markers(self, step: dict[str, Any]) -> dict[str, Any]:
-        message = rospy.wait_for_message(
-            self.bridge + "/markers", MarkerArray, timeout=step.get("timeout", 10.0)
-        )
+        topic = f"{self.bridge}/{step.get('topic', 'markers')}"
+        message = rospy.wait_for_message(topic, MarkerArray, timeout=step.get("timeout", 10.0))
         return {"markers": plain(message)["markers"]}
 
     def run(self, step: dict[str, Any]) -> dict[str, Any]:

@@ -187,6 +187,7 @@ def test_a_goal_becomes_the_client_call_and_a_half_grid_is_refused() -> None:
         "prior": None,
         "mode": None,
         "adaptive": None,
+        "target": None,
     }
     with pytest.raises(ValueError, match="grid_length, grid_width: give both"):
         wire.next_best_action_arguments(goal_msg([block_msg()], grid_length=3), IDENTITY)
@@ -432,6 +433,7 @@ def test_the_bridge_code_runs_on_python_3_8() -> None:
         "msg/Routes.msg",
         "msg/PositionPrior.msg",
         "msg/Sample.msg",
+        "msg/Support.msg",
         "srv/Stability.srv",
         "action/NextBestAction.action",
         "launch/bridge.launch",

@@ -27,8 +27,16 @@ CROSS_FIELD = re.compile(
     r"|every look must show the same"
     r"|the mass of the block it rests on"
     r"|action: \(.*\) is off the top face"
-    r"|outcome\.moved\[\d+\]: must be an integer from 0 to"
+    r"|outcome\.moved\[\d+\]: must be a block index from 0 to"
     r"|outcome\.moved: a tower that (stood|fell)"
+    # the scene's geometry (SPEC §9): what rests on what, read from the poses
+    r"|above the nearest surface beneath it"
+    r"|below the table top"
+    r"|interpenetrates (tower|observations\[\d+\])\.blocks"
+    r"|no block has the id"
+    r"|is the id of blocks"
+    r"|every look shows the same blocks"
+    r"|a block laid across two needs them level"
 )
 ST = shutil.which("st", path=str(Path(sys.executable).parent)) or "st"
 
@@ -91,7 +99,8 @@ def test_schemathesis_with_every_check_finds_no_mismatch(server: InProcessServer
         # the rules JSON Schema cannot say, across fields (documented in docs/reliability.md):
         # a prior's block index below the tower's block count, every look of the same
         # blocks, and touching blocks at most max_mass_ratio apart in mass; a counterfactual's
-        # action on the top face, its moved indices in range and agreeing with stood
+        # action on the target's face, its moved indices in range and agreeing with stood;
+        # the scene's geometry (no block floating, sunken or inside another; ids that exist)
         cases = re.split(r"\n\s*\d+\. Test Case ID: ", run.stdout)[1:]
         unexplained = [case for case in cases if not ("ST202" in case and CROSS_FIELD.search(case))]
         assert cases and not unexplained, run.stdout[-6000:] + run.stderr[-2000:]

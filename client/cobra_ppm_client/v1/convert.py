@@ -69,7 +69,17 @@ _ID_OF = {f"{name.rsplit('.', 1)[0]}.{ids}": name for name, ids in ID_FIELDS.ite
 # Flat [x, y, z, x, y, z, ...] in the proto, [[x, y, z], ...] in JSON.
 TRIPLES = frozenset({"cobra_ppm.v1.SampleDetail.positions"})
 # Lists an answer leaves out when empty (REST omits them unless they were asked for).
-OMITTED_WHEN_EMPTY = frozenset({"cobra_ppm.v1.StabilityResponse.samples_detail"})
+OMITTED_WHEN_EMPTY = frozenset(
+    {
+        "cobra_ppm.v1.StabilityResponse.samples_detail",
+        # a server's answer always has them (a scene has a block, a placement a target)
+        "cobra_ppm.v1.StabilityResponse.support",
+        "cobra_ppm.v1.NextBestActionResponse.support",
+        "cobra_ppm.v1.NextBestActionResponse.target",
+        "cobra_ppm.v1.CounterfactualResponse.support",
+        "cobra_ppm.v1.CounterfactualResponse.target",
+    }
+)
 
 
 class Rpc(NamedTuple):

@@ -1,4 +1,4 @@
-# One box of a tower (SI units: m, kg). A field left at zero takes the server's default.
+# One box of a scene (SI units: m, kg). A field left at zero takes the server's default.
 string id                       # optional name, sent to the server as the block id
 geometry_msgs/Pose pose         # centre and orientation, in the frame of the Tower's header
                                 # (an all-zero quaternion means the identity)

@@ -283,16 +283,16 @@ def structure(family: str, rng: np.random.Generator) -> tuple[Tower, int | list[
         blocks = []
         for level in range(rows):
             count = rows - level
-            gap = float(rng.uniform(0.0, 0.02))
+            gap = float(rng.uniform(0.005, 0.02))
             for k in range(count):
-                x = (k - (count - 1) / 2) * (CUBE + gap) + float(rng.normal(0.0, 0.004))
+                x = (k - (count - 1) / 2) * (CUBE + gap) + float(rng.uniform(-0.002, 0.002))
                 blocks.append(_box(x, 0.0, CUBE * (level + 0.5)))
     elif family == "jenga_layers":  # 2-3 layers of three bricks, crossed layer to layer
         blocks = []
         for level in range(int(rng.integers(2, 4))):
             turn = level % 2 == 1
             for k in (-1, 0, 1):
-                offset = k * (JENGA[1] + 0.006) + float(rng.normal(0.0, 0.002))
+                offset = k * (JENGA[1] + 0.006) + float(rng.uniform(-0.0025, 0.0025))
                 x, y = (offset, 0.0) if turn else (0.0, offset)
                 z = JENGA[2] * (level + 0.5)
                 blocks.append(_box(x, y, z, JENGA, math.pi / 2 if turn else 0.0))
@@ -303,9 +303,11 @@ def structure(family: str, rng: np.random.Generator) -> tuple[Tower, int | list[
         blocks += _stack(distance, 0.0, int(rng.integers(1, 4)), jitter[3:])
     elif family == "tower_and_loose":  # a column of 2-3, 1-2 loose cubes 15-30 cm away
         blocks = _stack(0.0, 0.0, int(rng.integers(2, 4)), rng.normal(0.0, 0.01, (3, 2)))
-        for _ in range(int(rng.integers(1, 3))):
-            angle, distance = float(rng.uniform(0, 2 * math.pi)), float(rng.uniform(0.15, 0.3))
-            blocks.append(_box(distance * math.cos(angle), distance * math.sin(angle), h))
+        angle = float(rng.uniform(0, 2 * math.pi))
+        for k in range(int(rng.integers(1, 3))):  # a second one on the other side
+            distance = float(rng.uniform(0.15, 0.3))
+            turn = angle + k * math.pi
+            blocks.append(_box(distance * math.cos(turn), distance * math.sin(turn), h))
     elif family == "shuffled":  # a column listed in a random order
         blocks = list(_cubes(rng, int(rng.integers(2, 4))).blocks)
     else:

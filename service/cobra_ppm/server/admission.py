@@ -62,7 +62,9 @@ REFERENCE_WORK = 100.0  # a reference-mode query against the fast path, roughly
 # the cost of a work unit on each rule set against the calibrated one, before the pool
 # has measured it (the robot-scene families: 2-10x on the general rule; the full horizon
 # is what a reference-mode query costs); each key then learns its own average
-WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "full": REFERENCE_WORK}
+# a scene that is not one column (SPEC §9) is screened group by group and simulated
+# whole where that is undecided: between the general rule and the full horizon
+WORLD_PRIOR = {"calibrated": 1.0, "general": 5.0, "scene": 20.0, "full": REFERENCE_WORK}
 STRETCH = 4.0  # a job is due within this many times its own cost of arriving
 IDLE_HALF_LIFE_S = 10.0  # how fast the slowdown relaxes towards 1 on an idle pool
 # never below 1: on a light load the prediction is cautious (answers beat it), and a
@@ -91,6 +93,8 @@ def cost_key(method: str, query: StabilityQuery | ActionQuery) -> str:
     if isinstance(query, ActionQuery):
         blocks.append(query.block)
     world = DEFAULT_ENVELOPE.world_of(PhysicsConfig(), query.noise, blocks)
+    if world != "full" and not query.tower.is_column:
+        world = "scene"
     return f"{method}:{world}:{len(query.tower.blocks)}"
 
 

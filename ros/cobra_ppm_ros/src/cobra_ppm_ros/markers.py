@@ -1,18 +1,23 @@
-"""The RViz picture of a next-best-action decision, as plain marker descriptions.
+"""The RViz pictures of a decision and of a scene's supports, as plain marker descriptions.
 
-Everything is drawn in the table frame, where the service reasons:
+Everything is drawn in the table frame, where the service reasons. A decision
+(:func:`decision_markers`):
 
-- ``tower``: the perceived blocks (grey, translucent);
-- ``candidates``: one flat tile per grid cell on the top face, coloured by Φ from red
+- ``tower``: the perceived blocks (grey, translucent; the placement target blue);
+- ``candidates``: one flat tile per grid cell on the target's face, coloured by Φ from red
   (0) through yellow (0.5) to green (1); cells of the stable set are opaque;
 - ``phi``: Φ of each cell as text above its tile;
 - ``chosen``: the placed block at the chosen pose, and ``chosen_label`` its Φ and
   whether the choice is feasible;
-- ``baseline``: a blue sphere at the centre of the top block (the naive policy).
+- ``baseline``: a blue sphere at the centre of the target's face (the naive policy).
+
+The supports of a scene (:func:`support_markers`), ``support``: for every block a
+LINE_LIST from its centre down to the centre of each block it rests on (orange), or
+straight down to the table (grey) when it stands there.
 
 The node turns each :class:`MarkerSpec` into a ``visualization_msgs/Marker`` (the
 ``kind`` numbers are that message's type constants) after a DELETEALL marker, so a
-new decision replaces the old picture.
+new answer replaces the old picture.
 """
 
 from __future__ import annotations
@@ -20,13 +25,18 @@ from __future__ import annotations
 from typing import Any, NamedTuple, Sequence, Tuple
 
 from cobra_ppm_ros.frames import Quat, Vec3, yaw_rotation
-from cobra_ppm_ros.wire import DEFAULT_BLOCK_SIZE, Body, Seat, grid_shape
+from cobra_ppm_ros.wire import DEFAULT_BLOCK_SIZE, Body, Seat, Support, grid_shape
 
-CUBE, SPHERE, TEXT_VIEW_FACING = 1, 2, 9  # visualization_msgs/Marker type constants
+CUBE, SPHERE, LINE_LIST, TEXT_VIEW_FACING = 1, 2, 5, 9  # visualization_msgs/Marker types
 Colour = Tuple[float, float, float, float]
 TILE_THICKNESS = 0.002  # m
 TILE_FILL = 0.9  # a tile covers this fraction of its cell, so the grid lines show
 TEXT_HEIGHT = 0.008  # m
+LINE_WIDTH = 0.003  # m
+BLOCK_GREY: Colour = (0.6, 0.6, 0.65, 0.5)
+TARGET_BLUE: Colour = (0.35, 0.55, 0.95, 0.6)
+ON_A_BLOCK: Colour = (1.0, 0.55, 0.1, 1.0)
+ON_THE_TABLE: Colour = (0.55, 0.55, 0.55, 1.0)
 
 
 class MarkerSpec(NamedTuple):
@@ -38,6 +48,7 @@ class MarkerSpec(NamedTuple):
     scale: Vec3
     colour: Colour
     text: str = ""
+    points: tuple[Vec3, ...] = ()  # LINE_LIST: pairs of end points, in the marker's frame
 
 
 def phi_colour(p_stable: float, alpha: float = 1.0) -> Colour:
@@ -60,7 +71,7 @@ def decision_markers(tower: Body, answer: Any, where: Seat) -> list[MarkerSpec]:
                 _vec(block["position"]),
                 _quat(block.get("orientation", (0.0, 0.0, 0.0, 1.0))),
                 _vec(block.get("size", DEFAULT_BLOCK_SIZE)),
-                (0.6, 0.6, 0.65, 0.5),
+                TARGET_BLUE if i in where.target else BLOCK_GREY,
             )
         )
     length, width = grid_shape(answer, where)
@@ -129,6 +140,35 @@ def decision_markers(tower: Body, answer: Any, where: Seat) -> list[MarkerSpec]:
             (0.1, 0.3, 1.0, 1.0),
         )
     )
+    return specs
+
+
+def support_markers(tower: Body, support: Sequence[Support]) -> list[MarkerSpec]:
+    """One LINE_LIST per block of the wire ``tower`` (table frame): from its centre to the
+    centre of each block it rests on, or straight down to the table."""
+    blocks = tower["blocks"]
+    specs: list[MarkerSpec] = []
+    for entry in support:
+        centre = _vec(blocks[entry.block]["position"])
+        if entry.rests_on:
+            ends = [_vec(blocks[j]["position"]) for j in entry.rests_on]
+            colour = ON_A_BLOCK
+        else:
+            ends = [(centre[0], centre[1], 0.0)]
+            colour = ON_THE_TABLE
+        points = tuple(p for end in ends for p in (centre, end))
+        specs.append(
+            MarkerSpec(
+                "support",
+                entry.block,
+                LINE_LIST,
+                (0.0, 0.0, 0.0),
+                (0.0, 0.0, 0.0, 1.0),
+                (LINE_WIDTH, 0.0, 0.0),
+                colour,
+                points=points,
+            )
+        )
     return specs
 
 

@@ -7,7 +7,13 @@
   next block; feedback while the query runs; cancelling or preempting the goal cancels
   the query on the server; a failed query aborts the goal with the error's text;
 - ``~markers`` (``visualization_msgs/MarkerArray``, latched): the candidate grid
-  coloured by Φ and the chosen placement, in the table frame.
+  coloured by Φ and the chosen placement, in the table frame;
+- ``~support_markers`` (``visualization_msgs/MarkerArray``, latched): what each block
+  of the last answered scene rests on (any of the three queries), in the table frame.
+
+The goal and the counterfactual request name the placement target by ``target_index``
+or ``target_id`` (SPEC §9; empty: the highest block); answers say the ``target`` used
+and the scene's ``support``.
 
 Towers may come in any frame: tf2 gives the transform into ``~table_frame``, where the
 service reasons (table top at z = 0), and answers are moved back into the request's frame.
@@ -36,7 +42,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from cobra_ppm_ros import wire
 from cobra_ppm_ros.calls import CallLoop, PendingCall
 from cobra_ppm_ros.frames import IDENTITY, Transform
-from cobra_ppm_ros.markers import MarkerSpec, decision_markers
+from cobra_ppm_ros.markers import MarkerSpec, decision_markers, support_markers
 from cobra_ppm_ros.msg import (
     NextBestActionAction,
     NextBestActionFeedback,
@@ -44,6 +50,7 @@ from cobra_ppm_ros.msg import (
     Placement,
     Routes,
     Sample,
+    Support,
 )
 from cobra_ppm_ros.srv import (
     Counterfactual,
@@ -99,8 +106,8 @@ def make_client(settings: Settings) -> Any:
     """The client library's asynchronous client for the configured service.
 
     Only a gRPC target imports the gRPC client, so the documented install (``pip
-    install cobra-ppm-client``: httpx only) runs a REST bridge; a gRPC target without
-    the ``[grpc]`` extra is a :class:`BridgeError` that names the extra.
+    install ./client`` from a checkout: httpx only) runs a REST bridge; a gRPC target
+    without the ``[grpc]`` extra is a :class:`BridgeError` that names the extra.
     """
     from cobra_ppm_client import AsyncHttpClient, RetryPolicy
 
@@ -116,7 +123,7 @@ def make_client(settings: Settings) -> Any:
     except ImportError as exc:
         raise BridgeError(
             f"~grpc_target {settings.grpc_target!r} needs the client's gRPC extra "
-            f"(grpcio, protobuf): pip install 'cobra-ppm-client[grpc]', or give ~url "
+            f"(grpcio, protobuf): pip install './client[grpc]' from a checkout, or give ~url "
             f"for REST ({exc})"
         ) from exc
     return AsyncGrpcClient(settings.grpc_target, **options)
@@ -138,6 +145,9 @@ class Bridge:
         self.calls = calls
         self.tf_buffer = tf_buffer
         self.markers = rospy.Publisher("~markers", MarkerArray, queue_size=1, latch=True)
+        self.support_markers = rospy.Publisher(
+            "~support_markers", MarkerArray, queue_size=1, latch=True
+        )
         self.service = rospy.Service("~stability", Stability, self.handle_stability)
         self.what_if = rospy.Service("~counterfactual", Counterfactual, self.handle_counterfactual)
         self.action = actionlib.SimpleActionServer(
@@ -194,6 +204,8 @@ class Bridge:
             answer = call.result()
         except Exception as exc:  # the client's errors, and anything else, go to the caller
             raise rospy.ServiceException(error_text(exc)) from exc
+        support = wire.supports(answer)
+        self._publish_support(wire.first_look(arguments), support)
         return StabilityResponse(
             p_stable=answer.p_stable,
             stable=answer.stable,
@@ -208,6 +220,7 @@ class Bridge:
                 Sample(positions=[Point(*p) for p in s.positions], weight=s.weight, stable=s.stable)
                 for s in wire.samples_detail(answer, to_table.inverse())
             ],
+            support=_support_messages(support),
         )
 
     # -- counterfactual service
@@ -226,8 +239,10 @@ class Bridge:
             answer = call.result()
         except Exception as exc:  # the client's errors, and anything else, go to the caller
             raise rospy.ServiceException(error_text(exc)) from exc
-        where = wire.seat(wire.first_look(arguments), arguments["block"])
+        scene = wire.first_look(arguments)
+        where = wire.seat(scene, arguments["block"], wire.answered_target(answer))
         found = wire.what_if(answer, where, to_table.inverse())
+        self._publish_support(scene, found.support)
 
         def placement(p: wire.Placement | None) -> Placement:
             if p is None:
@@ -250,6 +265,8 @@ class Bridge:
             seed=found.seed,
             elapsed_ms=found.elapsed_ms,
             routes=Routes(**found.routes),
+            target=list(found.target),
+            support=_support_messages(found.support),
             posterior_mean=[Point(*m) for m in found.posterior_mean],
             posterior_sigma=[Vector3(*v) for v in found.posterior_sigma],
         )
@@ -275,9 +292,10 @@ class Bridge:
             self.action.set_aborted(text=error_text(exc))
             return
         tower = wire.first_look(arguments)
-        where = wire.seat(tower, arguments["block"])
+        where = wire.seat(tower, arguments["block"], wire.answered_target(answer))
         self.markers.publish(self._marker_array(decision_markers(tower, answer, where)))
         decision = wire.decision(answer, where, to_table.inverse())
+        self._publish_support(tower, decision.support)
         self.action.set_succeeded(self._result(decision, header))
 
     def _await(self, call: PendingCall, started: float) -> str | None:
@@ -328,7 +346,12 @@ class Bridge:
             chosen_by=decision.chosen_by,
             routes=Routes(**decision.routes),
             confidence=decision.confidence,
+            target=list(decision.target),
+            support=_support_messages(decision.support),
         )
+
+    def _publish_support(self, tower: wire.Body, support: list[wire.Support]) -> None:
+        self.support_markers.publish(self._marker_array(support_markers(tower, support)))
 
     def _marker_array(self, specs: list[MarkerSpec]) -> MarkerArray:
         header = Header(stamp=rospy.Time.now(), frame_id=self.settings.table_frame)
@@ -347,9 +370,14 @@ class Bridge:
                     scale=Vector3(*spec.scale),
                     color=ColorRGBA(*spec.colour),
                     text=spec.text,
+                    points=[Point(*p) for p in spec.points],
                 )
             )
         return MarkerArray(markers=markers)
+
+
+def _support_messages(support: list[wire.Support]) -> list[Support]:
+    return [Support(block=s.block, id=s.id, rests_on=s.rests_on) for s in support]
 
 
 def main() -> int:

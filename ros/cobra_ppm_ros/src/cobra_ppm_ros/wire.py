@@ -13,10 +13,18 @@ service is in the table frame, and every position answered is in the request's f
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any, Dict, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Sequence, Union
 
-from cobra_ppm_ros.frames import IDENTITY_ROTATION, Quat, Transform, Vec3, rotate, yaw
+from cobra_ppm_ros.frames import (
+    IDENTITY_ROTATION,
+    Quat,
+    Transform,
+    Vec3,
+    rotate,
+    yaw,
+    yaw_rotation,
+)
 
 # The service's default block (SPEC §2: cubes of 7.5 cm); used only to place the answer
 # at the right height when a request leaves sizes to the server.
@@ -24,6 +32,8 @@ DEFAULT_BLOCK_SIZE: Vec3 = (0.075, 0.075, 0.075)
 Body = Dict[str, Any]
 ROUTES = ("screen", "early_stop", "full")
 Routes = Dict[str, int]
+# a placement target on the wire: one block (index or id), or a list of two
+Target = Union[int, str, List[Union[int, str]]]
 
 
 def _vector(v: Any) -> Vec3:
@@ -120,6 +130,23 @@ def noise_body(noise: Any) -> Body | None:
     return body or None
 
 
+def target_body(request: Any) -> Target | None:
+    """The wire ``target`` of a request's ``target_index`` or ``target_id`` (SPEC §9): one
+    block, or a list of two (a block laid across both); None (both empty): the server's
+    default, the highest block."""
+    indices = [int(i) for i in getattr(request, "target_index", None) or ()]
+    ids = [str(i) for i in getattr(request, "target_id", None) or ()]
+    if indices and ids:
+        raise ValueError("target_index, target_id: name the target by index or by id, not both")
+    named: list[int | str] = [*indices, *ids]
+    if not named:
+        return None
+    if len(named) > 2:
+        field = "target_index" if indices else "target_id"
+        raise ValueError(f"{field}: one block, or two for a block laid across both")
+    return named[0] if len(named) == 1 else named
+
+
 def _optional(value: Any) -> Any | None:
     return None if value == 0 else value
 
@@ -168,6 +195,7 @@ def next_best_action_arguments(
         "tau_cluster": _optional(float(goal.tau_cluster)),
         "mode": _mode(goal),
         "adaptive": _flag(goal, "adaptive"),
+        "target": target_body(goal),
     }
 
 
@@ -194,6 +222,7 @@ def counterfactual_arguments(
         "samples": _optional(int(request.samples)),
         "seed": _optional(int(request.seed)),
         "mode": _mode(request),
+        "target": target_body(request),
     }
 
 
@@ -203,14 +232,15 @@ def counterfactual_arguments(
 
 @dataclass(frozen=True)
 class Seat:
-    """Where the next block comes to rest on the tower, in the table frame."""
+    """Where the next block comes to rest on the placement target, in the table frame."""
 
-    top_face_z: float  # height of the top block's upper face
+    top_face_z: float  # height of the target's upper face
     rest_z: float  # centre height of the placed block resting on it
-    top_yaw: float  # heading of the top block (its candidate grid is yawed with it)
-    top_size: Vec3
+    top_yaw: float  # heading of the target (its candidate grid is yawed with it)
+    top_size: Vec3  # the face's extent along the target's axes (of both blocks for two)
     placed_size: Vec3
-    placed_orientation: Quat  # the placed block's orientation (the top block's by default)
+    placed_orientation: Quat  # the placed block's orientation (the target's by default)
+    target: tuple[int, ...] = ()  # the request indices of the target (one block, or two)
 
 
 def _size(block: Body) -> Vec3:
@@ -218,22 +248,81 @@ def _size(block: Body) -> Vec3:
     return (float(size[0]), float(size[1]), float(size[2]))
 
 
-def seat(tower: Body, placed: Body | None) -> Seat:
-    """The resting place of the next block on the wire ``tower`` (table frame)."""
-    top = tower["blocks"][-1]
-    top_size = _size(top)
+def _top(block: Body) -> float:
+    return float(block["position"][2]) + _size(block)[2] / 2.0
+
+
+def default_target(tower: Body) -> tuple[int, ...]:
+    """The server's default target (SPEC §9): the highest block, ties to the last listed."""
+    blocks = tower["blocks"]
+    return (max(range(len(blocks)), key=lambda i: (_top(blocks[i]), i)),)
+
+
+def answered_target(answer: Any) -> tuple[int, ...]:
+    """The target an answer says it used (one index, or two); () when it does not say."""
+    raw = getattr(answer, "target", None)
+    if raw is None:
+        return ()
+    if isinstance(raw, (list, tuple)):
+        return tuple(int(i) for i in raw)
+    return (int(raw),)
+
+
+def _face_extent(blocks: Sequence[Body], heading: float) -> Vec3:
+    """The x-y extent, along axes yawed by ``heading``, of the hull of the blocks' footprints."""
+    unyaw = yaw_rotation(-heading)
+    us: list[float] = []
+    vs: list[float] = []
+    for block in blocks:
+        sx, sy, _ = _size(block)
+        turn = yaw(tuple(block.get("orientation", IDENTITY_ROTATION)))
+        for du, dv in ((sx, sy), (sx, -sy), (-sx, sy), (-sx, -sy)):
+            cx, cy, _ = rotate(yaw_rotation(turn), (du / 2.0, dv / 2.0, 0.0))
+            u, v, _ = rotate(unyaw, (block["position"][0] + cx, block["position"][1] + cy, 0.0))
+            us.append(u)
+            vs.append(v)
+    return (max(us) - min(us), max(vs) - min(vs), _size(blocks[0])[2])
+
+
+def seat(tower: Body, placed: Body | None, target: Sequence[int] = ()) -> Seat:
+    """The resting place of the next block on ``target`` (request indices; empty: the
+    server's default) of the wire ``tower`` (table frame). For two blocks the face spans
+    both, in the first one's frame, as the server's grid does."""
+    chosen = tuple(int(i) for i in target) or default_target(tower)
+    blocks = [tower["blocks"][i] for i in chosen]
+    first = blocks[0]
+    first_orientation = tuple(first.get("orientation", IDENTITY_ROTATION))
+    heading = yaw(first_orientation)
     placed_size = _size(placed or {})
-    top_orientation = tuple(top.get("orientation", IDENTITY_ROTATION))
-    placed_orientation = tuple((placed or {}).get("orientation", top_orientation))
-    top_face_z = float(top["position"][2]) + top_size[2] / 2.0
+    placed_orientation = tuple((placed or {}).get("orientation", first_orientation))
+    top_face_z = max(_top(b) for b in blocks)
     return Seat(
         top_face_z=top_face_z,
         rest_z=top_face_z + placed_size[2] / 2.0,
-        top_yaw=yaw(top_orientation),
-        top_size=top_size,
+        top_yaw=heading,
+        top_size=_size(first) if len(blocks) == 1 else _face_extent(blocks, heading),
         placed_size=placed_size,
         placed_orientation=placed_orientation,  # type: ignore[arg-type]
+        target=chosen,
     )
+
+
+@dataclass(frozen=True)
+class Support:
+    """What one block rests on (request indices; empty ``rests_on``: the table)."""
+
+    block: int
+    id: str
+    rests_on: list[int]
+
+
+def supports(answer: Any) -> list[Support]:
+    """An answer's ``support``, one entry per block in the request's order ([] when the
+    server does not send it)."""
+    return [
+        Support(int(s.block), str(s.id or ""), [int(j) for j in s.rests_on])
+        for s in getattr(answer, "support", None) or ()
+    ]
 
 
 @dataclass(frozen=True)
@@ -282,6 +371,8 @@ class Decision:
     chosen_by: str  # "centroid" or "best"; empty when the server does not say
     routes: Routes
     confidence: float = 0.0  # adaptive answers: the stopping tests' level
+    target: tuple[int, ...] = ()  # the target used (request indices)
+    support: list[Support] = field(default_factory=list)
 
 
 def routes(answer: Any) -> Routes:
@@ -312,11 +403,13 @@ def decision(answer: Any, where: Seat, from_table: Transform) -> Decision:
         chosen_by=str(getattr(answer, "chosen_by", None) or ""),
         routes=routes(answer),
         confidence=float(getattr(answer, "confidence", None) or 0.0),
+        target=answered_target(answer) or where.target,
+        support=supports(answer),
     )
 
 
 def grid_shape(answer: Any, where: Seat) -> tuple[int, int]:
-    """(L, W) of the candidate grid, read off the candidates in the top block's frame."""
+    """(L, W) of the candidate grid, read off the candidates in the target's frame."""
     top = answer.baseline
     unyaw = (0.0, 0.0, -math.sin(where.top_yaw / 2.0), math.cos(where.top_yaw / 2.0))
     local = [rotate(unyaw, (c.x - top.x, c.y - top.y, 0.0)) for c in answer.candidates]
@@ -345,6 +438,8 @@ class WhatIf:
     routes: Routes
     posterior_mean: list[Vec3]  # table frame, z = 0
     posterior_sigma: list[Vec3]  # table frame, z = 0
+    target: tuple[int, ...] = ()  # the target used (request indices)
+    support: list[Support] = field(default_factory=list)
 
 
 def what_if(answer: Any, where: Seat, from_table: Transform) -> WhatIf:
@@ -375,4 +470,6 @@ def what_if(answer: Any, where: Seat, from_table: Transform) -> WhatIf:
         routes=routes(answer),
         posterior_mean=[(float(p.mean[0]), float(p.mean[1]), 0.0) for p in answer.posterior],
         posterior_sigma=[(float(p.sigma[0]), float(p.sigma[1]), 0.0) for p in answer.posterior],
+        target=answered_target(answer) or where.target,
+        support=supports(answer),
     )

@@ -10,6 +10,8 @@ const VIRIDIS = [
 export const STABLE = "#1f77b4";
 export const UNSTABLE = "#e8590c";
 export const CHOSEN = "#d6336c";
+export const SUPPORT = "#7048e8"; // the support structure: what rests on what
+export const TARGET = "#3b5bdb"; // the placement target
 
 /** Viridis colour of p in [0, 1], as an rgb() string. */
 export function phiColour(p) {

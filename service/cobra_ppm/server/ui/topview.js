@@ -1,9 +1,10 @@
-// The top view: block footprints, posterior sample centres, and the candidate heatmap.
+// The top view: block footprints (click one to pick the target), the support structure,
+// posterior sample centres, and the candidate heatmap.
 // Drawn in SVG in world metres: a group flipped in y holds world (x, y) as they are,
 // so every mark sits exactly at the coordinates the API returned.
 
 import { CHOSEN, STABLE, UNSTABLE, phiColour, phiStops, textOn } from "./colors.js";
-import { footprint, resolved, yawOf } from "./geometry.js";
+import { DEFAULT_SIZE, contains, defaultTarget, footprint, heightOrder, targetFace, targetIndices, yawOf } from "./geometry.js";
 
 const NS = "http://www.w3.org/2000/svg";
 
@@ -43,28 +44,33 @@ function bounds(pointSets) {
 }
 
 /**
- * Draw the scene. `scene` = {tower, stability?, nba?, grid?}; `stability` is the
- * stability answer (with samples_detail when asked), `nba` the next-best-action
- * answer and `grid` the [L, W] it was asked with.
+ * Draw the scene. `scene` = {tower, stability?, nba?, grid?, support?, target?, picked?};
+ * `stability` is the stability answer (with samples_detail when asked), `nba` the
+ * next-best-action answer and `grid` the [L, W] it was asked with, `support` the last
+ * answer's support of this tower, `target` the block indices to place on (highlighted;
+ * `picked`: chosen by the person, not the default).
  */
 export function drawTopView(svg, scene) {
   svg.replaceChildren();
   const blocks = scene.tower ? scene.tower.blocks : [];
+  svg.dataset.blocks = String(blocks.length);
+  svg.dataset.target = scene.target ? JSON.stringify(scene.target) : "";
   if (!blocks.length) {
     svg.setAttribute("viewBox", "-0.1 -0.1 0.2 0.2");
     return;
   }
   const prints = blocks.map(footprint);
-  const top = resolved(blocks[blocks.length - 1]);
-  const yaw = yawOf(top.orientation);
   const nba = scene.nba;
+  const faceIndices = (nba && nba.target !== undefined && targetIndices(nba.target, blocks)) || scene.target || defaultTarget(blocks);
+  const face = targetFace(blocks, faceIndices);
+  const yaw = yawOf(face.orientation);
   const extra = [];
   if (nba) extra.push(...nba.candidates.map((c) => [c.x, c.y]), [nba.action.x, nba.action.y]);
   const samples = (scene.stability && scene.stability.samples_detail) || [];
   for (const s of samples) extra.push(...s.positions.map((p) => [p[0], p[1]]));
-  const nextPrint = nba ? cellPolygon(nba.action.x, nba.action.y, top.size[0], top.size[1], yaw) : [];
+  const nextPrint = nba ? cellPolygon(nba.action.x, nba.action.y, DEFAULT_SIZE[0], DEFAULT_SIZE[1], yaw) : [];
   let [x0, y0, x1, y1] = bounds([...prints, extra, nextPrint]);
-  const margin = 0.012;
+  const margin = 0.012 + 0.02 * Math.max(x1 - x0, y1 - y0);
   const side = Math.max(x1 - x0, y1 - y0) + 2 * margin;
   const cx = (x0 + x1) / 2;
   const cy = (y0 + y1) / 2;
@@ -72,23 +78,29 @@ export function drawTopView(svg, scene) {
   svg.setAttribute("viewBox", `${x0} ${-(y0 + side)} ${side} ${side}`);
   const unit = side / 100; // one hundredth of the view, for text and marks
 
-  const world = el("g", { transform: "scale(1,-1)" }, svg);
+  const world = el("g", { transform: "scale(1,-1)", class: "world" }, svg);
   const labels = el("g", { class: "labels" }, svg);
 
-  // table grid every centimetre, darker every 5 cm
+  // table grid every centimetre, darker every 5 cm (every 5 and 25 cm on a wide scene)
+  const step = side > 0.6 ? 5 : 1;
   const gridLines = el("g", { class: "table-grid" }, world);
-  for (let k = Math.ceil(x0 * 100); k <= Math.floor((x0 + side) * 100); k++) {
-    el("line", { x1: k / 100, y1: y0, x2: k / 100, y2: y0 + side, class: k % 5 ? "minor" : "major", "vector-effect": "non-scaling-stroke" }, gridLines);
+  for (let k = Math.ceil((x0 * 100) / step) * step; k <= Math.floor((x0 + side) * 100); k += step) {
+    el("line", { x1: k / 100, y1: y0, x2: k / 100, y2: y0 + side, class: k % (5 * step) ? "minor" : "major", "vector-effect": "non-scaling-stroke" }, gridLines);
   }
-  for (let k = Math.ceil(y0 * 100); k <= Math.floor((y0 + side) * 100); k++) {
-    el("line", { x1: x0, y1: k / 100, x2: x0 + side, y2: k / 100, class: k % 5 ? "minor" : "major", "vector-effect": "non-scaling-stroke" }, gridLines);
+  for (let k = Math.ceil((y0 * 100) / step) * step; k <= Math.floor((y0 + side) * 100); k += step) {
+    el("line", { x1: x0, y1: k / 100, x2: x0 + side, y2: k / 100, class: k % (5 * step) ? "minor" : "major", "vector-effect": "non-scaling-stroke" }, gridLines);
   }
 
+  // the footprints, lower blocks first, so that a block is drawn over what it rests on
+  const targets = new Set(scene.target || []);
   const tower = el("g", { class: "footprints" }, world);
-  prints.forEach((pts, i) => {
-    const shape = el("polygon", { points: points(pts), class: i === prints.length - 1 ? "block top" : "block", "vector-effect": "non-scaling-stroke" }, tower);
-    el("title", {}, shape).textContent = `block ${i}${blocks[i].id ? ` (${blocks[i].id})` : ""} at (${fmt(blocks[i].position[0])}, ${fmt(blocks[i].position[1])}) m`;
-  });
+  for (const i of heightOrder(blocks)) {
+    const cls = targets.has(i) ? `block target${scene.picked ? " picked" : ""}` : "block";
+    const shape = el("polygon", { points: points(prints[i]), class: cls, "data-index": i, "vector-effect": "non-scaling-stroke" }, tower);
+    el("title", {}, shape).textContent = `${blockName(blocks, i)} at (${fmt(blocks[i].position[0])}, ${fmt(blocks[i].position[1])}) m: click to place on it, shift-click a second to lay the block across both`;
+  }
+
+  if (scene.support) drawSupport(world, blocks, scene.support, unit);
 
   if (samples.length) {
     const maxWeight = Math.max(...samples.map((s) => s.weight)) || 1;
@@ -101,21 +113,78 @@ export function drawTopView(svg, scene) {
     }
   }
 
-  if (nba) drawHeatmap(world, labels, nba, scene.grid, top, yaw, unit, nextPrint);
+  if (nba) drawHeatmap(world, labels, nba, scene.grid, face, yaw, unit, nextPrint);
 
   // axes from the world origin
+  const axis = Math.max(0.01, Math.round(side * 10) / 100);
   const axes = el("g", { class: "axes" }, world);
-  el("line", { x1: 0, y1: 0, x2: 0.01, y2: 0, class: "axis-x", "vector-effect": "non-scaling-stroke" }, axes);
-  el("line", { x1: 0, y1: 0, x2: 0, y2: 0.01, class: "axis-y", "vector-effect": "non-scaling-stroke" }, axes);
-  el("text", { x: 0.0105, y: unit, "font-size": unit * 3, class: "axis-label" }, labels).textContent = "x";
-  el("text", { x: unit * 0.5, y: -0.0105, "font-size": unit * 3, class: "axis-label" }, labels).textContent = "y";
-  el("text", { x: x0 + unit * 2, y: -(y0 + unit * 2), "font-size": unit * 3, class: "scale-label" }, labels).textContent = "grid: 1 cm";
+  el("line", { x1: 0, y1: 0, x2: axis, y2: 0, class: "axis-x", "vector-effect": "non-scaling-stroke" }, axes);
+  el("line", { x1: 0, y1: 0, x2: 0, y2: axis, class: "axis-y", "vector-effect": "non-scaling-stroke" }, axes);
+  el("text", { x: axis * 1.05, y: unit, "font-size": unit * 3, class: "axis-label" }, labels).textContent = "x";
+  el("text", { x: unit * 0.5, y: -axis * 1.05, "font-size": unit * 3, class: "axis-label" }, labels).textContent = "y";
+  el("text", { x: x0 + unit * 2, y: -(y0 + unit * 2), "font-size": unit * 3, class: "scale-label" }, labels).textContent = `grid: ${step} cm`;
 }
 
-function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
+function blockName(blocks, i) {
+  return `block ${i}${blocks[i].id ? ` (${blocks[i].id})` : ""}`;
+}
+
+/** The support structure of the answer: a line from each block to each block it rests
+ * on, with an arrowhead at the supporting block, and a mark on each block on the table. */
+function drawSupport(world, blocks, support, unit) {
+  const group = el("g", { class: "support", "data-testid": "support" }, world);
+  for (const entry of support) {
+    const i = entry.block;
+    if (!blocks[i]) continue;
+    const [x, y] = blocks[i].position;
+    if (!entry.rests_on.length) {
+      const r = unit * 1.4;
+      const mark = el("g", { class: "table-support", "data-block": i }, group);
+      el("polygon", { points: points([[x, y - r], [x + r, y], [x, y + r], [x - r, y]]), "vector-effect": "non-scaling-stroke" }, mark);
+      el("title", {}, mark).textContent = `${blockName(blocks, i)} rests on the table`;
+      continue;
+    }
+    for (const j of entry.rests_on) {
+      if (!blocks[j]) continue;
+      const [xj, yj] = blocks[j].position;
+      const edge = el("g", { class: "support-edge", "data-from": i, "data-to": j }, group);
+      const length = Math.hypot(xj - x, yj - y);
+      if (length < unit * 3) {
+        // straight above its support: the line would vanish; a ring says "on the one below"
+        el("circle", { cx: x, cy: y, r: unit * 1.6, "vector-effect": "non-scaling-stroke" }, edge);
+      } else {
+        const [ux, uy] = [(xj - x) / length, (yj - y) / length];
+        const head = unit * 2.2;
+        const [bx, by] = [xj - ux * head, yj - uy * head];
+        el("line", { x1: x, y1: y, x2: bx, y2: by, "vector-effect": "non-scaling-stroke" }, edge);
+        el("polygon", {
+          points: points([[xj, yj], [bx - uy * head * 0.5, by + ux * head * 0.5], [bx + uy * head * 0.5, by - ux * head * 0.5]]),
+          class: "arrowhead",
+        }, edge);
+      }
+      el("circle", { cx: x, cy: y, r: unit * 0.6, class: "support-foot" }, edge);
+      el("title", {}, edge).textContent = `${blockName(blocks, i)} rests on ${blockName(blocks, j)}`;
+    }
+  }
+}
+
+/** The block under the pointer of a click on the top view: the highest one whose
+ * footprint holds the point, or null. */
+export function blockAt(svg, blocks, clientX, clientY) {
+  const world = svg.querySelector("g.world");
+  if (!world || !blocks.length) return null;
+  const point = new DOMPoint(clientX, clientY).matrixTransform(world.getScreenCTM().inverse());
+  let hit = null;
+  for (const i of heightOrder(blocks)) {
+    if (contains(footprint(blocks[i]), point.x, point.y)) hit = i;
+  }
+  return hit;
+}
+
+function drawHeatmap(world, labels, nba, grid, face, yaw, unit, nextPrint) {
   const [length, width] = grid && grid.length === 2 ? grid : [Math.round(Math.sqrt(nba.candidates.length)), Math.round(Math.sqrt(nba.candidates.length))];
-  const du = top.size[0] / length;
-  const dv = top.size[1] / width;
+  const du = face.size[0] / length;
+  const dv = face.size[1] / width;
   const heat = el("g", { class: "heatmap", "data-testid": "heatmap" }, world);
   const cells = nba.candidates.map((c, i) => {
     const pts = cellPolygon(c.x, c.y, du, dv, yaw);
@@ -159,10 +228,10 @@ function drawHeatmap(world, labels, nba, grid, top, yaw, unit, nextPrint) {
 }
 
 /** The legend under the top view: the Φ colour scale with τ_stable, and the marks. */
-export function drawLegend(container, { tauStable = null, nba = null, samples = false } = {}) {
+export function drawLegend(container, { tauStable = null, nba = null, samples = false, support = false, target = false } = {}) {
   container.replaceChildren();
   if (nba) drawScale(container, tauStable);
-  drawKeys(container, nba, samples);
+  drawKeys(container, { nba, samples, support, target });
 }
 
 function drawScale(container, tauStable) {
@@ -184,10 +253,15 @@ function drawScale(container, tauStable) {
   container.appendChild(svg);
 }
 
-function drawKeys(container, nba, samples) {
+function drawKeys(container, { nba, samples, support, target }) {
   const keys = document.createElement("ul");
   keys.className = "keys";
   const items = [];
+  if (target) items.push(["key-target", "placement target (click a block; shift-click a second to lay the block across both)"]);
+  if (support) {
+    items.push(["key-support", "rests on (arrow to the block beneath; a ring: straight above it)"]);
+    items.push(["key-table", "rests on the table"]);
+  }
   if (nba) {
     const how = nba.chosen_by === "best" ? "the best cell" : "centroid of the stable set";
     items.push(["key-chosen", `chosen action (${how})`]);
