@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 EXIT_OK = 0
+EXIT_USAGE = 2
 
 
 def _grid(text: str) -> tuple[int, int]:
@@ -274,6 +275,35 @@ def _simgap(args: argparse.Namespace) -> int:
     return _print_summary(summary, args.out)
 
 
+def _scenes(args: argparse.Namespace) -> int:
+    from cobra_ppm.evaluation.scenes_task import SHIFT, ScenesSettings, run_scenes, table
+
+    unknown = [f for f in args.families if f not in SHIFT]
+    if unknown:
+        print(f"error: unknown family {unknown[0]!r}; one of {', '.join(SHIFT)}", file=sys.stderr)
+        return EXIT_USAGE
+    settings = ScenesSettings(
+        scenes=args.scenes,
+        samples=args.samples,
+        seed=args.seed,
+        families=tuple(args.families),
+        world_observation_sigma=_perception_sigma(args.perception_noise),
+        oracle_samples=args.samples,
+        model_noise=args.model_noise,
+    )
+    report = run_scenes(settings, args.out, workers=args.workers, progress=not args.no_progress)
+    (args.out / "scenes.md").write_text(table(report) + "\n")
+    print(table(report))
+    pooled = report["pooled"]
+    summary = {
+        "scenes": pooled["model"]["n"] if pooled["model"] else 0,
+        "auc_model": pooled["model"]["auc"] if pooled["model"] else None,
+        "auc_oracle": pooled["oracle"]["auc"] if pooled["oracle"] else None,
+        "elapsed_s": report["elapsed_s"],
+    }
+    return _print_summary(summary, args.out)
+
+
 def _oracle(args: argparse.Namespace) -> int:
     from cobra_ppm.evaluation.oracle import OracleSettings, run_oracle
 
@@ -355,6 +385,18 @@ def _build(args: argparse.Namespace) -> int:
     print(markdown_table(report), file=sys.stderr)
     summary = {"summary": report["summary"], "elapsed_s": report["elapsed_s"]}
     return _print_summary(summary, args.out)
+
+
+# the families of ``evaluation.scenes_task`` (named here: the parser is built without it)
+_SCENE_FAMILIES = (
+    "side_by_side",
+    "lintel",
+    "pyramid",
+    "jenga_layers",
+    "two_towers",
+    "tower_and_loose",
+    "shuffled",
+)
 
 
 def register(subparsers: Any) -> None:
@@ -500,6 +542,23 @@ def register(subparsers: Any) -> None:
     _service(build)
     _common(build, "results/build")
     build.set_defaults(func=_build)
+
+    scenes = tasks.add_parser(
+        "scenes",
+        help="stability of scenes, not columns (SPEC §9), beside a one-look Bayes oracle",
+    )
+    scenes.add_argument("--scenes", type=int, default=40, help="random scenes per family")
+    scenes.add_argument(
+        "--families",
+        nargs="+",
+        default=list(_SCENE_FAMILIES),
+        metavar="FAMILY",
+        help=f"structure families (default all: {', '.join(_SCENE_FAMILIES)})",
+    )
+    _model(scenes)
+    _world(scenes)
+    _common(scenes, "results/scenes")
+    scenes.set_defaults(func=_scenes)
 
     simgap = tasks.add_parser("simgap", help="agreement of PyBullet and MuJoCo verdicts")
     simgap.add_argument("--towers", type=int, default=200, help="start states of each kind")

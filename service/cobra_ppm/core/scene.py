@@ -8,7 +8,8 @@ it:
 
 * **supports.** Block i rests on every block j whose perceived top face meets its bottom
   face within the vertical tolerance and whose footprint overlaps its own (rotated
-  boxes), or on the table when no block does and its bottom is within the tolerance of
+  boxes; within the horizontal tolerance, ``3 √2 σ_xy / √K + 2 mm``, since a block on
+  the edge of another may be seen a little off it), or on the table when no block does and its bottom is within the tolerance of
   z = 0. The tolerance is ``3 √2 σ_z / √K + 2 mm``: the difference of two perceived
   heights, each with the vertical observation noise σ_z averaged over K looks, is within
   three of its standard deviations 99.7 % of the time; the 2 mm is for what a noise
@@ -241,7 +242,9 @@ def supports_of(
             for j in range(n)
             if j != i
             and g.centres[j, 2] < g.centres[i, 2]
-            and depth[i, j] > 0.0
+            # footprints that overlap, or miss each other by no more than noise can make
+            # them (a block on the edge of another, seen a little off it)
+            and depth[i, j] > -tol_h
             and g.tops[j] <= bottom + tol
         ]
         on = tuple(j for j in beneath if abs(bottom - g.tops[j]) <= tol)

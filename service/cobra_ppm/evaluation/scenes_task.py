@@ -167,7 +167,7 @@ def scene_case(job: tuple[int, str, ScenesSettings]) -> dict[str, Any]:
     try:
         stability_query(body)  # the service's own reading of the scene
     except InvalidInput as exc:
-        return {**record, "refused": f"{exc.field}: {exc.message}"}
+        return {**record, "refused": exc.message}
     answer = local_answer("stability", body)
     record["p_stable"] = answer["p_stable"]
     record["routes"] = answer["routes"]
