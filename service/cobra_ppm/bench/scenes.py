@@ -576,6 +576,7 @@ def measure_speed(
                 scene = drawn[r]
                 base = {**scene.body(), "seed": 1000 + r}
                 nba = {**base, "block": scene.block_body(), "grid": list(grid)}
+                nba.update(scene.placement())
                 nba["samples"] = action_samples
                 kinds = [("next_best_action", "/v1/next-best-action", nba)]
                 if adaptive:
