@@ -1,10 +1,14 @@
-// The page: a tower (JSON, an example, or the block form), the two queries, and
-// their answers drawn in the 3D view and the top view. It talks to the same REST
-// API as any client and sends the API key the user enters.
+// The page: a scene (JSON, an example, or the block form), the queries, and their
+// answers drawn in the 3D view and the top view with the scene's support structure; a
+// click on a block in the top view picks the placement target. It talks to the same
+// REST API as any client and sends the API key the user enters.
 
-import { DEFAULT_SIZE, resolved, seat, topHeight, verticalHalf, yawOf, yawQuaternion } from "./geometry.js";
+import {
+  DEFAULT_SIZE, beneathOf, defaultTarget, resolved, seatScene, supportTolerance, targetIndices, topOf,
+  verticalHalf, yawOf, yawQuaternion,
+} from "./geometry.js";
 import { curlCommand, endpoint, pythonCode } from "./snippets.js";
-import { drawLegend, drawTopView } from "./topview.js";
+import { blockAt, drawLegend, drawTopView } from "./topview.js";
 import { View3D } from "./view3d.js";
 import { runWhatIf } from "./whatif.js";
 
@@ -21,6 +25,8 @@ const state = {
   nba: null,
   grid: null, // the grid the shown next-best-action answer was asked with
   nbaTau: undefined, // and its tau_stable
+  support: null, // the last answer's support, for the tower shown
+  tolerance: undefined, // the support test's vertical tolerance of the last stability query, m
   request: null, // {kind, body} last sent
   tab: "json",
   running: { stability: false, nba: false },
@@ -108,6 +114,7 @@ function setTower(tower, { text = true } = {}) {
   if (changed) {
     state.stability = null;
     state.nba = null;
+    state.support = null;
     clearResults();
   }
   renderBlockTable();
@@ -183,24 +190,75 @@ function renderBlockTable() {
   });
 }
 
+/** A block on top of the target (the picked block, else the highest), of its size. */
 function addBlock() {
   if (!state.tower) return;
   const next = structuredClone(state.tower);
-  const top = resolved(next.blocks[next.blocks.length - 1]);
-  const size = next.blocks[next.blocks.length - 1].size || DEFAULT_SIZE;
-  const z = topHeight(next.blocks) + verticalHalf(top.orientation, size);
+  const [i] = pageTarget().indices;
+  const under = next.blocks[i];
+  const top = resolved(under);
+  const size = under.size || DEFAULT_SIZE;
+  const z = topOf(under) + verticalHalf(top.orientation, size);
   const block = { position: [top.position[0], top.position[1], Math.round(z * 1e6) / 1e6] };
-  if (next.blocks[next.blocks.length - 1].size) block.size = [...size];
+  if (under.size) block.size = [...size];
   next.blocks.push(block);
   setTower(next);
 }
 
+/** Each block's z set so it rests on what is beneath it (by perceived height), or on the table. */
 function seatBlocks() {
   if (!state.tower) return;
   const next = structuredClone(state.tower);
-  const seated = seat(next.blocks.map((b) => b.position), next.blocks);
+  const seated = seatScene(next.blocks.map((b) => b.position), next.blocks, beneathOf(next.blocks, Infinity));
   next.blocks.forEach((b, i) => { b.position[2] = Math.round(seated[i][2] * 1e6) / 1e6; });
   setTower(next);
+}
+
+// -- the placement target --------------------------------------------------------------
+
+/** The target of the form: {indices, picked}; the highest block when none is picked
+ * (or when the field names no block of this tower: the server will say why). */
+function pageTarget() {
+  const blocks = state.tower ? state.tower.blocks : [];
+  if (!blocks.length) return { indices: null, picked: false };
+  const raw = jsonField("target");
+  const indices = raw === undefined ? null : targetIndices(raw, blocks);
+  return indices ? { indices, picked: true } : { indices: defaultTarget(blocks), picked: false };
+}
+
+/** The target after a click on block i: a click picks it (again: back to the highest
+ * block), a shift-click adds it as the second block of [first, i] (on one of the two:
+ * drops it). */
+function targetAfterClick(i, shift) {
+  const { indices, picked } = pageTarget();
+  if (!picked) return [i];
+  if (!shift) return indices.length === 1 && indices[0] === i ? null : [i];
+  if (indices.includes(i)) return indices.length === 2 ? indices.filter((k) => k !== i) : indices;
+  return [indices[0], i];
+}
+
+function onTopViewClick(event) {
+  if (!state.tower) return;
+  const i = blockAt($("topview"), state.tower.blocks, event.clientX, event.clientY);
+  if (i === null) return;
+  const target = targetAfterClick(i, event.shiftKey);
+  $("target").value = target === null ? "" : target.length === 1 ? String(target[0]) : `[${target.join(", ")}]`;
+  $("target").removeAttribute("aria-invalid");
+  redraw();
+}
+
+/** The vertical tolerance the server's support test used for a query body (SPEC §9). */
+function bodyTolerance(body) {
+  const sigma = (body.noise && body.noise.observation_sigma) ?? state.config.defaults.observation_sigma;
+  const sigmaZ = Array.isArray(sigma) ? sigma[2] : sigma;
+  const looks = Array.isArray(body.observations) ? body.observations.length : 1;
+  return typeof sigmaZ === "number" ? supportTolerance(sigmaZ, looks) : undefined;
+}
+
+/** Keep an answer's support when it is for the tower shown. */
+function keepSupport(body, answer) {
+  const sent = body.tower || (Array.isArray(body.observations) ? body.observations[0] : null);
+  if (answer && Array.isArray(answer.support) && JSON.stringify(sent) === JSON.stringify(state.tower)) state.support = answer.support;
 }
 
 // -- queries --------------------------------------------------------------------------
@@ -333,8 +391,10 @@ async function run(kind) {
       setStatus("The tower changed while the query ran: run it again for the tower shown.");
       return;
     }
+    keepSupport(body, answer);
     if (kind === "stability") {
       state.stability = answer;
+      state.tolerance = bodyTolerance(body);
     } else {
       state.nba = answer;
       state.grid = body.grid || state.config.defaults.grid;
@@ -397,6 +457,10 @@ const whatIfPage = {
       answer = null;
     }
     $("response-text").textContent = answer ? pretty(answer) : text;
+    if (response.ok) {
+      keepSupport(body, answer);
+      redraw();
+    }
     return { ok: response.ok, status: response.status, answer, text };
   },
 };
@@ -409,12 +473,17 @@ function nextPaint() {
 }
 
 function redraw() {
+  const target = pageTarget();
   const scene = {
     tower: state.tower,
     stability: state.stability,
     nba: state.nba,
     grid: state.grid,
     showSamples: $("return_samples").checked,
+    support: state.support,
+    tolerance: state.tolerance,
+    target: target.indices,
+    picked: target.picked,
   };
   if (view3d) view3d.setScene(scene);
   drawTopView($("topview"), scene);
@@ -423,7 +492,16 @@ function redraw() {
     tauStable: state.nba ? (typeof tau === "number" ? tau : state.config.defaults.tau_stable) : null,
     nba: state.nba,
     samples: Boolean(state.stability && state.stability.samples_detail),
+    support: Boolean(state.support),
+    target: Boolean(target.indices),
   });
+}
+
+/** The answer's target as words: "block 2 (top)", or "across blocks 1 and 3". */
+function targetText(target) {
+  const blocks = state.tower ? state.tower.blocks : [];
+  const name = (i) => `${i}${blocks[i] && blocks[i].id ? ` (${blocks[i].id})` : ""}`;
+  return Array.isArray(target) ? `across blocks ${target.map(name).join(" and ")}` : `on block ${name(target)}`;
 }
 
 /** The samples each route of the server's fast path decided, as a sentence. */
@@ -481,6 +559,10 @@ function renderResults(kind) {
     $("nba-summary").textContent += " The chosen action is the centroid of the stable set.";
   }
   if (a.routes) $("nba-summary").textContent += ` ${routesText(a.routes)}`;
+  if (a.target !== undefined) {
+    $("nba-summary").textContent = `Placed ${targetText(a.target)}. ${$("nba-summary").textContent}`;
+    $("nba-summary").dataset.target = JSON.stringify(a.target);
+  }
 }
 
 function clearResults(kind) {
@@ -492,6 +574,7 @@ function clearResults(kind) {
   }
   if (!kind || kind === "nba") {
     $("nba-summary").textContent = "–";
+    delete $("nba-summary").dataset.target;
     $("nba-table").querySelector("tbody").replaceChildren();
     $("nba-time").textContent = "";
   }
@@ -660,6 +743,8 @@ async function start() {
   $("run-nba").addEventListener("click", () => run("nba"));
   $("run-whatif").addEventListener("click", () => runWhatIf(whatIfPage));
   $("return_samples").addEventListener("change", redraw);
+  $("topview").addEventListener("click", onTopViewClick);
+  $("target").addEventListener("input", redraw);
   $("key-form").addEventListener("submit", saveKey);
   for (const tab of document.querySelectorAll("[data-tab]")) {
     tab.addEventListener("click", () => {
