@@ -3,8 +3,9 @@
   <name>cobra_ppm_ros</name>
   <version>0.1.0</version>
   <description>
-    ROS 1 bridge to the COBRA-PPM inference service: tower messages, a stability
-    service, a next-best-action actionlib action and RViz markers of the decision.
+    ROS 1 bridge to the COBRA-PPM inference service: scene messages, stability and
+    counterfactual services, a next-best-action actionlib action and RViz markers of
+    the decision and of the scene's supports.
   </description>
   <maintainer email="cobra-ppm@example.org">COBRA-PPM maintainers</maintainer>
   <license>MIT</license>
@@ -24,6 +25,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>tf2_ros</exec_depend>
-  <!-- The client library of the service (pip install cobra-ppm-client; [grpc] for gRPC). -->
+  <!-- The client library of the service, from a checkout: pip install ./client
+       (./client[grpc] for gRPC); it is not on PyPI. -->
   <exec_depend>python3-httpx</exec_depend>
 </package>

@@ -26,8 +26,9 @@ Every ROS process sees:
 The bridge runs as a robot runs it, on a Python where the client is installed
 (``BridgePythons``): a venv over the system Python (``--system-site-packages``, for
 rospy and Debian's httpx) into which pip installs the client's wheel, built here.
-A REST bridge gets the documented install, ``pip install cobra-ppm-client``: httpx
-only, no grpcio, no protobuf. A gRPC bridge gets ``cobra-ppm-client[grpc]``, whose
+A REST bridge gets the documented install, ``pip install ./client`` (the same package,
+as the wheel built from ``client/``): httpx only, no grpcio, no protobuf. A gRPC bridge
+gets ``cobra-ppm-client[grpc]`` (``pip install './client[grpc]'``), whose
 grpcio, protobuf and typing_extensions come re-packed from this venv
 (``tests/client/wheelhouse.py``; Debian packages no usable version), so pip resolves
 the extra offline. (The whole venv site-packages would not do: its cffi, for one,
@@ -89,7 +90,7 @@ def missing_ros() -> str | None:
 class BridgePythons:
     """Venvs over the system Python with the client installed from its wheel, built once.
 
-    ``rest``: ``pip install cobra-ppm-client`` (Debian's httpx satisfies its only
+    ``rest``: ``pip install ./client`` (Debian's httpx satisfies its only
     dependency, so pip installs the client alone); ``grpc``: with the ``[grpc]`` extra.
     """
 

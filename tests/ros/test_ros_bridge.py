@@ -99,6 +99,8 @@ def test_the_stability_service_answers_as_rest_does(world: RosWorld, server: Liv
     bridged = outcome["response"]
     assert bridged.pop("samples_detail") == []  # not asked for (return_samples false)
     expected = rest(server, "stability", request)
+    # the support structure, with the message's empty id for a block the request left unnamed
+    assert bridged.pop("support") == [{"id": "", **s} for s in expected.pop("support")]
     assert {k: v for k, v in bridged.items() if k not in REST_ONLY} == {
         k: v for k, v in expected.items() if k not in REST_ONLY
     }
@@ -285,7 +287,7 @@ def test_a_dead_server_aborts_the_goal_with_the_error_text(world: RosWorld) -> N
 def test_the_rest_bridge_runs_on_the_documented_install_httpx_and_the_client_only(
     world: RosWorld,
 ) -> None:
-    """Every REST test here runs /bridge on ``pip install cobra-ppm-client``: no grpcio."""
+    """Every REST test here runs /bridge on ``pip install ./client``: no grpcio."""
     found = world.pythons.origins("rest", "grpc", "google.protobuf", "httpx", "cobra_ppm_client")
     assert found["grpc"] is None and found["google.protobuf"] is None
     assert found["httpx"] is not None and found["httpx"].startswith("/usr/lib/python3/")
@@ -302,7 +304,7 @@ def test_a_grpc_target_without_the_grpc_extra_stops_the_bridge_naming_the_extra(
         )
     log = str(stopped.value)
     assert "cobra_ppm bridge cannot start: ~grpc_target " in log
-    assert "pip install 'cobra-ppm-client[grpc]'" in log
+    assert "pip install './client[grpc]' from a checkout" in log
     assert "Traceback" not in log
 
 
