@@ -5,6 +5,7 @@ from __future__ import annotations
 import multiprocessing as mp
 
 import numpy as np
+import pytest
 
 from cobra_ppm.core.reasoner import Reasoner
 from cobra_ppm.core.split import Counters, StaticShare, covers, merge_parts, share_from_spec
@@ -92,7 +93,7 @@ def test_shares_dealt_in_any_interleaving_merge_into_the_unsplit_answer():
         def lead(self) -> bool:
             return self.part == 0
 
-        def indices(self, count: int):
+        def indices(self, count: int, start: int = 0):
             owner = np.random.default_rng(count).integers(0, self.parts, count)
             return iter(np.flatnonzero(owner == self.part).tolist())
 
@@ -130,3 +131,37 @@ def test_merged_phi_is_the_models_weighted_sum_and_decides_alike():
             assert abs(ess - float(1.0 / torch.sum(weights * weights))) < 1e-9
             ours, theirs = (select_action(grid, x[:-1], 0.8, 0.2) for x in (p, p_torch))
             assert ours == theirs
+
+
+@pytest.mark.parametrize("kind", ["static", "counter"])
+def test_a_deal_over_several_calls_hands_out_each_state_once(kind: str) -> None:
+    """A scene's groups are simulated in several calls of one deal (core/screen.py):
+    windows of one counter, each share making the same calls in the same order."""
+    windows = [(0, 4), (4, 3), (7, 5)]  # (start, count) of three calls
+    if kind == "static":
+        shares = [StaticShare(k, 2) for k in range(2)]
+        dealt = [
+            [(start, i) for start, count in windows for i in s.indices(count, start)]
+            for s in shares
+        ]
+    else:
+        counters = Counters(mp.get_context("spawn"), slots=1)
+        with counters.deal(2) as specs:
+            shares = [share_from_spec(spec, counters.shared) for spec in specs]
+            dealt = [[], []]
+            for start, count in windows:  # the two shares take turns within a window
+                pulls = [s.indices(count, start) for s in shares]
+                done = [False, False]
+                while not all(done):
+                    for k in range(2):
+                        got = None if done[k] else next(pulls[k], None)
+                        if got is None:
+                            done[k] = True
+                        else:
+                            dealt[k].append((start, got))
+    every = sorted(start + i for share in dealt for start, i in share)
+    assert every == list(range(12))
+    for share in dealt:
+        for start, i in share:
+            count = dict(windows)[start]
+            assert 0 <= i < count

@@ -203,17 +203,12 @@ class TowerModel:
         # a scene's separate groups of blocks, screened each on its own (the fast path)
         looks = len(self.looks) or 1
         contact = 4.0 / 3.0 * horizontal_tolerance(self.noise, looks)
-        self.groups = scene_groups(self.observed, contact)
-        self.placed_groups = None
-        if self.placed is not None:
-            sx, sy = self.placed.size[0], self.placed.size[1]
-            reach = (
-                0.5 * math.hypot(sx, sy)
-                + 4.0 * max(self.noise.action_sigma[:2])
-                + max(abs(m) for m in self.noise.action_mean[:2])
-                + 0.002
-            )
-            self.placed_groups = scene_groups(self.observed, contact, reach)
+        self.groups = scene_groups(self.observed, contact, physics=self.physics)
+        self.placed_groups = (
+            None
+            if self.placed is None
+            else scene_groups(self.observed, contact, placed=True, physics=self.physics)
+        )
 
     @property
     def n_blocks(self) -> int:

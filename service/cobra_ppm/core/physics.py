@@ -37,13 +37,14 @@ class BlockGroup:
 
     ``blocks``: their indices in the batch, in order; ``column``: they stand as one
     column in that order (the column screen can judge them alone); ``isolated``: far
-    enough from every other group that, falling, they cannot be caught by one before
-    the verdict's thresholds.
+    enough from every other group that, falling, they cannot end caught by one.
     """
 
     blocks: tuple[int, ...]
     column: bool
     isolated: bool
+    # far enough from every other group that, on its way to standing, it cannot touch one
+    alone: bool = False
 
 
 @dataclass(frozen=True)
@@ -203,6 +204,8 @@ class RolloutOptions:
     share: Share | None = None
     interrupt: Callable[[], bool] | None = None
     triage: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None
+    # where this call's start states begin in a deal made over several calls (``share``)
+    deal_offset: int = 0
 
 
 REFERENCE = RolloutOptions()

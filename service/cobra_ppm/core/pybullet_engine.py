@@ -130,7 +130,7 @@ class PyBulletSimulator:
             else envelope.general_rule.scaled(Lengths.of_batch(batch), self.config.gravity)
         )
         share = WHOLE if options.share is None else options.share
-        for i in share.indices(n):
+        for i in share.indices(n, options.deal_offset):
             if options.interrupt is not None and options.interrupt():
                 raise DeadlineExceeded("computation cancelled: the request's deadline passed")
             rule: EarlyStop | GeneralRule | None = (

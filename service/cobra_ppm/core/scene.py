@@ -9,9 +9,9 @@ it:
 * **supports.** Block i rests on every block j whose perceived top face meets its bottom
   face within the vertical tolerance and whose footprint overlaps its own (rotated
   boxes; within the horizontal tolerance, ``3 √2 σ_xy / √K + 2 mm``, since a block on
-  the edge of another may be seen a little off it), or on the table when no block does and its bottom is within the tolerance of
-  z = 0. The tolerance is ``3 √2 σ_z / √K + 2 mm``: the difference of two perceived
-  heights, each with the vertical observation noise σ_z averaged over K looks, is within
+  the edge of another may be seen a little off it), or on the table when no block does
+  and its bottom is within the tolerance of z = 0. The tolerance is
+  ``3 √2 σ_z / √K + 2 mm``: the difference of two perceived heights, each with the vertical observation noise σ_z averaged over K looks, is within
   three of its standard deviations 99.7 % of the time; the 2 mm is for what a noise
   model leaves out (a block's own flatness, a calibration's bias). A block that nothing
   holds, one below the table, or two that interpenetrate beyond it are refused
@@ -33,6 +33,7 @@ column rule and shortcut. Any other scene is re-seated along its supports
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
@@ -43,7 +44,6 @@ import numpy as np
 from cobra_ppm.core.geometry import (
     footprint_corners,
     footprint_depth,
-    target_face,
     vertical_half_extents,
 )
 from cobra_ppm.core.physics import BlockGroup
@@ -52,6 +52,7 @@ from cobra_ppm.core.types import (
     Block,
     Limits,
     Noise,
+    PhysicsConfig,
     PositionPrior,
     Tower,
     check_mass_ratio,
@@ -397,20 +398,38 @@ def parse_target(data: Mapping[str, Any]) -> Any:
 # separate groups of a scene, for the fast path
 
 
+def verdict_reach(height: float, physics: PhysicsConfig) -> float:
+    """How far a group of blocks ``height`` tall may reach and still stand by the verdict
+    (tilted less than the tilt threshold, moved less than the move threshold), plus 1 cm."""
+    tilt = math.radians(physics.tilt_threshold_deg)
+    return height * math.sin(tilt) + physics.move_threshold + 0.01
+
+
+WOBBLE = 1.5  # a column that ends standing may have swung this much farther on the way
+
+
 def scene_groups(
-    tower: Tower, contact_gap: float, placed_reach: float | None = None
+    tower: Tower,
+    contact_gap: float,
+    placed: bool = False,
+    physics: PhysicsConfig | None = None,
 ) -> tuple[BlockGroup, ...] | None:
     """The groups of blocks of a scene that may touch each other in a sampled state
     (``physics.BlockGroup``), or None for a column (one group).
 
     Two blocks are in one group when one rests on the other, or when their perceived
     footprints come within ``contact_gap`` of each other (the noise may close it). With
-    ``placed_reach`` (how far the placed block's footprint may reach beyond the target's
-    face) the placed block, index ``len(tower)``, joins the target's group, and so does
-    every group within that reach. A group is a column when its blocks stand one on the
-    next (the placed block on the target, its top); it is isolated when every other group
-    is farther from it than its own height, so that falling it cannot be caught.
+    ``placed`` the placed block, index ``len(tower)``, joins the target's group (a draw
+    that releases it near another group is caught per draw: ``screen.group_verdicts``).
+    A group is a column when its blocks stand one on the next (the placed block on the
+    target, its top). With :func:`verdict_reach` of each
+    group's height (the placed block counted as tall as the target): a group is
+    ``isolated`` when the gap to every other group exceeds both their reaches (falling, it
+    cannot end caught by a neighbour that still stands), and ``alone`` when the gap
+    exceeds ``WOBBLE`` times its own reach (it cannot touch neighbours at rest on its way
+    to standing).
     """
+    physics = physics or PhysicsConfig()
     if tower.supports is None:
         return None
     n = len(tower)
@@ -436,34 +455,32 @@ def scene_groups(
             if depth[i, j] > -contact_gap:
                 join(i, j)
     target = tower.target or (n - 1,)
-    if placed_reach is not None:
-        face = target_face(tower)
-        corners = footprint_corners(
-            np.array([face.position]), np.array([face.size]), np.array([face.orientation])
-        )[0]
-        reach = footprint_depth(corners[None], g.corners)
-        for j in range(n):
-            if reach[j] > -placed_reach:
-                join(target[0], j)
+    if placed:
         for t in target:
             join(target[0], t)
     members: dict[int, list[int]] = {}
     for k in range(n):
         members.setdefault(root(k), []).append(k)
     groups = list(members.values())
-    out = []
-    for blocks in groups:
-        column = supports[blocks[0]] == () and all(
-            supports[b] == (a,) for a, b in zip(blocks, blocks[1:], strict=False)
-        )
+    placed_in = [placed and target[0] in blocks for blocks in groups]
+    reach = []
+    for blocks, placed_here in zip(groups, placed_in, strict=True):
         height = float(max(g.tops[k] for k in blocks))
-        placed_here = placed_reach is not None and target[0] in blocks
         if placed_here:
+            height += float(g.tops[target[0]] - g.bottoms[target[0]])
+        reach.append(verdict_reach(height, physics))
+    out = []
+    for index, blocks in enumerate(groups):
+        column = supports[blocks[0]] == () and all(
+            supports[b] == (a,) for a, b in itertools.pairwise(blocks)
+        )
+        others = [j for j, other in enumerate(groups) if j != index]
+        gaps = [min(-float(depth[k, m]) for k in blocks for m in groups[j]) for j in others]
+        isolated = all(gap > reach[index] + reach[j] for gap, j in zip(gaps, others, strict=True))
+        alone = all(gap > WOBBLE * reach[index] for gap in gaps)
+        members_of = list(blocks)
+        if placed_in[index]:
             column = column and target == (blocks[-1],)
-            height += 2 * float(max(g.tops - g.bottoms))  # the placed block, as tall as any
-        others = [k for k in range(n) if k not in blocks]
-        gap = min((-float(depth[k, j]) for k in blocks for j in others), default=math.inf)
-        if placed_here:
-            blocks = [*blocks, n]
-        out.append(BlockGroup(tuple(blocks), column, gap > height))
+            members_of.append(n)
+        out.append(BlockGroup(tuple(members_of), column, isolated, alone))
     return tuple(out)

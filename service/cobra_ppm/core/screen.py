@@ -26,6 +26,8 @@ the screen steps aside.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from cobra_ppm.core.envelope import Envelope, GeneralRule, Lengths, Scale, ScreenThresholds
@@ -126,38 +128,43 @@ CONTACT_SLACK = 0.001  # m: groups this close in a draw may touch
 
 def group_verdicts(
     batch: RolloutBatch, envelope: Envelope, gravity: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """The screen on a scene of separate groups of blocks (``RolloutBatch.groups``).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The screen on a scene of separate groups of blocks (``RolloutBatch.groups``):
+    (stands (M,), falls (M,), solo (M,) int).
 
     Stands: every group is a column the screen finds standing at rest, or with the
     placed block settling on it; nothing moves, so groups that do not touch cannot
     interact. Falls: a column the screen finds falling, far enough from every other
     group that it cannot be caught before the verdict's thresholds (``isolated``).
-    Anything else, or a group that is not a column, is left to the simulation of the
-    whole scene.
+    ``solo``: where one column far enough from the rest (``alone``) is undecided and every
+    other group stands, its index (its own rollout decides the sample: the others stay
+    where they are, out of its reach); else -1. Anything else is left to the simulation of the
+    whole scene, as is a draw that brings two groups into contact.
     """
     assert batch.groups is not None
-    stands = np.ones(batch.count, dtype=bool)
-    falls = np.zeros(batch.count, dtype=bool)
-    # a draw that brings two groups into contact is judged by simulation, as one scene
+    n = batch.count
     corners = footprint_corners(batch.positions, batch.sizes, batch.orientations)
-    touching = np.zeros(batch.count, dtype=bool)
+    touching = np.zeros(n, dtype=bool)
     for a, first in enumerate(batch.groups):
         for second in batch.groups[a + 1 :]:
             for i in first.blocks:
                 for j in second.blocks:
                     depth = footprint_depth(corners[:, i], corners[:, j])
                     touching |= depth > -CONTACT_SLACK
-    for group in batch.groups:
-        if not group.column:
-            stands[:] = False
-            continue
-        part = batch.blocks(group.blocks)
-        stable, unstable = static_verdicts(part, envelope, gravity)
-        stands &= stable
-        if group.isolated:
-            falls |= unstable
-    return stands & ~falls & ~touching, falls & ~touching
+    stable = np.zeros((len(batch.groups), n), dtype=bool)
+    unstable = np.zeros((len(batch.groups), n), dtype=bool)
+    for k, group in enumerate(batch.groups):
+        if group.column:
+            stable[k], unstable[k] = static_verdicts(batch.blocks(group.blocks), envelope, gravity)
+    isolated = np.array([g.column and g.isolated for g in batch.groups])
+    alone = np.array([g.column and g.alone for g in batch.groups])
+    stands = stable.all(axis=0) & ~touching
+    falls = (unstable & isolated[:, None]).any(axis=0) & ~touching
+    undecided = ~(stable | unstable)
+    one = undecided.sum(axis=0) == 1
+    which = np.argmax(undecided, axis=0)
+    solo = np.where(one & alone[which] & ~touching & ~falls, which, -1)
+    return stands, falls, solo
 
 
 class ScreenedSimulator:
@@ -180,10 +187,10 @@ class ScreenedSimulator:
         envelope = options.envelope
         if envelope is None or batch.count == 0:
             return self.inner.rollout(batch, options)
+        solo = np.full(batch.count, -1)
         if not batch.column and batch.groups:
-            # a scene of separate columns: each screened on its own; what is left is
-            # simulated as the one scene it is, on the full route
-            sure_stable, sure_unstable = group_verdicts(batch, envelope, self.config.gravity)
+            # a scene of separate columns: each screened on its own
+            sure_stable, sure_unstable, solo = group_verdicts(batch, envelope, self.config.gravity)
         else:
             sure_stable, sure_unstable = static_verdicts(batch, envelope, self.config.gravity)
         undecided = ~(sure_stable | sure_unstable)
@@ -192,16 +199,28 @@ class ScreenedSimulator:
             simulate = undecided & np.asarray(options.triage(sure_stable, undecided), dtype=bool)
             route[undecided & ~simulate] = SKIPPED
             undecided = simulate
-        ambiguous = np.flatnonzero(undecided)
         stable = sure_stable.copy()
         displacement = np.where(sure_stable, 0.0, np.inf)
         tilt = np.zeros(batch.count)
         steps = np.zeros(batch.count, dtype=np.int64)
-        if ambiguous.size:
-            simulated = self.inner.rollout(batch.subset(ambiguous), options)
-            stable[ambiguous] = simulated.stable
-            displacement[ambiguous] = simulated.displacement
-            tilt[ambiguous] = simulated.tilt_deg
-            steps[ambiguous] = simulated.steps
-            route[ambiguous] = simulated.routes
+        # the samples one group decides alone, group by group (that column's own rollout,
+        # with its shortcuts), then the rest as the whole scene; one deal over all calls
+        calls = [(undecided & (solo == k), k) for k in range(len(batch.groups or ()))]
+        calls.append((undecided & (solo < 0), -1))
+        dealt = 0
+        for mask, group in calls:
+            chosen = np.flatnonzero(mask)
+            if not chosen.size:
+                continue
+            part = batch.subset(chosen)
+            if group >= 0:
+                assert batch.groups is not None
+                part = part.blocks(batch.groups[group].blocks)
+            simulated = self.inner.rollout(part, replace(options, deal_offset=dealt))
+            dealt += chosen.size
+            stable[chosen] = simulated.stable
+            displacement[chosen] = simulated.displacement
+            tilt[chosen] = simulated.tilt_deg
+            steps[chosen] = simulated.steps
+            route[chosen] = simulated.routes
         return RolloutResult(stable, displacement, tilt, steps, route)

@@ -52,8 +52,12 @@ class Share(Protocol):
         """The share that also counts the verdicts a screen decided (once per deal)."""
         ...
 
-    def indices(self, count: int) -> Iterator[int]:
-        """The positions, among ``count`` start states, this share simulates."""
+    def indices(self, count: int, start: int = 0) -> Iterator[int]:
+        """The positions, among ``count`` start states, this share simulates.
+
+        ``start``: the call is a window of one deal that runs several calls one after
+        the other (a scene's groups, ``screen.py``), the first ``start`` positions dealt
+        in the windows before it; every share makes the same calls in the same order."""
         ...
 
 
@@ -72,8 +76,9 @@ class StaticShare:
     def lead(self) -> bool:
         return self.part == 0
 
-    def indices(self, count: int) -> Iterator[int]:
-        return iter(range(self.part, count, self.parts))
+    def indices(self, count: int, start: int = 0) -> Iterator[int]:
+        first = start + (self.part - start) % self.parts
+        return iter(i - start for i in range(first, start + count, self.parts))
 
 
 WHOLE = StaticShare()
@@ -141,7 +146,7 @@ class CounterShare:
     generation: int
     lead: bool
 
-    def indices(self, count: int) -> Iterator[int]:
+    def indices(self, count: int, start: int = 0) -> Iterator[int]:
         base = 2 * self.slot
         while True:
             if not self.lock.acquire(timeout=LOCK_TIMEOUT_S):
@@ -150,12 +155,13 @@ class CounterShare:
                 if self.array[base] != self.generation:
                     return  # the deal is over (its request failed or was cancelled)
                 index = self.array[base + 1]
-                if index >= count:
+                if index >= start + count:
                     return
                 self.array[base + 1] = index + 1
             finally:
                 self.lock.release()
-            yield index
+            if index >= start:  # (always, when every share makes the same calls)
+                yield index - start
 
 
 def share_from_spec(spec: ShareSpec, shared: tuple[Any, list[Any]]) -> Share:
