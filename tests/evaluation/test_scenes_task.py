@@ -58,3 +58,14 @@ def test_eval_scenes_scores_every_family_beside_the_oracle(tmp_path: Path) -> No
     assert report["pooled"]["model"]["n"] == sum("p_stable" in r for r in records)
     lines = table(report).splitlines()
     assert len(lines) == 2 + len(SHIFT) + 1  # header, one row a family, pooled
+
+
+def test_the_eval_scenes_command_writes_its_table(tmp_path: Path, capsys) -> None:
+    from cobra_ppm.cli import main
+
+    argv = ["eval", "scenes", "--scenes", "1", "--families", "two_towers", "--samples", "4"]
+    code = main([*argv, "--workers", "1", "--no-progress", "--out", str(tmp_path)])
+    assert code == 0
+    assert "| two_towers | 1 (0) |" in (tmp_path / "scenes.md").read_text()
+    assert '"scenes": 1' in capsys.readouterr().out
+    assert main(["eval", "scenes", "--families", "tower", "--out", str(tmp_path)]) == 2

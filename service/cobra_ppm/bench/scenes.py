@@ -560,14 +560,19 @@ def measure_speed(
     routes: dict[str, dict[str, int]] = {
         name: {"screen": 0, "early_stop": 0, "full": 0} for name in scenes
     }
+    refused: dict[str, dict[str, int]] = {name: {} for name in scenes}
     rounds = max(len(v) for v in scenes.values())
-    with httpx.Client(base_url=url, timeout=600) as client:
+    # a scene on the full route may need more than the default deadline: ask for the most
+    with httpx.Client(base_url=url, timeout=600, headers={"x-timeout-ms": "120000"}) as client:
 
-        def post(path: str, body: dict[str, Any]) -> tuple[dict[str, Any], float]:
+        def post(path: str, body: dict[str, Any]) -> tuple[dict[str, Any] | None, float]:
             started = time.perf_counter()
             response = client.post(path, json=body)
+            elapsed = (time.perf_counter() - started) * 1e3
+            if response.status_code in (429, 504):  # refused or late: counted, not timed
+                return None, elapsed
             response.raise_for_status()
-            return response.json(), (time.perf_counter() - started) * 1e3
+            return response.json(), elapsed
 
         for r in range(rounds):
             for name, drawn in scenes.items():
@@ -592,6 +597,11 @@ def measure_speed(
                 kinds.append(("stability", "/v1/stability", stab))
                 for kind, path, body in kinds:
                     answer, ms = post(path, body)
+                    if answer is None:
+                        refused[name][kind] = refused[name].get(kind, 0) + 1
+                        if progress is not None:
+                            progress(f"{name} {kind}: refused or late after {ms:.0f} ms")
+                        continue
                     rows[name][kind].append(ms)
                     for route, count in (answer.get("routes") or {}).items():
                         routes[name][route] = routes[name].get(route, 0) + int(count)
@@ -605,6 +615,7 @@ def measure_speed(
             "p50_ms": p50,
             "ratio_to_paper": {k: p50[k] / base[k] for k in p50 if base.get(k)},
             "routes": routes[name],
+            "refused_or_late": refused[name],
         }
     return out
 
@@ -612,8 +623,8 @@ def measure_speed(
 def speed_table(speed: dict[str, dict[str, Any]]) -> str:
     lines = [
         "| family | next-best action p50 | × paper | adaptive p50 | × paper "
-        "| stability p50 | × paper (3 cubes) |",
-        "|---|---|---|---|---|---|---|",
+        "| stability p50 | × paper (3 cubes) | refused or late |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, row in speed.items():
         p50, ratio = row["p50_ms"], row["ratio_to_paper"]
@@ -623,5 +634,7 @@ def speed_table(speed: dict[str, dict[str, Any]]) -> str:
                 cells += [f"{p50[kind]:,.0f} ms", f"{ratio[kind]:.2f}×"]
             else:
                 cells += ["–", "–"]
+        late = row.get("refused_or_late") or {}
+        cells.append(", ".join(f"{k} {v}" for k, v in sorted(late.items())) or "0")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -11,8 +11,9 @@ it:
   boxes; within the horizontal tolerance, ``3 √2 σ_xy / √K + 2 mm``, since a block on
   the edge of another may be seen a little off it), or on the table when no block does
   and its bottom is within the tolerance of z = 0. The tolerance is
-  ``3 √2 σ_z / √K + 2 mm``: the difference of two perceived heights, each with the vertical observation noise σ_z averaged over K looks, is within
-  three of its standard deviations 99.7 % of the time; the 2 mm is for what a noise
+  ``3 √2 σ_z / √K + 2 mm``: the difference of two perceived heights, each with the
+  vertical observation noise σ_z averaged over K looks, is within three of its standard
+  deviations 99.7 % of the time; the 2 mm is for what a noise
   model leaves out (a block's own flatness, a calibration's bias). A block that nothing
   holds, one below the table, or two that interpenetrate beyond it are refused
   (:class:`~cobra_ppm.errors.InvalidInput` naming the block and saying why).
