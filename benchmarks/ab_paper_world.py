@@ -39,6 +39,7 @@ def main() -> None:
         clients = {n: httpx.Client(base_url=s.http_url, timeout=300) for n, s in servers.items()}
         times: dict[str, dict[str, list[float]]] = {n: {"nba": [], "stab": []} for n in servers}
         differ = {"nba": 0, "stab": 0}
+        added: set[str] = set()
         names = list(servers)
         for name in names:  # warm-up
             clients[name].post("/v1/next-best-action", json=sb.action_body(action[0], 1))
@@ -60,6 +61,13 @@ def main() -> None:
                         answer.pop("elapsed_ms", None)
                         answer.pop("routes", None)
                         answers[name] = answer
+                    # a field one tree adds (SPEC §9's support and target) is reported,
+                    # not compared: the numbers both trees give are
+                    extra = set(answers["this"]) ^ set(answers["previous"])
+                    added.update(extra)
+                    for answer in answers.values():
+                        for field in extra:
+                            answer.pop(field, None)
                     differ[kind] += answers["previous"] != answers["this"]
         for client in clients.values():
             client.close()
@@ -75,6 +83,7 @@ def main() -> None:
         for kind in ("nba", "stab")
     }
     report["answers_that_differ"] = differ
+    report["fields_in_one_tree_only"] = sorted(added)
     print(json.dumps(report, indent=2))
 
 

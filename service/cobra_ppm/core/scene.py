@@ -42,11 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from cobra_ppm.core.geometry import (
-    footprint_corners,
-    footprint_depth,
-    vertical_half_extents,
-)
+from cobra_ppm.core.geometry import footprint_depth, rotation_matrices
 from cobra_ppm.core.physics import BlockGroup
 from cobra_ppm.core.types import (
     DEFAULT_LIMITS,
@@ -200,9 +196,12 @@ class _Geometry:
 def _geometry(tower: Tower) -> _Geometry:
     centres = np.array([b.position for b in tower.blocks], dtype=float)
     sizes = np.array([b.size for b in tower.blocks], dtype=float)
-    orientations = np.array([b.orientation for b in tower.blocks], dtype=float)
-    half = vertical_half_extents(sizes, orientations)
-    corners = footprint_corners(centres[None], sizes, orientations[None])[0]
+    rot = rotation_matrices(np.array([b.orientation for b in tower.blocks], dtype=float))
+    half = 0.5 * np.sum(np.abs(rot[:, 2, :]) * sizes, axis=-1)  # vertical half extents
+    ex = rot[:, :2, 0] * (sizes[:, 0:1] / 2)
+    ey = rot[:, :2, 1] * (sizes[:, 1:2] / 2)
+    c = centres[:, :2]
+    corners = np.stack([c - ex - ey, c + ex - ey, c + ex + ey, c - ex + ey], axis=-2)
     return _Geometry(centres, centres[:, 2] - half, centres[:, 2] + half, corners)
 
 
@@ -211,11 +210,11 @@ def _cm(metres: float) -> str:
 
 
 def supports_of(
-    tower: Tower, tol: float, tol_h: float, name: str = "tower"
+    tower: Tower, tol: float, tol_h: float, name: str = "tower", g: _Geometry | None = None
 ) -> tuple[tuple[int, ...], ...]:
     """What each block rests on (indices into ``tower``; empty: the table), or
     InvalidInput naming a block that floats, sinks into the table or interpenetrates."""
-    g = _geometry(tower)
+    g = g or _geometry(tower)
     n = len(tower)
     depth = footprint_depth(g.corners[:, None], g.corners[None, :])  # (B, B)
     for i in range(n):
@@ -281,9 +280,8 @@ def _sort_key(block: Block) -> tuple[Any, ...]:
 
 
 def _target(
-    raw: Any, tower: Tower, ids: Sequence[str | None], tol: float, name: str
+    raw: Any, tower: Tower, ids: Sequence[str | None], tol: float, name: str, g: _Geometry
 ) -> tuple[int, ...]:
-    g = _geometry(tower)
     if raw is None:
         highest = max(range(len(tower)), key=lambda i: (g.tops[i], i))  # ties: the last
         return (highest,)
@@ -339,14 +337,15 @@ def read_scene(
     fused = fuse_looks(aligned)
     tol = tolerance(noise, len(aligned))
     tol_h = horizontal_tolerance(noise, len(aligned))
-    rests_on = supports_of(fused, tol, tol_h, names[0])
+    g = _geometry(fused)
+    rests_on = supports_of(fused, tol, tol_h, names[0], g)
     for i, below in enumerate(rests_on):
         for j in below:
             check_mass_ratio(
                 fused.blocks[i].mass, fused.blocks[j].mass, f"{names[0]}.blocks[{i}].mass", limits
             )
     ids = tuple(b.id for b in fused.blocks)
-    target_index = _target(target, fused, ids, tol, "target")
+    target_index = _target(target, fused, ids, tol, "target", g)
     order = tuple(sorted(range(len(fused)), key=lambda i: _sort_key(fused.blocks[i])))
     canonical = [0] * len(order)
     for k, i in enumerate(order):
@@ -358,7 +357,6 @@ def read_scene(
         (),
         *tuple((k - 1,) for k in range(1, n)),
     ) and canonical_target == (n - 1,)
-    g = _geometry(fused)
     # the blocks each block may come to rest on in a sampled state: every block
     # perceived beneath it (lower centre, top face no higher than its bottom + tol)
     beneath = tuple(
