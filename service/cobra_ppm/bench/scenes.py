@@ -306,8 +306,8 @@ def structure(family: str, rng: np.random.Generator) -> tuple[Tower, int | list[
         angle = float(rng.uniform(0, 2 * math.pi))
         for k in range(int(rng.integers(1, 3))):  # a second one on the other side
             distance = float(rng.uniform(0.15, 0.3))
-            turn = angle + k * math.pi
-            blocks.append(_box(distance * math.cos(turn), distance * math.sin(turn), h))
+            heading = angle + k * math.pi
+            blocks.append(_box(distance * math.cos(heading), distance * math.sin(heading), h))
     elif family == "shuffled":  # a column listed in a random order
         blocks = list(_cubes(rng, int(rng.integers(2, 4))).blocks)
     else:

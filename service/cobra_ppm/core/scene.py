@@ -157,10 +157,11 @@ def align_looks(looks: Sequence[Tower], names: Sequence[str]) -> tuple[Tower, ..
     for look, name in zip(looks[1:], names[1:], strict=True):
         ids = _ids(look, name)
         if set(ids) != set(first):
-            missing = sorted(set(first) - {i for i in ids if i is not None})
+            present = {i for i in ids if i is not None}
+            missing = sorted(b for b in first if b is not None and b not in present)
             detail = f"lacks {missing[0]!r}" if missing else "names a block the first look lacks"
             raise InvalidInput(f"{name}.blocks", f"{detail}: every look shows the same blocks")
-        ordered = sorted(range(len(ids)), key=lambda k: where[ids[k]])  # type: ignore[index]
+        ordered = sorted(range(len(ids)), key=lambda k: where[ids[k]])
         aligned.append(Tower(tuple(look.blocks[k] for k in ordered)))
     return tuple(aligned)
 
