@@ -22,14 +22,22 @@ def test_every_family_draws_queries_the_api_accepts(family):
 
 
 # families whose every query used to take the full route (the robot-scene issue's table)
-ROBOT_FAMILIES = [f for f in scenes.FAMILIES if f != "paper"]
+ROBOT_FAMILIES = [f for f in scenes.FAMILIES if f != "paper" and f not in scenes.STRUCTURES]
+# scenes that are not one column, and the ones of them whose every draw is simulated whole
+STRUCTURES = list(scenes.STRUCTURES)
+WHOLE = ("side_by_side", "lintel", "pyramid", "jenga_layers")
 
 
 @pytest.fixture(scope="module")
 def fidelity(cpu_pool):
     """Every family's query, queued at once on the two-process pool (tests/core/conftest)."""
     return submit_all(
-        cpu_pool, scenes.family_fidelity, ROBOT_FAMILIES, samples=10, grid=(2, 2), seed=11
+        cpu_pool,
+        scenes.family_fidelity,
+        ROBOT_FAMILIES + STRUCTURES,
+        samples=10,
+        grid=(2, 2),
+        seed=11,
     )
 
 
@@ -46,6 +54,24 @@ def test_each_family_takes_the_shortcuts_and_agrees_with_the_reference(family, f
     assert shortcuts > 0.9 * result.compared, result.routes
 
 
+@pytest.mark.parametrize("family", STRUCTURES)
+def test_a_scene_takes_the_shortcuts_only_where_it_splits_into_columns(family, fidelity):
+    """SPEC §9: a scene that is not one column steps aside from the column rules; one of
+    separate columns (two towers, loose cubes) or a column listed in any order keeps
+    them. Fast against reference on the same samples, one query of 60 verdicts."""
+    result = fidelity[family].result()
+    assert result.compared == 10 + 5 * 10
+    assert result.agreement >= 59 / 60, result.cases
+    assert result.max_dp <= 0.1 + 1e-9
+    shortcuts = result.routes["screen"] + result.routes["early_stop"]
+    if family in WHOLE:  # a lintel, a pyramid, layers: the reference's own computation
+        assert result.agreement == 1.0 and result.max_dp == 0.0
+        if family != "side_by_side":  # cubes far enough apart are separate groups
+            assert shortcuts == 0, result.routes
+    else:
+        assert shortcuts > 0.5 * result.compared, result.routes
+
+
 def test_the_speed_table_puts_every_family_beside_the_paper_world():
     speed = {
         scenes.BASELINE: {
@@ -58,4 +84,4 @@ def test_the_speed_table_puts_every_family_beside_the_paper_world():
         },
     }
     table = scenes.speed_table(speed)
-    assert "| bricks | 150 ms | 1.50× | – | – | 30 ms | 1.50× |" in table
+    assert "| bricks | 150 ms | 1.50× | – | – | 30 ms | 1.50× | 0 |" in table

@@ -127,22 +127,65 @@ def _fuzz_operation(
     @given(case=operation.as_strategy(generation_mode=mode))
     def run(case: Any) -> None:
         kwargs = case.as_transport_kwargs(base_url=base_url)
+        content = _content(kwargs)
+        if mode.value == "positive":
+            content = _seated(content)
         try:
             response = client.request(
                 kwargs["method"],
                 kwargs["url"],
                 headers={**dict(client.headers), **(kwargs.get("headers") or {})},
                 params=kwargs.get("params"),
-                content=_content(kwargs),
+                content=content,
             )
         except httpx.HTTPError as exc:
             report.record("transport-error", f"{operation.label}: {exc!r}")
             return
         failure = _check_rest(response)
-        label = f"{operation.label} [{mode.value}] {_content(kwargs)!r:.400}"
+        label = f"{operation.label} [{mode.value}] {content!r:.400}"
         report.record(str(response.status_code), None if failure is None else f"{label}: {failure}")
 
     run()
+
+
+def _seated(content: bytes | None) -> bytes | None:
+    """Every other schema-valid body with its blocks seated as one column (SPEC §9: the
+    schema cannot say that a block must rest on something, so a generated scene nearly
+    always floats); the others go as generated, so the geometric refusals are fuzzed too."""
+    import hashlib
+    import json
+
+    import numpy as np
+
+    from cobra_ppm.core.geometry import vertical_half_extents
+
+    if content is None or hashlib.sha256(content).digest()[0] % 2:
+        return content
+    try:
+        body = json.loads(content)
+    except ValueError:
+        return content
+    if not isinstance(body, dict):
+        return content
+    looks = [body["tower"]] if isinstance(body.get("tower"), dict) else []
+    if isinstance(body.get("observations"), list):
+        looks += [look for look in body["observations"] if isinstance(look, dict)]
+    for look in looks:
+        blocks = [b for b in look.get("blocks") or [] if isinstance(b, dict)]
+        if not blocks or not all(len(b.get("position") or []) == 3 for b in blocks):
+            continue
+        x, y, _ = blocks[0]["position"]
+        z = 0.0
+        for block in blocks:
+            size = np.array([block.get("size") or [0.075] * 3], dtype=float)
+            quaternion = np.array(block.get("orientation") or [0, 0, 0, 1], dtype=float)
+            norm = float(np.linalg.norm(quaternion))
+            if size.shape != (1, 3) or quaternion.shape != (4,) or not norm:
+                break
+            half = float(vertical_half_extents(size, (quaternion / norm)[None])[0])
+            block["position"] = [x, y, z + half]
+            z += 2 * half
+    return json.dumps(body).encode()
 
 
 def _content(kwargs: dict[str, Any]) -> bytes | None:
