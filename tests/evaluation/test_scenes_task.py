@@ -69,3 +69,11 @@ def test_the_eval_scenes_command_writes_its_table(tmp_path: Path, capsys) -> Non
     assert "| two_towers | 1 (0) |" in (tmp_path / "scenes.md").read_text()
     assert '"scenes": 1' in capsys.readouterr().out
     assert main(["eval", "scenes", "--families", "tower", "--out", str(tmp_path)]) == 2
+
+
+def test_the_command_line_names_the_structure_families_the_bench_and_the_task_draw() -> None:
+    """The CLI keeps its own copy (its parser imports no numpy): the three stay one list."""
+    from cobra_ppm.bench.scenes import STRUCTURES
+    from cobra_ppm.cli.evaluate import _SCENE_FAMILIES
+
+    assert _SCENE_FAMILIES == STRUCTURES == tuple(SHIFT)

@@ -12,19 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobra_ppm.core.geometry import rotation_matrices, vertical_half_extents
+from cobra_ppm.core.geometry import (
+    footprint_corners,
+    rotation_matrices,
+    vertical_half_extents,
+)
 from cobra_ppm.core.physics import RolloutBatch
 
 __all__ = ["contact_margins", "static_margins"]
-
-
-def _footprints(positions: np.ndarray, sizes: np.ndarray, orientations: np.ndarray) -> np.ndarray:
-    """Corners (M, B, 4, 2) of each block's horizontal footprint (flat blocks)."""
-    rot = rotation_matrices(orientations)  # (M, B, 3, 3)
-    ex = rot[..., :2, 0] * (sizes[None, :, 0:1] / 2)  # (M, B, 2) half x axis
-    ey = rot[..., :2, 1] * (sizes[None, :, 1:2] / 2)
-    c = positions[..., :2]
-    return np.stack([c - ex - ey, c + ex - ey, c + ex + ey, c - ex + ey], axis=-2)
 
 
 def _clip(subject: list[np.ndarray], clipper: np.ndarray) -> list[np.ndarray]:
@@ -141,7 +136,7 @@ def _margins_general(
     pos: np.ndarray, sizes: np.ndarray, orn: np.ndarray, above: np.ndarray
 ) -> np.ndarray:
     """Margins with polygon clipping, for blocks of different headings."""
-    corners = _footprints(pos, sizes, orn)
+    corners = footprint_corners(pos, sizes, orn)
     m, b = pos.shape[:2]
     margins = np.empty((m, b))
     for i in range(m):
@@ -200,7 +195,7 @@ def _margins_rotated(
     are the corners of either rectangle inside the other and the crossings of their
     edges.
     """
-    corners = _footprints(pos, sizes, orn)  # (M, B, 4, 2)
+    corners = footprint_corners(pos, sizes, orn)  # (M, B, 4, 2)
     m, b = pos.shape[:2]
     margins = np.empty((m, b))
     own = _half_planes(corners, above)  # (M, B, 4)
