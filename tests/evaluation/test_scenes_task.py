@@ -77,3 +77,26 @@ def test_the_command_line_names_the_structure_families_the_bench_and_the_task_dr
     from cobra_ppm.cli.evaluate import _SCENE_FAMILIES
 
     assert _SCENE_FAMILIES == STRUCTURES == tuple(SHIFT)
+
+
+def test_the_full_route_cost_benchmark_prints_its_usage() -> None:
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "scene_full_route_cost.py"
+    done = subprocess.run(
+        [sys.executable, str(script), "--help"], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert "--scenes" in done.stdout
+
+
+def test_the_target_flag_takes_an_index_an_id_or_two() -> None:
+    from cobra_ppm.cli import build_parser
+    from cobra_ppm.cli.query import _overrides
+
+    parser = build_parser()
+    one = parser.parse_args(["next-best-action", "tower.json", "--target", "2"])
+    assert _overrides(one, ("target",)) == {"target": 2}
+    two = parser.parse_args(["counterfactual", "tower.json", "--target", "0", "left"])
+    assert _overrides(two, ("target",)) == {"target": [0, "left"]}
