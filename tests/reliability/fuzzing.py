@@ -149,17 +149,16 @@ def _fuzz_operation(
 
 
 def _seated(content: bytes | None) -> bytes | None:
-    """Every other schema-valid body with its blocks seated as one column (SPEC §9: the
-    schema cannot say that a block must rest on something, so a generated scene nearly
-    always floats); the others go as generated, so the geometric refusals are fuzzed too."""
-    import hashlib
+    """A schema-valid body with its blocks seated as one column (SPEC §9: the schema cannot
+    say that a block must rest on something, so a generated scene nearly always floats);
+    the negative cases go as generated, so the geometric refusals are fuzzed there."""
     import json
 
     import numpy as np
 
     from cobra_ppm.core.geometry import vertical_half_extents
 
-    if content is None or hashlib.sha256(content).digest()[0] % 2:
+    if content is None:
         return content
     try:
         body = json.loads(content)
